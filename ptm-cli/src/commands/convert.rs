@@ -1,0 +1,34 @@
+//! `ptm convert IN OUT --format FORMAT`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use ptm_io::{Registry, WriteOptions};
+
+/// Arguments of `ptm convert`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The file to read.
+    input: PathBuf,
+    /// The file (or directory) to write.
+    output: PathBuf,
+    /// The format to write (see `ptm convert --help` for the list).
+    #[arg(long)]
+    format: String,
+    /// JPEG quality for the JPEG-based formats (1 to 100).
+    #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u8).range(1..=100))]
+    quality: u8,
+    /// Crop the width to a multiple of 8, which RTIViewer needs for JPEG PTMs.
+    #[arg(long)]
+    crop_width_to_multiple_of_8: bool,
+}
+
+/// Reads one format and writes another.
+pub fn run(args: Args) -> Result<()> {
+    let registry = Registry::with_builtins();
+    let map = super::open_map(&args.input)?;
+    let options =
+        WriteOptions { jpeg_quality: args.quality, crop_width_to_multiple_of_8: args.crop_width_to_multiple_of_8 };
+    registry.save(&map, &args.output, &args.format, &options)?;
+    Ok(())
+}

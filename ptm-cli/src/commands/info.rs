@@ -1,0 +1,39 @@
+//! `ptm info FILE`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use ptm_core::QuantConvention;
+
+/// Arguments of `ptm info`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The file to describe.
+    file: PathBuf,
+}
+
+/// Prints the file's format, version, size, scale, bias and memory use.
+pub fn run(args: Args) -> Result<()> {
+    let map = super::open_map(&args.file)?;
+    let src = map.source();
+    let q = map.quantisation();
+    let list = |v: &[f32]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" ");
+    println!("file:      {}", args.file.display());
+    println!("format:    {}", src.format);
+    println!("version:   {}", src.version);
+    println!("size:      {} × {}", map.width(), map.height());
+    println!("basis:     {}", map.basis().label());
+    println!("layout:    {}", map.layout().name());
+    let convention = match q.convention {
+        QuantConvention::PtmScaleBias => "value = (byte − bias) · scale",
+        QuantConvention::UnitScaleBias => "value = byte / 255 · scale + bias",
+    };
+    println!("scale:     {}", list(&q.scale));
+    println!("bias:      {}", list(&q.bias));
+    println!("quantised: {convention}");
+    for (label, value) in &src.details {
+        println!("{:<10} {value}", format!("{label}:"));
+    }
+    println!("memory:    {} bytes", map.bytes_in_memory());
+    Ok(())
+}

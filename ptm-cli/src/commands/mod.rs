@@ -1,0 +1,28 @@
+//! One module per subcommand, plus what they share.
+
+pub mod convert;
+pub mod info;
+pub mod normals;
+pub mod render;
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use ptm_core::ReflectanceMap;
+
+/// Opens a map with the built-in readers and prints the reader's warnings.
+pub fn open_map(path: &Path) -> Result<ReflectanceMap> {
+    let loaded = ptm_io::open(path)?;
+    for w in &loaded.warnings {
+        eprintln!("ptm: warning: {}: {w}", path.display());
+    }
+    Ok(loaded.map)
+}
+
+/// Writes an RGBA8 buffer as a PNG.
+pub fn save_png(path: &Path, width: u32, height: u32, rgba: Vec<u8>) -> Result<()> {
+    let image = image::RgbaImage::from_raw(width, height, rgba).context("internal error: image buffer size")?;
+    image
+        .save_with_format(path, image::ImageFormat::Png)
+        .with_context(|| format!("{}: cannot write PNG", path.display()))
+}

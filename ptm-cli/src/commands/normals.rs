@@ -1,0 +1,28 @@
+//! `ptm normals FILE -o OUT.png`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+/// Arguments of `ptm normals`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The file whose normals to write.
+    file: PathBuf,
+    /// The PNG to write.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+/// Writes the normals as (n + 1) / 2 in RGB.
+pub fn run(args: Args) -> Result<()> {
+    let map = super::open_map(&args.file)?;
+    let normals = map.normals();
+    let rgba = (0..map.pixel_count())
+        .flat_map(|i| {
+            let [x, y, z] = normals.get(i).map(|c| ((c + 1.0) * 127.5).round().clamp(0.0, 255.0) as u8);
+            [x, y, z, 255]
+        })
+        .collect();
+    super::save_png(&args.output, map.width(), map.height(), rgba)
+}

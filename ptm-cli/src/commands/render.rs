@@ -1,0 +1,78 @@
+//! `ptm render FILE --light LU,LV [--effect NAME] [--param KEY=VALUE ...] [--env IMAGE] -o OUT.png`.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, Result, bail};
+use ptm_core::Light;
+use ptm_transforms::{EffectRegistry, Frame, ParamKind, Params, Region, Renderer};
+
+/// Arguments of `ptm render`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The file to relight.
+    file: PathBuf,
+    /// The light direction as LU,LV (right, up), each in −1..1.
+    #[arg(long, value_parser = parse_light, allow_hyphen_values = true, default_value = "0,0")]
+    light: Light,
+    /// The effect (see `ptm effects`).
+    #[arg(long, default_value = "directional")]
+    effect: String,
+    /// An effect parameter as KEY=VALUE; repeat for several.
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    params: Vec<String>,
+    /// An image to use as the environment map (sets the effect's path parameter).
+    #[arg(long, value_name = "IMAGE")]
+    env: Option<PathBuf>,
+    /// The PNG to write.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+/// Parses "LU,LV".
+pub fn parse_light(text: &str) -> Result<Light, String> {
+    let (u, v) = text.split_once(',').ok_or_else(|| format!("expected LU,LV such as 0.3,-0.5, found '{text}'"))?;
+    let parse = |s: &str| s.trim().parse::<f32>().map_err(|_| format!("'{s}' is not a number"));
+    let (u, v) = (parse(u)?, parse(v)?);
+    if !(u.is_finite() && v.is_finite()) || u * u + v * v > 1.0 + 1e-6 {
+        return Err(format!("the light ({u}, {v}) must lie inside the unit circle (lu² + lv² ≤ 1)"));
+    }
+    Ok(Light::new(u, v))
+}
+
+/// Parses KEY=VALUE pairs against an effect's descriptors.
+pub fn parse_params(registry: &EffectRegistry, effect: &str, pairs: &[String]) -> Result<Params> {
+    let effect = registry.lookup(effect)?;
+    let info = effect.info();
+    let mut params = Params::default();
+    for pair in pairs {
+        let (key, value) = pair.split_once('=').with_context(|| format!("--param takes KEY=VALUE, found '{pair}'"))?;
+        let desc = info.params.iter().find(|d| d.name == key.trim()).ok_or_else(|| {
+            ptm_transforms::EffectError::UnknownParam {
+                effect: info.name.clone(),
+                name: key.trim().to_owned(),
+                known: info.params.iter().map(|d| d.name.clone()).collect(),
+            }
+        })?;
+        params.set(desc.name.clone(), desc.parse(&info.name, value)?);
+    }
+    Ok(params)
+}
+
+/// Relights the file and writes the PNG.
+pub fn run(args: Args) -> Result<()> {
+    let registry = EffectRegistry::with_builtins();
+    let mut params = parse_params(&registry, &args.effect, &args.params)?;
+    if let Some(env) = &args.env {
+        let info = registry.lookup(&args.effect)?.info();
+        let Some(desc) = info.params.iter().find(|d| d.kind == ParamKind::Path) else {
+            bail!("effect '{}' takes no image, so --env does not apply", info.name);
+        };
+        params.set(desc.name.clone(), ptm_transforms::ParamValue::Path(env.display().to_string()));
+    }
+    let map = Arc::new(super::open_map(&args.file)?);
+    let renderer = Renderer::new(registry.lookup(&args.effect)?.clone(), Arc::clone(&map), &params)?;
+    let region = Region::full(&map);
+    let rgba = renderer.render(&Frame { light: args.light, region })?;
+    super::save_png(&args.output, region.output_width(), region.output_height(), rgba)
+}

@@ -1,0 +1,45 @@
+//! The `ptm` command: a thin layer over ptm-io and ptm-transforms for headless use (no GUI
+//! crates). Each subcommand lives in its own module under `commands/`.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod commands;
+
+/// Inspect, relight and convert Polynomial Texture Maps and RTI files.
+#[derive(Parser)]
+#[command(name = "ptm", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Show a file's format, version, size, scale, bias and memory use.
+    Info(commands::info::Args),
+    /// Relight a file with an effect and write a PNG.
+    Render(commands::render::Args),
+    /// Write the recovered surface normals as a PNG, (n + 1) / 2 as RGB.
+    Normals(commands::normals::Args),
+    /// Convert between formats that have writers.
+    Convert(commands::convert::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(args) => commands::info::run(args),
+        Command::Render(args) => commands::render::run(args),
+        Command::Normals(args) => commands::normals::run(args),
+        Command::Convert(args) => commands::convert::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ptm: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,53 @@
+//! # ptm-core: the data model of ptm
+//!
+//! A [`ReflectanceMap`] holds W × H per-pixel reflectance functions: coefficients of a
+//! [`Basis`] (HP's PTM biquadratic or hemispherical harmonics), in a [`ColorLayout`] (LRGB,
+//! RGB or LUM). Coefficients stay quantised, as the bytes and per-term scale and bias that the
+//! file holds ([`Quantisation`]), one plane per coefficient with rows top-down, so that a
+//! 4096² LRGB map takes 150 MB as on disk and per-pixel loops read contiguous bytes.
+//!
+//! A [`Light`] is a direction (lu, lv) with lw derived. Evaluating a map under a light is a dot
+//! product with [`Basis::weights`]; [`Quantisation::fold`] folds scale and bias into those
+//! weights once per frame. [`ReflectanceMap::normals`] recovers surface normals once and caches
+//! them.
+//!
+//! This crate does no I/O, draws nothing and knows no effects: readers live in `ptm-io`,
+//! effects in `ptm-transforms`.
+//!
+//! ```
+//! use ptm_core::{Basis, ColorLayout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+//!
+//! // A 1 × 1 LRGB map whose luminance is 200 · lu + 40 (scale 1, bias 0 on each term).
+//! let mut coefficients = vec![vec![0u8]; 6];
+//! coefficients[3] = vec![200];
+//! coefficients[5] = vec![40];
+//! let map = ReflectanceMap::new(MapParts {
+//!     width: 1,
+//!     height: 1,
+//!     basis: Basis::Ptm,
+//!     layout: ColorLayout::Lrgb,
+//!     quantisation: Quantisation::ptm(vec![1.0; 6], vec![0.0; 6]),
+//!     coefficients,
+//!     albedo: vec![vec![255], vec![128], vec![0]],
+//!     source: SourceInfo::default(),
+//! })?;
+//! let [r, g, b] = map.evaluate(0, 0, Light::new(0.5, 0.0));
+//! assert_eq!((r, b), (140.0, 0.0));
+//! assert!((g - 140.0 * 128.0 / 255.0).abs() < 1e-3);
+//! # Ok::<(), ptm_core::ModelError>(())
+//! ```
+
+mod basis;
+mod error;
+mod light;
+mod map;
+mod normals;
+pub mod synthetic;
+
+pub use basis::{Basis, HSH_GRAZING_MARGIN, MAX_TERMS, Weights};
+pub use error::ModelError;
+pub use light::Light;
+pub use map::{
+    Affine, ColorLayout, FoldedWeights, MapParts, QuantConvention, Quantisation, ReflectanceMap, SourceInfo,
+};
+pub use normals::{NORMAL_ONE, NormalMap, ptm_normal, synthetic_lights};

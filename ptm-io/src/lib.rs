@@ -1,0 +1,24 @@
+//! # ptm-io: readers and writers of ptm
+//!
+//! A [`Registry`] holds the readers and writers. A reader is chosen by what the file's first
+//! bytes say ([`FormatReader::probe`]), never by its name; [`open`] and [`read`] use the
+//! built-in registry. Every failure is a [`ReadError`] or [`WriteError`] that names the file,
+//! the line or byte offset, and the problem; sizes are checked against [`Limits`] before
+//! anything is allocated.
+//!
+//! Readers take any byte stream, so the same code serves files, memory (the web viewer) and
+//! tests.
+
+mod error;
+pub mod ptm;
+mod registry;
+
+pub use error::{ReadError, ReadErrorKind, WriteError, WriteErrorKind};
+pub use registry::{
+    FormatReader, FormatWriter, Limits, Loaded, PROBE_LEN, Progress, ReadContext, Registry, WriteOptions, open, read,
+};
+
+/// Adds every built-in reader and writer, in the order they are asked.
+fn register_builtins(registry: &mut Registry) {
+    let _ = registry;
+}

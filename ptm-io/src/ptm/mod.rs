@@ -1,0 +1,6 @@
+//! HP Polynomial Texture Map files (`.ptm`): the header shared by every variant, and one
+//! module per body encoding.
+
+pub mod header;
+
+pub use header::{CompressionHeader, PtmHeader, parse_header, probe_format};

@@ -1,0 +1,41 @@
+//! # ptm-transforms: the lighting effects of ptm
+//!
+//! The transform contract of the seed: an [`Effect`] declares its name, controls
+//! ([`ParamDesc`]), whether it follows the light and whether it is pointwise
+//! ([`EffectInfo`]); [`Effect::prepare`] does the work that depends on the parameters once,
+//! and the [`Prepared`] value renders frames (a light and a [`Region`]) into RGBA8 buffers
+//! the caller owns. [`Renderer`] is the host side: it checks parameters and support, and
+//! splits rows across threads for pointwise effects. [`EffectRegistry`] is the only place
+//! that knows which effects exist; built-ins and plugins are listed and rendered alike.
+//!
+//! ```
+//! use std::sync::Arc;
+//! use ptm_core::{Basis, ColorLayout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+//! use ptm_transforms::{EffectRegistry, Frame, Params, Region, Renderer};
+//!
+//! let map = Arc::new(ReflectanceMap::new(MapParts {
+//!     width: 2, height: 1, basis: Basis::Ptm, layout: ColorLayout::Lum,
+//!     quantisation: Quantisation::ptm(vec![1.0; 6], vec![0.0; 6]),
+//!     coefficients: vec![vec![0, 0], vec![0, 0], vec![0, 0], vec![100, 0], vec![0, 0], vec![50, 50]],
+//!     albedo: vec![], source: SourceInfo::default(),
+//! })?);
+//! let registry = EffectRegistry::with_builtins();
+//! let renderer = Renderer::new(registry.lookup("directional")?.clone(), map.clone(), &Params::default())?;
+//! let rgba = renderer.render(&Frame { light: Light::new(0.5, 0.0), region: Region::full(&map) })?;
+//! assert_eq!(&rgba[..4], &[100, 100, 100, 255]);
+//! assert_eq!(&rgba[4..], &[50, 50, 50, 255]);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+mod effect;
+pub mod effects;
+mod error;
+mod params;
+mod registry;
+mod renderer;
+
+pub use effect::{Effect, EffectInfo, Frame, Locality, Prepared, Region};
+pub use error::EffectError;
+pub use params::{ParamDesc, ParamKind, ParamValue, Params};
+pub use registry::EffectRegistry;
+pub use renderer::Renderer;

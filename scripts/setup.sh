@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Installs what ptm needs on a fresh Debian machine: the Rust components and the system
+# libraries of the GUI (X11, Wayland, Mesa's software GL for tests without a GPU, Xvfb for a
+# real window without a display). Safe to run again; skips what is there.
+set -euo pipefail
+
+need_apt=()
+for pkg in xvfb xauth libxkbcommon-x11-0 libxkbcommon-dev libx11-xcb1 libxcursor1 libxrandr2 libxi6 \
+           libgl1-mesa-dri libegl1 libegl-mesa0 libgl1 libwayland-client0 libwayland-egl1 pkg-config; do
+    dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
+done
+if [ ${#need_apt[@]} -gt 0 ]; then
+    echo "setup: installing ${need_apt[*]}"
+    SUDO=""
+    [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${need_apt[@]}"
+fi
+
+rustup component list --installed 2>/dev/null | grep -q '^rustfmt' || rustup component add rustfmt
+rustup component list --installed 2>/dev/null | grep -q '^clippy' || rustup component add clippy

@@ -1,0 +1,3 @@
+//! The integration tests, one module per area (as ripgrep groups them).
+
+mod fixtures;
