@@ -1,0 +1,285 @@
+//! The fit of a whole capture: row bands in parallel, then quantisation to bytes.
+//!
+//! Quantisation needs the range of every term over the whole image before the first byte can be
+//! written. When the float coefficients fit in the memory allowance (a quarter of the decoded
+//! photographs, less the output) they are kept between the two steps; otherwise the fit is run
+//! twice, once for the ranges and once for the bytes, so memory never exceeds the photographs
+//! plus 25%.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use ptm_core::{Basis, ColorLayout, MAX_TERMS, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use rayon::prelude::*;
+
+use crate::kernel::{BLOCK, Block, Fitter};
+use crate::{Capture, Design, FitError, Progress};
+
+/// What to fit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitOptions {
+    /// The function family: PTM biquadratic or HSH.
+    pub basis: Basis,
+    /// LRGB (luminance function plus colour) or RGB (one function per channel).
+    pub layout: ColorLayout,
+    /// Indices of photographs left out of the fit (to measure how well they are predicted).
+    pub held_out: Vec<usize>,
+}
+
+impl Default for FitOptions {
+    /// An LRGB PTM from every photograph, as HP's fitter makes by default.
+    fn default() -> Self {
+        Self { basis: Basis::Ptm, layout: ColorLayout::Lrgb, held_out: Vec::new() }
+    }
+}
+
+/// A fitted map and what the fit had to say.
+#[derive(Debug)]
+pub struct Fitted {
+    /// The quantised map, ready for a writer.
+    pub map: ReflectanceMap,
+    /// σ_max / σ_min of the lights' design matrix.
+    pub condition: f64,
+    /// Whether the float coefficients were kept between range and quantisation (else the fit ran
+    /// twice).
+    pub kept_floats: bool,
+    /// Warnings (e.g. poorly conditioned lights).
+    pub warnings: Vec<String>,
+}
+
+/// The design of the photographs that are not held out, and those photographs.
+pub(crate) fn prepare<'a>(capture: &'a Capture, options: &FitOptions) -> Result<(Design, Vec<&'a [u8]>), FitError> {
+    if !matches!(options.layout, ColorLayout::Lrgb | ColorLayout::Rgb) {
+        return Err(FitError::UnsupportedLayout(options.layout.name()));
+    }
+    let fitted: Vec<_> =
+        capture.photos().iter().enumerate().filter(|(i, _)| !options.held_out.contains(i)).map(|(_, p)| p).collect();
+    let lights: Vec<_> = fitted.iter().map(|p| p.light).collect();
+    let design = Design::new(options.basis, &lights)?;
+    Ok((design, fitted.iter().map(|p| p.pixels.as_slice()).collect()))
+}
+
+/// Rows per parallel task: about 16 K pixels.
+pub(crate) fn band_rows(width: u32) -> usize {
+    (16_384 / width as usize).max(1)
+}
+
+/// Calls `each(pixel_index, block)` for every block of a band of pixels (whole rows).
+pub(crate) fn for_each_block(
+    fitter: &Fitter<'_>,
+    width: usize,
+    first_pixel: usize,
+    pixels: usize,
+    block: &mut Block,
+    mut each: impl FnMut(usize, &Block),
+) {
+    for row_start in (first_pixel..first_pixel + pixels).step_by(width) {
+        for x in (0..width).step_by(BLOCK) {
+            let len = BLOCK.min(width - x);
+            fitter.fit_block(row_start + x, len, block);
+            each(row_start + x - first_pixel, block);
+        }
+    }
+}
+
+/// Splits each plane into bands of `band` elements: result[b][plane].
+fn bands_of<T>(planes: &mut [Vec<T>], band: usize) -> Vec<Vec<&mut [T]>> {
+    let count = planes.first().map_or(0, |p| p.len().div_ceil(band));
+    let mut chunks: Vec<_> = planes.iter_mut().map(|p| p.chunks_mut(band)).collect();
+    (0..count).map(|_| chunks.iter_mut().filter_map(Iterator::next).collect()).collect()
+}
+
+/// Fits a capture; `progress` is told (rows done, rows to do).
+pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_>>) -> Result<Fitted, FitError> {
+    let (design, photos) = prepare(capture, options)?;
+    let fitter = Fitter { design: &design, layout: options.layout, photos };
+    let (width, height) = (capture.width() as usize, capture.height() as usize);
+    let pixels = capture.pixel_count();
+    let terms = design.terms();
+    let sets = options.layout.coefficient_channels();
+    let lrgb = options.layout == ColorLayout::Lrgb;
+    let output_bytes = pixels * (sets * terms + if lrgb { 3 } else { 0 });
+    let float_bytes = pixels * sets * terms * 4;
+    // Headroom for the blocks, thread stacks and allocator rounding.
+    let slack = capture.decoded_bytes() / 50;
+    let keep_floats = float_bytes + output_bytes + slack <= capture.decoded_bytes() / 4;
+
+    let band = band_rows(capture.width()) * width;
+    let done = AtomicU64::new(0);
+    let total = height as u64 * if keep_floats { 1 } else { 2 };
+    let report_rows = |rows: usize| {
+        let n = done.fetch_add(rows as u64, Ordering::Relaxed) + rows as u64;
+        if let Some(p) = progress {
+            p(n, total);
+        }
+    };
+
+    // Pass 1: ranges of every term, the colour bytes, and the floats when they are kept.
+    let mut floats: Vec<Vec<f32>> = if keep_floats { vec![vec![0.0; pixels]; sets * terms] } else { Vec::new() };
+    let mut albedo: Vec<Vec<u8>> = if lrgb { vec![vec![0; pixels]; 3] } else { Vec::new() };
+    let mut float_bands = bands_of(&mut floats, band);
+    let mut albedo_bands = bands_of(&mut albedo, band);
+    float_bands.resize_with(pixels.div_ceil(band), Vec::new);
+    albedo_bands.resize_with(pixels.div_ceil(band), Vec::new);
+    let ranges = float_bands
+        .into_par_iter()
+        .zip(albedo_bands)
+        .enumerate()
+        .map(|(b, (mut float_out, mut albedo_out))| {
+            let first = b * band;
+            let count = band.min(pixels - first);
+            let mut ranges = [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS];
+            let mut block = Block::new();
+            for_each_block(&fitter, width, first, count, &mut block, |at, block| {
+                for s in 0..sets {
+                    for (j, range) in ranges[..terms].iter_mut().enumerate() {
+                        let values = &block.coef[s * terms + j][..block.len];
+                        for &v in values {
+                            range.0 = range.0.min(v);
+                            range.1 = range.1.max(v);
+                        }
+                        if let Some(out) = float_out.get_mut(s * terms + j) {
+                            out[at..at + block.len].copy_from_slice(values);
+                        }
+                    }
+                }
+                for (c, out) in albedo_out.iter_mut().enumerate() {
+                    for (o, v) in out[at..at + block.len].iter_mut().zip(&block.colour[c]) {
+                        *o = v.round().clamp(0.0, 255.0) as u8;
+                    }
+                }
+            });
+            report_rows(count / width);
+            ranges
+        })
+        .reduce(
+            || [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x = (x.0.min(y.0), x.1.max(y.1));
+                }
+                a
+            },
+        );
+    let quantisation = choose_quantisation(options.basis, &ranges[..terms]);
+
+    // Pass 2: the bytes, rounded to the nearest step.
+    let mut coefficients = vec![vec![0u8; pixels]; sets * terms];
+    let quantise = |k: usize, v: f32| {
+        let a = quantisation.affine(k);
+        ((v - a.add) / a.mul).round().clamp(0.0, 255.0) as u8
+    };
+    if keep_floats {
+        coefficients.par_iter_mut().zip(&floats).enumerate().for_each(|(p, (out, values))| {
+            for (o, &v) in out.iter_mut().zip(values) {
+                *o = quantise(p % terms, v);
+            }
+        });
+        drop(floats);
+    } else {
+        bands_of(&mut coefficients, band).into_par_iter().enumerate().for_each(|(b, mut out)| {
+            let first = b * band;
+            let count = band.min(pixels - first);
+            let mut block = Block::new();
+            for_each_block(&fitter, width, first, count, &mut block, |at, block| {
+                for (p, plane) in out.iter_mut().enumerate() {
+                    for (o, &v) in plane[at..at + block.len].iter_mut().zip(&block.coef[p]) {
+                        *o = quantise(p % terms, v);
+                    }
+                }
+            });
+            report_rows(count / width);
+        });
+    }
+
+    let mut warnings: Vec<String> = design.warning().into_iter().collect();
+    if options.layout == ColorLayout::Lrgb && !matches!(options.basis, Basis::Ptm) {
+        warnings.push("LRGB with an HSH basis has no standard file format; RGB is what .rti files hold".into());
+    }
+    let source = SourceInfo {
+        format: format!("fitted {} {}", options.basis.label(), options.layout.name()),
+        version: String::new(),
+        details: vec![
+            ("photographs fitted".into(), design.lights().to_string()),
+            ("photographs held out".into(), options.held_out.len().to_string()),
+            ("condition number".into(), format!("{:.1}", design.condition())),
+        ],
+    };
+    let map = ReflectanceMap::new(MapParts {
+        width: capture.width(),
+        height: capture.height(),
+        basis: options.basis,
+        layout: options.layout,
+        quantisation,
+        coefficients,
+        albedo,
+        source,
+    })?;
+    Ok(Fitted { map, condition: design.condition(), kept_floats: keep_floats, warnings })
+}
+
+/// Scale and bias per term from the range of the fitted values (over all colour channels), so
+/// that the bytes span the range; the step is (max − min) / 255 up to the rounding of an integer
+/// PTM bias.
+pub fn choose_quantisation(basis: Basis, ranges: &[(f32, f32)]) -> Quantisation {
+    let finite = |&(lo, hi): &(f32, f32)| if lo <= hi { (lo, hi) } else { (0.0, 0.0) };
+    match basis {
+        Basis::Ptm => {
+            // value = (byte − bias) · scale with an integer bias (docs/formats.md §1.2–1.3).
+            let (scale, bias) = ranges.iter().map(finite).map(|(lo, hi)| ptm_scale_bias(lo, hi)).unzip();
+            Quantisation::ptm(scale, bias)
+        }
+        Basis::Hsh { .. } => {
+            // value = byte · scale + 255 · bias on the 0..255 scale (docs/formats.md §3.2).
+            let (scale, bias) =
+                ranges.iter().map(finite).map(|(lo, hi)| (((hi - lo) / 255.0).max(1e-6), lo / 255.0)).unzip();
+            Quantisation::unit(scale, bias)
+        }
+    }
+}
+
+/// The PTM scale and integer bias that cover lo..=hi with the finest step.
+fn ptm_scale_bias(lo: f32, hi: f32) -> (f32, f32) {
+    if lo == 0.0 && hi == 0.0 {
+        // HP's fitter writes an all-zero plane as scale 1, bias 0 (PROVENANCE.md of the fixture).
+        return (1.0, 0.0);
+    }
+    if lo >= 0.0 {
+        return (hi / 255.0, 0.0);
+    }
+    if hi <= 0.0 {
+        return (-lo / 255.0, 255.0);
+    }
+    // The best real bias lies between two integers; the better of them covers the range with
+    // the smaller step.
+    let ideal = (-lo / ((hi - lo) / 255.0)).clamp(1.0, 254.0);
+    [ideal.floor(), ideal.ceil()]
+        .map(|bias| ((-lo / bias).max(hi / (255.0 - bias)), bias))
+        .into_iter()
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .expect("two candidates")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ptm_scale_and_bias_cover_the_range() {
+        for (lo, hi) in [(-83.5f32, 0.0f32), (0.0, 83.5), (-30.0, 200.0), (-1.0, 1000.0), (-0.001, 0.002), (5.0, 5.0)] {
+            let (s, b) = ptm_scale_bias(lo, hi);
+            assert_eq!(b, b.round());
+            let q = Quantisation::ptm(vec![s], vec![b]).affine(0);
+            assert!(q.apply(0) <= lo + 1e-4 && q.apply(255) >= hi - 1e-4, "{lo}..{hi}: {s} {b}");
+            // Within one step of the finest possible.
+            assert!(s <= (hi - lo) / 254.0 + 1e-6 || lo * hi >= 0.0, "{lo}..{hi}: step {s}");
+        }
+        assert_eq!(ptm_scale_bias(0.0, 0.0), (1.0, 0.0));
+    }
+
+    #[test]
+    fn hsh_scale_and_bias_map_bytes_onto_the_range() {
+        let q = choose_quantisation(Basis::Hsh { order: 2 }, &[(-40.0, 300.0); 4]);
+        let a = q.affine(3);
+        assert!((a.apply(0) + 40.0).abs() < 1e-3 && (a.apply(255) - 300.0).abs() < 1e-3);
+    }
+}

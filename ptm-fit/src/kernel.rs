@@ -1,0 +1,182 @@
+//! The per-pixel least squares, a block of pixels of one row at a time.
+//!
+//! For every photograph k the block's RGB bytes are widened to f32 once and added, times
+//! column k of A⁺, into 3 · terms accumulators per pixel: a_c = A⁺·o_c for each colour channel c
+//! (the RGB fit). The loops run over the pixels of the block, so they vectorise; the block's
+//! accumulators (3 · 16 · 64 floats at most) stay in L1.
+//!
+//! LRGB is derived from the same sums, in the way of HP's fitter (see `docs/fitting.md`): the
+//! luminance function is the fit of Y = 0.299 R + 0.587 G + 0.114 B (Rec. 601), normalised per
+//! pixel so that it is 255 at the brightest photograph, and the colour is the least-squares colour
+//! for that luminance, rgb_c = 255 · Σ_k o_kc L_k / Σ_k L_k². Both sums come from a_c without a
+//! second look at the photographs: Σ_k o_kc L_k = ℓᵀ(AᵀA)a_c and Σ_k L_k² = ℓᵀ(AᵀA)ℓ.
+
+use ptm_core::{ColorLayout, MAX_TERMS};
+
+use crate::Design;
+
+/// Pixels per block: a multiple of every vector width, small enough for L1.
+pub(crate) const BLOCK: usize = 64;
+
+/// Rec. 601 luma weights, the luminance that LRGB fits.
+pub const LUMA: [f32; 3] = [0.299, 0.587, 0.114];
+
+/// The fitted functions of up to [`BLOCK`] pixels of one row.
+pub(crate) struct Block {
+    /// Pixels in use.
+    pub len: usize,
+    /// Coefficient set s, term j, pixel x at `coef[s * terms + j][x]`: three sets (R, G, B) for
+    /// RGB, one (the luminance ℓ) for LRGB. Values on the 0..255 intensity scale.
+    pub coef: [[f32; BLOCK]; 3 * MAX_TERMS],
+    /// LRGB only: the colour of each pixel, 0..=255.
+    pub colour: [[f32; BLOCK]; 3],
+    /// LRGB only: the brightest luminance observed at each pixel.
+    brightest: [f32; BLOCK],
+}
+
+impl Block {
+    pub(crate) fn new() -> Box<Self> {
+        Box::new(Self {
+            len: 0,
+            coef: [[0.0; BLOCK]; 3 * MAX_TERMS],
+            colour: [[0.0; BLOCK]; 3],
+            brightest: [0.0; BLOCK],
+        })
+    }
+}
+
+/// The photographs in the fit and how to fit them.
+pub(crate) struct Fitter<'a> {
+    pub design: &'a Design,
+    pub layout: ColorLayout,
+    /// Interleaved RGB bytes of each fitted photograph, in the design's light order.
+    pub photos: Vec<&'a [u8]>,
+}
+
+impl Fitter<'_> {
+    /// Fits `len` pixels starting at pixel index `start` (all in one row) into `block`.
+    pub(crate) fn fit_block(&self, start: usize, len: usize, block: &mut Block) {
+        debug_assert!(len <= BLOCK);
+        let terms = self.design.terms();
+        let lrgb = self.layout == ColorLayout::Lrgb;
+        block.len = len;
+        for a in &mut block.coef[..3 * terms] {
+            a.fill(0.0);
+        }
+        block.brightest.fill(0.0);
+        let mut values = [[0.0f32; BLOCK]; 3];
+        let mut pairs = self.photos.chunks_exact(2);
+        let mut k = 0;
+        // Two photographs per sweep halve the loads and stores of the accumulators.
+        for pair in &mut pairs {
+            let mut second = [[0.0f32; BLOCK]; 3];
+            widen(&pair[0][start * 3..(start + len) * 3], &mut values);
+            widen(&pair[1][start * 3..(start + len) * 3], &mut second);
+            if lrgb {
+                track_brightest(&values, &mut block.brightest);
+                track_brightest(&second, &mut block.brightest);
+            }
+            let (w0, w1) = (self.design.column(k), self.design.column(k + 1));
+            for c in 0..3 {
+                for j in 0..terms {
+                    let (f0, f1) = (w0[j], w1[j]);
+                    let (v0, v1) = (&values[c], &second[c]);
+                    for ((a, x0), x1) in block.coef[c * terms + j].iter_mut().zip(v0).zip(v1) {
+                        *a += f0 * x0 + f1 * x1;
+                    }
+                }
+            }
+            k += 2;
+        }
+        for photo in pairs.remainder() {
+            widen(&photo[start * 3..(start + len) * 3], &mut values);
+            if lrgb {
+                track_brightest(&values, &mut block.brightest);
+            }
+            let w = self.design.column(k);
+            for (c, plane) in values.iter().enumerate() {
+                for (j, &f) in w.iter().enumerate() {
+                    for (a, x) in block.coef[c * terms + j].iter_mut().zip(plane) {
+                        *a += f * x;
+                    }
+                }
+            }
+            k += 1;
+        }
+        if lrgb {
+            self.split_luminance(block);
+        }
+    }
+
+    /// Turns the three channel fits into HP's normalised luminance and least-squares colour.
+    fn split_luminance(&self, block: &mut Block) {
+        let terms = self.design.terms();
+        let gram = self.design.gram();
+        for x in 0..block.len {
+            let mut channel = [[0.0f32; MAX_TERMS]; 3];
+            for (c, ch) in channel.iter_mut().enumerate() {
+                for (j, v) in ch[..terms].iter_mut().enumerate() {
+                    *v = block.coef[c * terms + j][x];
+                }
+            }
+            let mut lum = [0.0f32; MAX_TERMS];
+            for (j, l) in lum[..terms].iter_mut().enumerate() {
+                *l = (0..3).map(|c| LUMA[c] * channel[c][j]).sum();
+            }
+            let brightest = block.brightest[x];
+            let mut colour = [0.0f32; 3];
+            // Below half a grey level every photograph is black there: no colour to recover.
+            if brightest >= 0.5 {
+                lum[..terms].iter_mut().for_each(|l| *l *= 255.0 / brightest);
+                let mut gram_lum = [0.0f32; MAX_TERMS];
+                for (i, g) in gram_lum[..terms].iter_mut().enumerate() {
+                    *g = (0..terms).map(|j| gram[i * terms + j] * lum[j]).sum();
+                }
+                let energy: f32 = (0..terms).map(|j| lum[j] * gram_lum[j]).sum();
+                if energy > 1e-6 {
+                    for (c, out) in colour.iter_mut().enumerate() {
+                        let along: f32 = (0..terms).map(|j| channel[c][j] * gram_lum[j]).sum();
+                        *out = (255.0 * along / energy).max(0.0);
+                    }
+                }
+                // The colour must fit in a byte; moving the excess into the luminance keeps
+                // the product, which is all a render sees.
+                let peak = colour.iter().copied().fold(0.0, f32::max);
+                if peak > 255.0 {
+                    colour.iter_mut().for_each(|c| *c *= 255.0 / peak);
+                    lum[..terms].iter_mut().for_each(|l| *l *= peak / 255.0);
+                }
+            } else {
+                lum = [0.0; MAX_TERMS];
+            }
+            for (j, l) in lum[..terms].iter().enumerate() {
+                block.coef[j][x] = *l;
+            }
+            for (c, v) in colour.iter().enumerate() {
+                block.colour[c][x] = *v;
+            }
+        }
+    }
+}
+
+/// Widens interleaved RGB bytes into three planes of floats; the tail past the pixels is zero.
+#[inline]
+fn widen(rgb: &[u8], out: &mut [[f32; BLOCK]; 3]) {
+    let len = rgb.len() / 3;
+    for (x, px) in rgb.chunks_exact(3).enumerate() {
+        out[0][x] = f32::from(px[0]);
+        out[1][x] = f32::from(px[1]);
+        out[2][x] = f32::from(px[2]);
+    }
+    for plane in out.iter_mut() {
+        plane[len..].fill(0.0);
+    }
+}
+
+#[inline]
+fn track_brightest(values: &[[f32; BLOCK]; 3], brightest: &mut [f32; BLOCK]) {
+    for (x, b) in brightest.iter_mut().enumerate() {
+        let y = LUMA[0] * values[0][x] + LUMA[1] * values[1][x] + LUMA[2] * values[2][x];
+        *b = b.max(y);
+    }
+}
