@@ -3,12 +3,14 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use ptm_core::{ColorLayout, ReflectanceMap};
+use ptm_core::{FoldedWeights, ReflectanceMap};
 
-use super::shared::{ambient_param, lit_weights, to_byte};
+use super::shared::{ambient_param, lit_weights};
+use crate::kernels::{Scratch, Span, SpanKernel, render_spans};
 use crate::{Effect, EffectError, EffectInfo, Frame, Locality, Params, Prepared};
 
-/// A light infinitely far away: the basis weights are the same for every pixel.
+/// A light infinitely far away: the basis weights are the same for every pixel, so they are
+/// folded with scale and bias once per frame and each pixel costs one short dot product.
 pub struct Directional {
     info: EffectInfo,
 }
@@ -48,33 +50,23 @@ struct PreparedDirectional {
 impl Prepared for PreparedDirectional {
     fn render(&self, frame: &Frame, rows: Range<u32>, out: &mut [u8]) -> Result<(), EffectError> {
         let map = &*self.map;
-        let region = frame.region;
         let weights = lit_weights(map, frame.light, &self.params);
-        let terms = map.basis().term_count();
-        let out_width = region.output_width() as usize;
-        let mut bytes = [0u8; ptm_core::MAX_TERMS];
-        for (row_out, j) in out.chunks_exact_mut(out_width * 4).zip(rows) {
-            let y = region.source_row(j);
-            for (i, px) in row_out.chunks_exact_mut(4).enumerate() {
-                let idx = map.index(region.source_column(i as u32), y);
-                let mut channel = |c: usize| {
-                    for (k, b) in bytes[..terms].iter_mut().enumerate() {
-                        *b = map.plane(c, k)[idx];
-                    }
-                    weights.evaluate(bytes[..terms].iter().copied())
-                };
-                let rgb = match map.layout() {
-                    ColorLayout::Rgb => [channel(0), channel(1), channel(2)],
-                    ColorLayout::Lum => [channel(0); 3],
-                    ColorLayout::Lrgb => {
-                        let l = channel(0) / 255.0;
-                        let a = map.albedo();
-                        [f32::from(a[0][idx]) * l, f32::from(a[1][idx]) * l, f32::from(a[2][idx]) * l]
-                    }
-                };
-                px.copy_from_slice(&[to_byte(rgb[0]), to_byte(rgb[1]), to_byte(rgb[2]), 255]);
-            }
-        }
+        let kernel = DirectionalKernel { map, weights, scratch: Scratch::default() };
+        render_spans(map.width(), &frame.region, rows, out, kernel);
         Ok(())
+    }
+}
+
+struct DirectionalKernel<'a> {
+    map: &'a ReflectanceMap,
+    weights: FoldedWeights,
+    scratch: Scratch,
+}
+
+impl SpanKernel for DirectionalKernel<'_> {
+    #[inline(always)]
+    fn span(&mut self, span: Span, out: &mut [u8]) {
+        self.scratch.light(self.map, &self.weights, span);
+        self.scratch.store_lit(self.map, span, out);
     }
 }

@@ -4,10 +4,31 @@ use std::sync::Arc;
 
 use crate::Effect;
 
+mod coefficient_usm;
+mod diffuse_gain;
 mod directional;
+mod envmap;
+mod highpass;
+mod image_usm;
+mod luminance_usm;
+mod normal_usm;
+mod normals;
+mod point_light;
 pub mod shared;
+mod specular;
 
 /// Every built-in effect, the default (directional light) first.
 pub fn builtins() -> Vec<Arc<dyn Effect>> {
-    vec![Arc::new(directional::Directional::new())]
+    vec![
+        Arc::new(directional::Directional::new()),
+        Arc::new(specular::Specular::new()),
+        Arc::new(diffuse_gain::DiffuseGain::new()),
+        Arc::new(point_light::PointLight::new()),
+        Arc::new(envmap::EnvironmentMap::new()),
+        Arc::new(normals::Normals::new()),
+        Arc::new(normal_usm::NormalUsm::new()),
+        Arc::new(image_usm::ImageUsm::new()),
+        Arc::new(luminance_usm::LuminanceUsm::new()),
+        Arc::new(coefficient_usm::CoefficientUsm::new()),
+    ]
 }

@@ -1,0 +1,135 @@
+//! Diffuse gain: the PTM paper's coefficient transform (docs/formats.md §2.4).
+
+use std::ops::Range;
+use std::sync::Arc;
+
+use ptm_core::{Affine, Basis, ColorLayout, FoldedWeights, ReflectanceMap};
+
+use super::shared::{AMBIENT, ambient_param, lit_weights};
+use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, read_normals, render_spans};
+use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared};
+
+/// The gain parameter.
+const GAIN: &str = "gain";
+
+/// Keeps each pixel's value and slope at its normal and multiplies its curvature by g.
+///
+/// The paper writes the transformed coefficients a' (§2.4). Since the biquadratic is exactly
+/// its second-order Taylor expansion at the normal n, the transformed function is
+/// L'(l) = L(l) + (g − 1) · Q(l − n) with Q(d) = a0·du² + a1·dv² + a2·du·dv, which needs no
+/// per-pixel coefficient rewrite: one fast PTM evaluation plus a short quadratic.
+pub struct DiffuseGain {
+    info: EffectInfo,
+}
+
+impl DiffuseGain {
+    pub(crate) fn new() -> Self {
+        Self {
+            info: EffectInfo {
+                name: "diffuse-gain".into(),
+                label: "Diffuse gain".into(),
+                description:
+                    "Boosts the curvature of each pixel's reflectance around its normal to show surface detail.".into(),
+                params: vec![
+                    ambient_param(),
+                    ParamDesc::float(
+                        GAIN,
+                        "Gain",
+                        "g: the factor on the curvature of the reflectance function.",
+                        1.0,
+                        10.0,
+                        0.1,
+                        2.0,
+                    ),
+                ],
+                follows_light: true,
+                locality: Locality::Pointwise,
+            },
+        }
+    }
+}
+
+impl Effect for DiffuseGain {
+    fn info(&self) -> &EffectInfo {
+        &self.info
+    }
+
+    fn supports(&self, basis: Basis, _layout: ColorLayout) -> Result<(), String> {
+        match basis {
+            Basis::Ptm => Ok(()),
+            Basis::Hsh { .. } => Err(
+                "diffuse gain scales the curvature terms a0, a1, a2 of the PTM biquadratic; hemispherical harmonics have no such terms (try coefficient-usm or specular)"
+                    .into(),
+            ),
+        }
+    }
+
+    fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
+        map.normals();
+        Ok(Box::new(PreparedGain { map: Arc::clone(map), params: params.clone() }))
+    }
+}
+
+struct PreparedGain {
+    map: Arc<ReflectanceMap>,
+    params: Params,
+}
+
+impl Prepared for PreparedGain {
+    fn render(&self, frame: &Frame, rows: Range<u32>, out: &mut [u8]) -> Result<(), EffectError> {
+        let map = &*self.map;
+        let kernel = GainKernel {
+            map,
+            weights: lit_weights(map, frame.light, &self.params),
+            g1: self.params.float(GAIN) - 1.0,
+            ambient: self.params.float(AMBIENT),
+            light: (frame.light.lu(), frame.light.lv()),
+            affine: [0, 1, 2].map(|k| map.quantisation().affine(k)),
+            normal_planes: map.normals().planes(),
+            scratch: Scratch::default(),
+            gather: [[0; CHUNK]; 3],
+            normals: [[0.0; CHUNK]; 3],
+            bytes: [[0; CHUNK]; 3],
+        };
+        render_spans(map.width(), &frame.region, rows, out, kernel);
+        Ok(())
+    }
+}
+
+struct GainKernel<'a> {
+    map: &'a ReflectanceMap,
+    weights: FoldedWeights,
+    g1: f32,
+    ambient: f32,
+    light: (f32, f32),
+    affine: [Affine; 3],
+    normal_planes: [&'a [i16]; 3],
+    scratch: Scratch,
+    gather: [[i16; CHUNK]; 3],
+    normals: [[f32; CHUNK]; 3],
+    bytes: [[u8; CHUNK]; 3],
+}
+
+impl SpanKernel for GainKernel<'_> {
+    #[inline(always)]
+    fn span(&mut self, span: Span, px: &mut [u8]) {
+        let map = self.map;
+        let n = span.len;
+        let (g1, ambient, (lu, lv), affine) = (self.g1, self.ambient, self.light, self.affine);
+        self.scratch.light(map, &self.weights, span);
+        read_normals(self.normal_planes, span, &mut self.gather, &mut self.normals);
+        let (nx, ny) = (&self.normals[0][..n], &self.normals[1][..n]);
+        for ch in 0..map.layout().coefficient_channels() {
+            let [b0, b1, b2] = &mut self.bytes;
+            let a0 = span.read(map.plane(ch, 0), b0);
+            let a1 = span.read(map.plane(ch, 1), b1);
+            let a2 = span.read(map.plane(ch, 2), b2);
+            for (i, l) in self.scratch.lit[ch][..n].iter_mut().enumerate() {
+                let (c0, c1, c2) = (affine[0].apply(a0[i]), affine[1].apply(a1[i]), affine[2].apply(a2[i]));
+                let q = |du: f32, dv: f32| c0 * du * du + c1 * dv * dv + c2 * du * dv;
+                *l += g1 * (q(lu - nx[i], lv - ny[i]) + ambient * q(nx[i], ny[i]));
+            }
+        }
+        self.scratch.store_lit(map, span, px);
+    }
+}

@@ -1,0 +1,147 @@
+//! Sphere environment mapping (the seed's eqs. (2)–(8)): the environment seen in the
+//! reflection of the view about each recovered normal colours the specular lighting.
+
+use std::sync::Arc;
+
+use ptm_core::ReflectanceMap;
+
+use super::shared::{Phong, ambient_param, phong_params};
+use super::specular::PhongPrepared;
+use crate::envmap::{GENERATED, Pyramid, generated_pyramid, sphere_coordinates};
+use crate::{Effect, EffectError, EffectInfo, Locality, ParamDesc, Params, Prepared};
+
+const ENVIRONMENT: &str = "environment";
+const IMAGE: &str = "image";
+const REFLECTANCE: &str = "reflectance";
+const ROTATION: &str = "rotation";
+const STRENGTH: &str = "strength";
+
+/// out = E · L · (k_d · colour / 255 + k_s · (N·H)^n), E = 1 − strength + strength · env(R),
+/// as the seed's Java viewer factors the environment colour into its specular and directional
+/// lighting. The environment lookup does not depend on the light (the view is fixed on +z), so
+/// `prepare` computes E for every pixel once; the "reflectance" control picks a level of the
+/// map's blur pyramid, and the rotation turns the environment about Z.
+pub struct EnvironmentMap {
+    info: EffectInfo,
+}
+
+impl EnvironmentMap {
+    pub(crate) fn new() -> Self {
+        let mut params = vec![ambient_param()];
+        params.extend(phong_params(0.8, 0.4, 30.0));
+        params.extend([
+            ParamDesc::choice(ENVIRONMENT, "Environment", "A generated environment map.", &GENERATED, 0),
+            ParamDesc::path(IMAGE, "Image", "A sphere-map image (PNG or JPEG) to use instead of the generated ones."),
+            ParamDesc::float(
+                REFLECTANCE,
+                "Reflectance",
+                "Roughness: 0 mirrors the environment sharply, 1 shows it blurred and down-sampled.",
+                0.0,
+                1.0,
+                0.01,
+                0.3,
+            ),
+            ParamDesc::float(
+                ROTATION,
+                "Rotation",
+                "Turns the environment about the view axis, in degrees.",
+                0.0,
+                360.0,
+                1.0,
+                0.0,
+            ),
+            ParamDesc::float(
+                STRENGTH,
+                "Strength",
+                "How much the environment colours the surface.",
+                0.0,
+                1.0,
+                0.01,
+                1.0,
+            ),
+        ]);
+        Self {
+            info: EffectInfo {
+                name: "environment".into(),
+                label: "Environment mapping".into(),
+                description: "Reflects a surrounding environment (sky, studio or a sphere-map image) in the recovered normals, mixed with specular lighting."
+                    .into(),
+                params,
+                follows_light: true,
+                locality: Locality::Pointwise,
+            },
+        }
+    }
+}
+
+impl Effect for EnvironmentMap {
+    fn info(&self) -> &EffectInfo {
+        &self.info
+    }
+
+    fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
+        let path = params.text(IMAGE);
+        let loaded;
+        let pyramid: &Pyramid = if path.is_empty() {
+            generated_pyramid(params.text(ENVIRONMENT)).ok_or_else(|| EffectError::Resource {
+                effect: self.info.name.clone(),
+                message: format!("no generated environment map '{}'", params.text(ENVIRONMENT)),
+            })?
+        } else {
+            loaded = Pyramid::new(load(&self.info.name, path)?);
+            &loaded
+        };
+        let env = environment_planes(map, pyramid, params);
+        Ok(Box::new(PhongPrepared {
+            map: Arc::clone(map),
+            params: params.clone(),
+            phong: Phong::new(params),
+            env: Some(env),
+        }))
+    }
+}
+
+#[cfg(feature = "image-files")]
+fn load(effect: &str, path: &str) -> Result<crate::envmap::SphereMap, EffectError> {
+    crate::envmap::SphereMap::from_file(std::path::Path::new(path))
+        .map_err(|message| EffectError::Resource { effect: effect.to_owned(), message })
+}
+
+#[cfg(not(feature = "image-files"))]
+fn load(effect: &str, path: &str) -> Result<crate::envmap::SphereMap, EffectError> {
+    Err(EffectError::Resource {
+        effect: effect.to_owned(),
+        message: format!("cannot read {path}: this build has no image support (feature `image-files`)"),
+    })
+}
+
+/// E for every pixel as R, G, B planes (255 = 1).
+fn environment_planes(map: &ReflectanceMap, pyramid: &Pyramid, params: &Params) -> [Vec<u8>; 3] {
+    let normals = map.normals();
+    let roughness = params.float(REFLECTANCE);
+    let rotation = params.float(ROTATION).to_radians();
+    let strength = params.float(STRENGTH);
+    let n = map.pixel_count();
+    let mut planes = [vec![0u8; n], vec![0u8; n], vec![0u8; n]];
+    let width = map.width() as usize;
+    let [pr, pg, pb] = &mut planes;
+    type Rows<'r> = ((&'r mut [u8], &'r mut [u8]), &'r mut [u8]);
+    let fill_row = |(y, ((r, g), b)): (usize, Rows<'_>)| {
+        for x in 0..r.len() {
+            let (s, t) = sphere_coordinates(normals.get(y * width + x), rotation);
+            let e = pyramid
+                .sample(roughness, s, t)
+                .map(|v| crate::kernels::to_byte(255.0 * (1.0 - strength + strength * v)));
+            (r[x], g[x], b[x]) = (e[0], e[1], e[2]);
+        }
+    };
+    let rows = pr.chunks_mut(width).zip(pg.chunks_mut(width)).zip(pb.chunks_mut(width)).enumerate();
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        rows.par_bridge().for_each(fill_row);
+    }
+    #[cfg(not(feature = "parallel"))]
+    rows.for_each(fill_row);
+    planes
+}

@@ -1,0 +1,139 @@
+//! Point light: a light at a point above the image, its direction computed per pixel (the
+//! seed's "point light", docs/peer-viewers.md §3.7 for the Java viewer's local light).
+
+use std::ops::Range;
+use std::sync::Arc;
+
+use ptm_core::{Affine, Basis, ColorLayout, ReflectanceMap};
+
+use super::shared::{AMBIENT, ambient_param};
+use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, render_spans};
+use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared};
+
+const HEIGHT: &str = "height";
+const FALLOFF: &str = "falloff";
+
+/// The light stands at image position x = W·(1 + lu)/2, y = H·(1 − lv)/2 (the frame's light
+/// picks the spot: the light disc maps onto the image) and `height` × the image's longer side
+/// above the surface. Each pixel gets its own direction l = normalise(light − pixel), and the
+/// biquadratic is evaluated with it. With fall-off, intensity × (height / distance)², which is
+/// 1 right under the light.
+pub struct PointLight {
+    info: EffectInfo,
+}
+
+impl PointLight {
+    pub(crate) fn new() -> Self {
+        Self {
+            info: EffectInfo {
+                name: "point-light".into(),
+                label: "Point light".into(),
+                description: "A light at a point above the image (placed with the light control); each pixel sees it from its own direction."
+                    .into(),
+                params: vec![
+                    ambient_param(),
+                    ParamDesc::float(HEIGHT, "Height", "The light's height above the surface, in units of the image's longer side.", 0.02, 5.0, 0.01, 0.5),
+                    ParamDesc::bool(FALLOFF, "Fall-off", "Dims the light with the square of its distance (1 right under it).", false),
+                ],
+                follows_light: true,
+                locality: Locality::Pointwise,
+            },
+        }
+    }
+}
+
+impl Effect for PointLight {
+    fn info(&self) -> &EffectInfo {
+        &self.info
+    }
+
+    fn supports(&self, basis: Basis, _layout: ColorLayout) -> Result<(), String> {
+        match basis {
+            Basis::Ptm => Ok(()),
+            Basis::Hsh { .. } => Err(
+                "the point light evaluates the basis with a new direction at every pixel, which is cheap for the PTM biquadratic only"
+                    .into(),
+            ),
+        }
+    }
+
+    fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
+        Ok(Box::new(PreparedPoint { map: Arc::clone(map), params: params.clone() }))
+    }
+}
+
+struct PreparedPoint {
+    map: Arc<ReflectanceMap>,
+    params: Params,
+}
+
+/// Where the light stands for a frame, in pixels with y up, and its height.
+pub(crate) fn light_position(map: &ReflectanceMap, light: ptm_core::Light, height: f32) -> [f32; 3] {
+    let (w, h) = (map.width() as f32, map.height() as f32);
+    [w * (1.0 + light.lu()) / 2.0, h * (1.0 + light.lv()) / 2.0, height * w.max(h)]
+}
+
+impl Prepared for PreparedPoint {
+    fn render(&self, frame: &Frame, rows: Range<u32>, out: &mut [u8]) -> Result<(), EffectError> {
+        let map = &*self.map;
+        let kernel = PointKernel {
+            map,
+            light: light_position(map, frame.light, self.params.float(HEIGHT)),
+            falloff: self.params.bool(FALLOFF),
+            ambient: self.params.float(AMBIENT),
+            affine: std::array::from_fn(|k| map.quantisation().affine(k)),
+            step: frame.region.step as f32,
+            scratch: Scratch::default(),
+            bytes: [[0; CHUNK]; 6],
+            dir: [[0.0; CHUNK]; 3],
+        };
+        render_spans(map.width(), &frame.region, rows, out, kernel);
+        Ok(())
+    }
+}
+
+struct PointKernel<'a> {
+    map: &'a ReflectanceMap,
+    light: [f32; 3],
+    falloff: bool,
+    ambient: f32,
+    affine: [Affine; 6],
+    step: f32,
+    scratch: Scratch,
+    bytes: [[u8; CHUNK]; 6],
+    dir: [[f32; CHUNK]; 3],
+}
+
+impl SpanKernel for PointKernel<'_> {
+    #[inline(always)]
+    fn span(&mut self, span: Span, px: &mut [u8]) {
+        let map = self.map;
+        let n = span.len;
+        let [px_l, py_l, d] = self.light;
+        let (falloff, ambient, affine, step) = (self.falloff, self.ambient, self.affine, self.step);
+        let dy = py_l - (map.height() as f32 - (span.y as f32 + 0.5));
+        let [u, v, f] = &mut self.dir;
+        for (i, ((u, v), f)) in u[..n].iter_mut().zip(&mut v[..n]).zip(&mut f[..n]).enumerate() {
+            let dx = px_l - (span.x as f32 + i as f32 * step + 0.5);
+            let inv = 1.0 / (dx * dx + dy * dy + d * d).sqrt();
+            *u = dx * inv;
+            *v = dy * inv;
+            *f = if falloff { d * d * inv * inv } else { 1.0 };
+        }
+        for ch in 0..map.layout().coefficient_channels() {
+            let mut a: [&[u8]; 6] = [&[]; 6];
+            for ((a, b), k) in a.iter_mut().zip(self.bytes.iter_mut()).zip(0..6) {
+                *a = span.read(map.plane(ch, k), b);
+            }
+            let a: [&[u8]; 6] = a.map(|p| &p[..n]);
+            let (u, v, f) = (&self.dir[0][..n], &self.dir[1][..n], &self.dir[2][..n]);
+            for (i, l) in self.scratch.lit[ch][..n].iter_mut().enumerate() {
+                let c: [f32; 6] = std::array::from_fn(|k| affine[k].apply(a[k][i]));
+                let (u, v) = (u[i], v[i]);
+                let lit = c[0] * u * u + c[1] * v * v + c[2] * u * v + c[3] * u + c[4] * v + c[5];
+                *l = f[i] * lit + ambient * c[5];
+            }
+        }
+        self.scratch.store_lit(map, span, px);
+    }
+}

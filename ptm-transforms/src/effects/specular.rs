@@ -1,0 +1,133 @@
+//! Specular highlights: the seed's eq. (1) with recovered normals, the diffuse term being the
+//! PTM lighting (docs/formats.md §2.5 for RTIViewer's constants).
+
+use std::ops::Range;
+use std::sync::Arc;
+
+use ptm_core::{FoldedWeights, ReflectanceMap};
+
+use super::shared::{Phong, ambient_param, lit_weights, phong_params};
+use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, read_normals, render_spans, to_byte};
+use crate::{Effect, EffectError, EffectInfo, Frame, Locality, Params, Prepared};
+
+/// I = L · (k_d · colour / 255 + k_s · (N·H)^n), with L the PTM lighting (ambient included),
+/// H the half vector between the light and the viewer and N the recovered normal. RGB maps use
+/// each channel's L for the diffuse part and the mean of the three for the highlight.
+pub struct Specular {
+    info: EffectInfo,
+}
+
+impl Specular {
+    pub(crate) fn new() -> Self {
+        let mut params = vec![ambient_param()];
+        params.extend(phong_params(0.4, 0.7, 75.0));
+        Self {
+            info: EffectInfo {
+                name: "specular".into(),
+                label: "Specular highlights".into(),
+                description: "Adds Blinn–Phong highlights from the recovered normals to the PTM lighting.".into(),
+                params,
+                follows_light: true,
+                locality: Locality::Pointwise,
+            },
+        }
+    }
+}
+
+impl Effect for Specular {
+    fn info(&self) -> &EffectInfo {
+        &self.info
+    }
+
+    fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
+        map.normals();
+        Ok(Box::new(PhongPrepared {
+            map: Arc::clone(map),
+            params: params.clone(),
+            phong: Phong::new(params),
+            env: None,
+        }))
+    }
+}
+
+/// Specular lighting, optionally times a per-pixel environment colour (environment mapping).
+pub(crate) struct PhongPrepared {
+    pub(crate) map: Arc<ReflectanceMap>,
+    pub(crate) params: Params,
+    pub(crate) phong: Phong,
+    /// Per-pixel environment factors (R, G, B planes, 255 = 1), precomputed in `prepare`.
+    pub(crate) env: Option<[Vec<u8>; 3]>,
+}
+
+impl Prepared for PhongPrepared {
+    fn render(&self, frame: &Frame, rows: Range<u32>, out: &mut [u8]) -> Result<(), EffectError> {
+        let map = &*self.map;
+        let kernel = PhongKernel {
+            map,
+            phong: &self.phong,
+            env: self.env.as_ref(),
+            weights: lit_weights(map, frame.light, &self.params),
+            h: Phong::half_vector(frame.light),
+            normal_planes: map.normals().planes(),
+            scratch: Scratch::default(),
+            gather: [[0; CHUNK]; 3],
+            normals: [[0.0; CHUNK]; 3],
+            highlight: [0.0; CHUNK],
+            colour: [[0; CHUNK]; 3],
+            env_buf: [[0; CHUNK]; 3],
+        };
+        render_spans(map.width(), &frame.region, rows, out, kernel);
+        Ok(())
+    }
+}
+
+struct PhongKernel<'a> {
+    map: &'a ReflectanceMap,
+    phong: &'a Phong,
+    env: Option<&'a [Vec<u8>; 3]>,
+    weights: FoldedWeights,
+    h: [f32; 3],
+    normal_planes: [&'a [i16]; 3],
+    scratch: Scratch,
+    gather: [[i16; CHUNK]; 3],
+    normals: [[f32; CHUNK]; 3],
+    highlight: [f32; CHUNK],
+    colour: [[u8; CHUNK]; 3],
+    env_buf: [[u8; CHUNK]; 3],
+}
+
+const WHITE: [u8; CHUNK] = [255; CHUNK];
+
+impl SpanKernel for PhongKernel<'_> {
+    #[inline(always)]
+    fn span(&mut self, span: Span, px: &mut [u8]) {
+        let map = self.map;
+        let n = span.len;
+        let channels = map.layout().coefficient_channels();
+        self.scratch.light(map, &self.weights, span);
+        read_normals(self.normal_planes, span, &mut self.gather, &mut self.normals);
+        self.phong.highlights(&self.normals, self.h, &mut self.highlight[..n]);
+        let rgb =
+            if map.layout().has_albedo() { Scratch::colour(&mut self.colour, map, span) } else { [&WHITE[..]; 3] };
+        let env = match self.env {
+            Some(planes) => {
+                let [r, g, b] = &mut self.env_buf;
+                [span.read(&planes[0], r), span.read(&planes[1], g), span.read(&planes[2], b)]
+            }
+            None => [&WHITE[..]; 3],
+        };
+        let lit = &self.scratch.lit;
+        let highlight = &self.highlight[..n];
+        for (i, p) in px.chunks_exact_mut(4).enumerate() {
+            let mean = if channels == 3 { (lit[0][i] + lit[1][i] + lit[2][i]) * (1.0 / 3.0) } else { lit[0][i] };
+            let s = highlight[i];
+            let mut o = [255u8; 4];
+            for c in 0..3 {
+                let l = lit[c.min(channels - 1)][i];
+                let e = f32::from(env[c][i]) * (1.0 / 255.0);
+                o[c] = to_byte(self.phong.shade(l, f32::from(rgb[c][i]), mean, s, e));
+            }
+            p.copy_from_slice(&o);
+        }
+    }
+}
