@@ -27,6 +27,8 @@ pub struct Args {
     /// The PNG to write.
     #[arg(short, long)]
     output: PathBuf,
+    #[command(flatten)]
+    plugins: super::plugins::PluginArgs,
 }
 
 /// Parses "LU,LV".
@@ -61,7 +63,7 @@ pub fn parse_params(registry: &EffectRegistry, effect: &str, pairs: &[String]) -
 
 /// Relights the file and writes the PNG.
 pub fn run(args: Args) -> Result<()> {
-    let registry = EffectRegistry::with_builtins();
+    let registry = args.plugins.registry()?;
     let mut params = parse_params(&registry, &args.effect, &args.params)?;
     if let Some(env) = &args.env {
         let info = registry.lookup(&args.effect)?.info();

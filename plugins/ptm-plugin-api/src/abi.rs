@@ -1,0 +1,308 @@
+//! The raw C ABI between the host (ptm) and a plugin library: `#[repr(C)]` types, constants
+//! and the two exported symbol names. Plugin authors do not use these directly: the safe
+//! [`crate::PluginEffect`] trait and [`crate::export_plugin!`] build them.
+//!
+//! # Rules (ABI 1.x)
+//!
+//! * The host calls [`ABI_VERSION_SYMBOL`] first, before it reads any structure, and refuses a
+//!   library whose major differs from its own or whose minor is newer than its own.
+//! * Every structure that may grow starts with `struct_size`, set by whoever fills it. A later
+//!   minor version only appends fields; a reader uses only the fields that fit inside
+//!   `struct_size` and requires at least the 1.0 size.
+//! * Arrays of structures that may grow are arrays of pointers, so that each element carries
+//!   its own size.
+//! * Strings are NUL-terminated UTF-8 that stay valid for the life of the process.
+//! * The host owns every buffer passed to a render call; nothing is freed across the boundary.
+//! * Functions return a [`Status`]; none may unwind (the export macro catches panics).
+
+use std::ffi::{c_char, c_void};
+
+/// The major version: a change here means an incompatible ABI.
+pub const ABI_MAJOR: u16 = 1;
+/// The minor version: later minors only append fields and flags.
+pub const ABI_MINOR: u16 = 0;
+/// `(ABI_MAJOR << 16) | ABI_MINOR`, as returned by [`AbiVersionFn`].
+pub const ABI_VERSION: u32 = pack_version(ABI_MAJOR, ABI_MINOR);
+
+/// The symbol of the [`AbiVersionFn`] every plugin exports.
+pub const ABI_VERSION_SYMBOL: &std::ffi::CStr = c"ptm_plugin_abi_version";
+/// The symbol of the [`EntryFn`] every plugin exports.
+pub const ENTRY_SYMBOL: &std::ffi::CStr = c"ptm_plugin_entry";
+
+/// Packs a major and minor version as [`AbiVersionFn`] returns them.
+pub const fn pack_version(major: u16, minor: u16) -> u32 {
+    ((major as u32) << 16) | minor as u32
+}
+
+/// Splits a packed version into (major, minor).
+pub const fn unpack_version(version: u32) -> (u16, u16) {
+    ((version >> 16) as u16, (version & 0xFFFF) as u16)
+}
+
+/// `ptm_plugin_abi_version`: the ABI version the library was built against.
+pub type AbiVersionFn = extern "C" fn() -> u32;
+
+/// `ptm_plugin_entry`: given the host's ABI version, returns the library's descriptor (static,
+/// valid for the life of the process), or null to refuse.
+pub type EntryFn = extern "C" fn(host_abi: u32) -> *const PluginDescriptor;
+
+/// Result codes of plugin calls.
+pub type Status = i32;
+/// Success.
+pub const STATUS_OK: Status = 0;
+/// The plugin reports a failure; the error buffer holds its message.
+pub const STATUS_ERROR: Status = -1;
+/// The plugin panicked (caught inside the plugin); the error buffer holds the panic message.
+pub const STATUS_PANICKED: Status = -2;
+/// The request did not make sense to the plugin (null pointers, sizes that disagree).
+pub const STATUS_BAD_REQUEST: Status = -3;
+
+/// Effect flag: each output pixel depends only on the same map pixel, so the host may split
+/// the output rows into bands.
+pub const FLAG_POINTWISE: u32 = 1 << 0;
+/// Effect flag: `render` may run on several threads at once.
+pub const FLAG_THREAD_SAFE: u32 = 1 << 1;
+/// Effect flag: the output changes when the light moves.
+pub const FLAG_FOLLOWS_LIGHT: u32 = 1 << 2;
+/// Effect flag: the effect reads the surface normals, so the host must pass them.
+pub const FLAG_NEEDS_NORMALS: u32 = 1 << 3;
+/// Every flag ABI 1.0 defines; the host refuses others (a newer plugin would be refused by
+/// version first).
+pub const KNOWN_FLAGS: u32 = FLAG_POINTWISE | FLAG_THREAD_SAFE | FLAG_FOLLOWS_LIGHT | FLAG_NEEDS_NORMALS;
+
+/// Most effects one library may declare.
+pub const MAX_EFFECTS: usize = 64;
+/// Most parameters one effect may declare.
+pub const MAX_PARAMS: usize = 64;
+/// Most options one choice parameter may declare.
+pub const MAX_OPTIONS: usize = 64;
+/// Longest name (effect, parameter, option) in bytes.
+pub const MAX_NAME_LEN: usize = 64;
+/// Longest label in bytes.
+pub const MAX_LABEL_LEN: usize = 128;
+/// Longest description in bytes.
+pub const MAX_DESCRIPTION_LEN: usize = 4096;
+/// The most basis terms a model view has (HSH order 4).
+pub const MAX_TERMS: usize = 16;
+
+/// What a library provides.
+#[repr(C)]
+#[derive(Debug)]
+pub struct PluginDescriptor {
+    /// `size_of::<PluginDescriptor>()` as the plugin was built.
+    pub struct_size: usize,
+    /// The ABI version the descriptor follows ([`ABI_VERSION`]).
+    pub abi_version: u32,
+    /// The plugin's name, for messages.
+    pub name: *const c_char,
+    /// The plugin's own version, for messages.
+    pub version: *const c_char,
+    /// `effect_count` pointers to effect descriptors.
+    pub effects: *const *const EffectDescriptor,
+    /// The number of effects (1..=[`MAX_EFFECTS`]).
+    pub effect_count: usize,
+}
+
+/// The render entry of one effect.
+///
+/// `instance` is the effect's own [`EffectDescriptor::instance`]; `request` is valid for the
+/// duration of the call. Returns a [`Status`]; on failure a message is written to the
+/// request's error buffer.
+pub type RenderFn = extern "C" fn(instance: *const c_void, request: *const RenderRequest) -> Status;
+
+/// One effect of a library.
+#[repr(C)]
+#[derive(Debug)]
+pub struct EffectDescriptor {
+    /// `size_of::<EffectDescriptor>()` as the plugin was built.
+    pub struct_size: usize,
+    /// Stable identifier: lower-case ASCII letters, digits, `-` and `_`.
+    pub name: *const c_char,
+    /// Short label for menus.
+    pub label: *const c_char,
+    /// A sentence or two on what it shows.
+    pub description: *const c_char,
+    /// `param_count` pointers to parameter descriptors.
+    pub params: *const *const ParamDescriptor,
+    /// The number of parameters (0..=[`MAX_PARAMS`]).
+    pub param_count: usize,
+    /// `FLAG_*` bits.
+    pub flags: u32,
+    /// Opaque to the host: passed back to `render`.
+    pub instance: *const c_void,
+    /// The render entry.
+    pub render: Option<RenderFn>,
+}
+
+/// A real number; the value is passed as is.
+pub const PARAM_FLOAT: u32 = 0;
+/// A whole number; `min`, `max` and `default` are integral, the value is passed as f64.
+pub const PARAM_INT: u32 = 1;
+/// On or off; passed as 0 or 1.
+pub const PARAM_BOOL: u32 = 2;
+/// One of `options`; passed as the option's index.
+pub const PARAM_CHOICE: u32 = 3;
+/// An sRGB colour; passed (and its default given) as 0xRRGGBB.
+pub const PARAM_COLOUR: u32 = 4;
+
+/// One control of an effect.
+#[repr(C)]
+#[derive(Debug)]
+pub struct ParamDescriptor {
+    /// `size_of::<ParamDescriptor>()` as the plugin was built.
+    pub struct_size: usize,
+    /// The stable key (`--param name=value`): lower-case ASCII letters, digits, `-` and `_`.
+    pub name: *const c_char,
+    /// A short label for controls.
+    pub label: *const c_char,
+    /// One sentence on what it does.
+    pub description: *const c_char,
+    /// One of the `PARAM_*` kinds.
+    pub kind: u32,
+    /// Smallest value (float and int).
+    pub min: f64,
+    /// Largest value (float and int).
+    pub max: f64,
+    /// Slider step (float; > 0).
+    pub step: f64,
+    /// The starting value, encoded as the value is (see the kinds).
+    pub default: f64,
+    /// For choices: `option_count` option names.
+    pub options: *const *const c_char,
+    /// For choices: the number of options (1..=[`MAX_OPTIONS`]).
+    pub option_count: usize,
+}
+
+/// The basis: HP's PTM biquadratic.
+pub const BASIS_PTM: u32 = 0;
+/// The basis: hemispherical harmonics (`terms` = order²).
+pub const BASIS_HSH: u32 = 1;
+
+/// Layout: one luminance function plus RGB colour planes.
+pub const LAYOUT_LRGB: u32 = 0;
+/// Layout: one function per colour channel.
+pub const LAYOUT_RGB: u32 = 1;
+/// Layout: one luminance function, grey.
+pub const LAYOUT_LUM: u32 = 2;
+
+/// Stored bytes to coefficient values: value = (byte − bias) · scale (HP PTM).
+pub const QUANT_PTM: u32 = 0;
+/// Stored bytes to coefficient values: value = (byte / 255 · scale + bias) · 255 (RTI / HSH).
+pub const QUANT_UNIT: u32 = 1;
+
+/// Light weights with scale and bias folded in: value = Σ byte_k · `factors[k]` + `constant`,
+/// on the 0..255 intensity scale.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FoldedWeights {
+    /// One factor per term (`terms` used).
+    pub factors: [f32; MAX_TERMS],
+    /// The constant part.
+    pub constant: f32,
+    /// Terms used.
+    pub terms: u32,
+}
+
+/// Host services a plugin may call during a render.
+#[repr(C)]
+#[derive(Debug)]
+pub struct HostServices {
+    /// `size_of::<HostServices>()` as the host was built.
+    pub struct_size: usize,
+    /// Opaque to the plugin: passed back to the functions below.
+    pub context: *const c_void,
+    /// Fills `out` with the map's folded weights for the light (lu, lv) (pulled onto the unit
+    /// disc if outside). Returns [`STATUS_OK`].
+    pub light_weights:
+        Option<extern "C" fn(context: *const c_void, lu: f32, lv: f32, out: *mut FoldedWeights) -> Status>,
+}
+
+/// Read-only views of the map, valid during the render call.
+#[repr(C)]
+#[derive(Debug)]
+pub struct ModelView {
+    /// `size_of::<ModelView>()` as the host was built.
+    pub struct_size: usize,
+    /// Pixels per row.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// `BASIS_*`.
+    pub basis: u32,
+    /// Coefficients per colour channel (6 for PTM, order² for HSH).
+    pub terms: u32,
+    /// `LAYOUT_*`.
+    pub layout: u32,
+    /// `QUANT_*`: how `scale` and `bias` apply.
+    pub quantisation: u32,
+    /// The file's per-term scale (`terms` used).
+    pub scale: [f32; MAX_TERMS],
+    /// The file's per-term bias (`terms` used).
+    pub bias: [f32; MAX_TERMS],
+    /// `channels × terms` pointers to planes of width·height bytes, rows top-down, index
+    /// channel · terms + term.
+    pub coefficient_planes: *const *const u8,
+    /// The number of coefficient planes.
+    pub coefficient_plane_count: usize,
+    /// For LRGB: the R, G, B colour planes (width·height bytes each); null otherwise.
+    pub rgb_planes: *const *const u8,
+    /// 3 for LRGB, else 0.
+    pub rgb_plane_count: usize,
+    /// When the effect has [`FLAG_NEEDS_NORMALS`]: the x, y, z normal planes (width·height
+    /// `i16` each, value / `normal_one`); null otherwise.
+    pub normal_planes: *const *const i16,
+    /// 3 when normals are given, else 0.
+    pub normal_plane_count: usize,
+    /// The `i16` value that means 1.0 in a normal plane.
+    pub normal_one: f32,
+}
+
+/// The part of the map to render: output pixel (i, j) shows map pixel (x + i·step, y + j·step).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RegionC {
+    /// Left column in map pixels.
+    pub x: u32,
+    /// Top row in map pixels.
+    pub y: u32,
+    /// Columns covered, in map pixels.
+    pub width: u32,
+    /// Rows covered, in map pixels.
+    pub height: u32,
+    /// Map pixels per output pixel (≥ 1).
+    pub step: u32,
+}
+
+/// One render call.
+#[repr(C)]
+#[derive(Debug)]
+pub struct RenderRequest {
+    /// `size_of::<RenderRequest>()` as the host was built.
+    pub struct_size: usize,
+    /// The map.
+    pub model: *const ModelView,
+    /// The light direction (lu, lv, lw), unit length, lw ≥ 0.
+    pub light: [f32; 3],
+    /// The map's folded weights for `light`.
+    pub weights: FoldedWeights,
+    /// The region of the frame.
+    pub region: RegionC,
+    /// The first output row of the region to render.
+    pub first_row: u32,
+    /// Output rows to render.
+    pub row_count: u32,
+    /// Parameter values in descriptor order, encoded by kind, checked against the ranges.
+    pub params: *const f64,
+    /// The number of values (the effect's `param_count`).
+    pub param_count: usize,
+    /// RGBA8 output: `row_count` rows of ⌈region.width / step⌉ pixels.
+    pub out: *mut u8,
+    /// Bytes in `out`.
+    pub out_len: usize,
+    /// A buffer for a NUL-terminated UTF-8 error message.
+    pub error: *mut u8,
+    /// Bytes in `error`.
+    pub error_capacity: usize,
+    /// Services of the host.
+    pub host: *const HostServices,
+}

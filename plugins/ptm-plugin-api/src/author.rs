@@ -1,0 +1,531 @@
+//! The safe side a plugin author writes against: [`PluginEffect`], [`EffectSpec`],
+//! [`ParamSpec`] and the read-only [`RenderInput`] of one render call.
+
+use std::ops::Range;
+
+use crate::abi::{self, FoldedWeights};
+
+/// One effect of a plugin. Implement this and list the effect in [`crate::export_plugin!`];
+/// no `unsafe` is needed, and a panic inside [`PluginEffect::render`] becomes an error the
+/// host shows instead of a crash.
+pub trait PluginEffect: Send + Sync + 'static {
+    /// What the effect is called, its controls and its capabilities; read once at load.
+    fn spec(&self) -> EffectSpec;
+
+    /// Renders output rows `input.rows()` of `input.region()` into `out`: RGBA8, one row of
+    /// `input.region().output_width()` pixels after another. The error message is shown to
+    /// the user.
+    fn render(&self, input: &RenderInput<'_>, out: &mut [u8]) -> Result<(), String>;
+}
+
+/// Whether an effect's output at a pixel depends only on the same map pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Locality {
+    /// Only the same pixel: the host may split the rows into bands (on threads, if the effect
+    /// is thread-safe).
+    Pointwise,
+    /// Neighbouring pixels too: the host renders the whole region in one call.
+    Neighbourhood,
+}
+
+/// The description of an effect, built with [`EffectSpec::new`] and the methods after it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EffectSpec {
+    /// Stable identifier (`--effect NAME`): lower-case ASCII letters, digits, `-` and `_`;
+    /// must differ from every built-in and every other plugin effect.
+    pub name: String,
+    /// Short label for menus.
+    pub label: String,
+    /// A sentence or two on what it shows.
+    pub description: String,
+    /// The controls, in display order.
+    pub params: Vec<ParamSpec>,
+    /// Whether the host may split rows.
+    pub locality: Locality,
+    /// Whether `render` may run on several threads at once.
+    pub thread_safe: bool,
+    /// Whether the output changes when the light moves.
+    pub follows_light: bool,
+    /// Whether [`RenderInput::normal`] is needed (the host computes normals only then).
+    pub needs_normals: bool,
+}
+
+impl EffectSpec {
+    /// A pointwise, thread-safe effect that follows the light and has no parameters yet.
+    pub fn new(name: &str, label: &str, description: &str) -> Self {
+        Self {
+            name: name.to_owned(),
+            label: label.to_owned(),
+            description: description.to_owned(),
+            params: Vec::new(),
+            locality: Locality::Pointwise,
+            thread_safe: true,
+            follows_light: true,
+            needs_normals: false,
+        }
+    }
+
+    /// Adds a control.
+    pub fn param(mut self, param: ParamSpec) -> Self {
+        self.params.push(param);
+        self
+    }
+
+    /// Marks the effect as reading neighbouring pixels.
+    pub fn neighbourhood(mut self) -> Self {
+        self.locality = Locality::Neighbourhood;
+        self
+    }
+
+    /// Marks `render` as unsafe to run on several threads at once (the host then serialises
+    /// calls).
+    pub fn single_threaded(mut self) -> Self {
+        self.thread_safe = false;
+        self
+    }
+
+    /// Marks the output as independent of the light.
+    pub fn ignores_light(mut self) -> Self {
+        self.follows_light = false;
+        self
+    }
+
+    /// Asks the host for the surface normals.
+    pub fn with_normals(mut self) -> Self {
+        self.needs_normals = true;
+        self
+    }
+
+    pub(crate) fn flags(&self) -> u32 {
+        let mut flags = 0;
+        if self.locality == Locality::Pointwise {
+            flags |= abi::FLAG_POINTWISE;
+        }
+        if self.thread_safe {
+            flags |= abi::FLAG_THREAD_SAFE;
+        }
+        if self.follows_light {
+            flags |= abi::FLAG_FOLLOWS_LIGHT;
+        }
+        if self.needs_normals {
+            flags |= abi::FLAG_NEEDS_NORMALS;
+        }
+        flags
+    }
+}
+
+/// One control of an effect.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamSpec {
+    /// The stable key (`--param name=value`): lower-case ASCII letters, digits, `-` and `_`.
+    pub name: String,
+    /// A short label for controls.
+    pub label: String,
+    /// One sentence on what it does.
+    pub description: String,
+    /// The kind, limits and default.
+    pub kind: ParamSpecKind,
+}
+
+/// The kind of a control, with its limits and default.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ParamSpecKind {
+    /// A real number.
+    Float {
+        /// Smallest value.
+        min: f32,
+        /// Largest value.
+        max: f32,
+        /// Slider step (> 0).
+        step: f32,
+        /// Starting value.
+        default: f32,
+    },
+    /// A whole number.
+    Int {
+        /// Smallest value.
+        min: i32,
+        /// Largest value.
+        max: i32,
+        /// Starting value.
+        default: i32,
+    },
+    /// On or off.
+    Bool {
+        /// Starting value.
+        default: bool,
+    },
+    /// One of named options.
+    Choice {
+        /// The option names (same rules as parameter names).
+        options: Vec<String>,
+        /// Index of the starting option.
+        default: usize,
+    },
+    /// An sRGB colour.
+    Colour {
+        /// Starting colour.
+        default: [u8; 3],
+    },
+}
+
+impl ParamSpec {
+    fn new(name: &str, label: &str, description: &str, kind: ParamSpecKind) -> Self {
+        Self { name: name.to_owned(), label: label.to_owned(), description: description.to_owned(), kind }
+    }
+
+    /// A real number in `min..=max`.
+    pub fn float(name: &str, label: &str, description: &str, min: f32, max: f32, step: f32, default: f32) -> Self {
+        Self::new(name, label, description, ParamSpecKind::Float { min, max, step, default })
+    }
+
+    /// A whole number in `min..=max`.
+    pub fn int(name: &str, label: &str, description: &str, min: i32, max: i32, default: i32) -> Self {
+        Self::new(name, label, description, ParamSpecKind::Int { min, max, default })
+    }
+
+    /// On or off.
+    pub fn bool(name: &str, label: &str, description: &str, default: bool) -> Self {
+        Self::new(name, label, description, ParamSpecKind::Bool { default })
+    }
+
+    /// One of `options`, starting at `options[default]`.
+    pub fn choice(name: &str, label: &str, description: &str, options: &[&str], default: usize) -> Self {
+        let options = options.iter().map(|o| (*o).to_owned()).collect();
+        Self::new(name, label, description, ParamSpecKind::Choice { options, default })
+    }
+
+    /// An sRGB colour.
+    pub fn colour(name: &str, label: &str, description: &str, default: [u8; 3]) -> Self {
+        Self::new(name, label, description, ParamSpecKind::Colour { default })
+    }
+}
+
+/// The function family of the map.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Basis {
+    /// HP's biquadratic, 6 terms: lu², lv², lu·lv, lu, lv, 1.
+    Ptm,
+    /// Hemispherical harmonics of this order (order² terms).
+    Hsh {
+        /// 1 to 4.
+        order: u8,
+    },
+}
+
+/// How the colour of a pixel is represented.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Layout {
+    /// One luminance function plus RGB colour planes.
+    Lrgb,
+    /// One function per colour channel.
+    Rgb,
+    /// One luminance function, grey.
+    Lum,
+}
+
+impl Layout {
+    /// Coefficient sets per pixel: 3 for RGB, else 1.
+    pub fn channels(self) -> usize {
+        if self == Layout::Rgb { 3 } else { 1 }
+    }
+}
+
+/// The part of the map being rendered: output pixel (i, j) shows map pixel
+/// (x + i·step, y + j·step).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Region {
+    /// Left column in map pixels.
+    pub x: u32,
+    /// Top row in map pixels.
+    pub y: u32,
+    /// Columns covered, in map pixels.
+    pub width: u32,
+    /// Rows covered, in map pixels.
+    pub height: u32,
+    /// Map pixels per output pixel (≥ 1).
+    pub step: u32,
+}
+
+impl Region {
+    /// Output columns: ⌈width / step⌉.
+    pub fn output_width(&self) -> u32 {
+        self.width.div_ceil(self.step)
+    }
+
+    /// Output rows: ⌈height / step⌉.
+    pub fn output_height(&self) -> u32 {
+        self.height.div_ceil(self.step)
+    }
+
+    /// The map row shown by output row `j`.
+    #[inline]
+    pub fn source_row(&self, j: u32) -> u32 {
+        self.y + j * self.step
+    }
+
+    /// The map column shown by output column `i`.
+    #[inline]
+    pub fn source_column(&self, i: u32) -> u32 {
+        self.x + i * self.step
+    }
+}
+
+/// Light weights with the map's scale and bias folded in: a coefficient set's value is
+/// Σ byte_k · factor_k + constant, on the 0..255 intensity scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Weights(pub(crate) FoldedWeights);
+
+impl Weights {
+    /// One factor per term.
+    #[inline]
+    pub fn factors(&self) -> &[f32] {
+        &self.0.factors[..self.0.terms as usize]
+    }
+
+    /// The constant part.
+    #[inline]
+    pub fn constant(&self) -> f32 {
+        self.0.constant
+    }
+
+    /// The value of one coefficient set given its stored bytes, one per term.
+    #[inline]
+    pub fn evaluate(&self, bytes: impl IntoIterator<Item = u8>) -> f32 {
+        self.0.constant + bytes.into_iter().zip(self.factors()).map(|(b, f)| f32::from(b) * f).sum::<f32>()
+    }
+
+    /// `self − other`, term by term: the weights of the difference of two lights' values
+    /// (both linear in the coefficients).
+    pub fn minus(&self, other: &Weights) -> Weights {
+        let mut out = self.0;
+        for (o, b) in out.factors.iter_mut().zip(other.0.factors) {
+            *o -= b;
+        }
+        out.constant -= other.0.constant;
+        Weights(out)
+    }
+
+    /// `self · factor`.
+    pub fn scaled(&self, factor: f32) -> Weights {
+        let mut out = self.0;
+        for o in &mut out.factors {
+            *o *= factor;
+        }
+        out.constant *= factor;
+        Weights(out)
+    }
+}
+
+/// The most coefficient planes a map has: three channels of sixteen terms.
+pub(crate) const MAX_PLANES: usize = 3 * abi::MAX_TERMS;
+
+/// The map's data, read-only, as one render call sees it.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ModelData<'a> {
+    pub(crate) width: u32,
+    pub(crate) height: u32,
+    pub(crate) basis: Basis,
+    pub(crate) layout: Layout,
+    pub(crate) terms: usize,
+    pub(crate) planes: [&'a [u8]; MAX_PLANES],
+    pub(crate) rgb: Option<[&'a [u8]; 3]>,
+    pub(crate) normals: Option<[&'a [i16]; 3]>,
+    pub(crate) normal_one: f32,
+}
+
+/// Everything one render call receives: the map, the light, the region and rows to render,
+/// and the parameter values.
+pub struct RenderInput<'a> {
+    pub(crate) model: ModelData<'a>,
+    pub(crate) light: [f32; 3],
+    pub(crate) weights: Weights,
+    pub(crate) region: Region,
+    pub(crate) rows: Range<u32>,
+    pub(crate) spec: &'a EffectSpec,
+    pub(crate) params: &'a [f64],
+    pub(crate) host: Option<&'a abi::HostServices>,
+}
+
+impl<'a> RenderInput<'a> {
+    /// Map pixels per row.
+    pub fn width(&self) -> u32 {
+        self.model.width
+    }
+
+    /// Map rows.
+    pub fn height(&self) -> u32 {
+        self.model.height
+    }
+
+    /// The function family.
+    pub fn basis(&self) -> Basis {
+        self.model.basis
+    }
+
+    /// The colour representation.
+    pub fn layout(&self) -> Layout {
+        self.model.layout
+    }
+
+    /// Coefficients per colour channel.
+    pub fn terms(&self) -> usize {
+        self.model.terms
+    }
+
+    /// The row-major index of map pixel (x, y) in every plane.
+    #[inline]
+    pub fn index(&self, x: u32, y: u32) -> usize {
+        y as usize * self.model.width as usize + x as usize
+    }
+
+    /// The stored bytes of term `term` of coefficient channel `channel` (width·height, rows
+    /// top-down).
+    #[inline]
+    pub fn plane(&self, channel: usize, term: usize) -> &'a [u8] {
+        self.model.planes[channel * self.model.terms + term]
+    }
+
+    /// The R, G, B colour planes of an LRGB map.
+    pub fn rgb_planes(&self) -> Option<[&'a [u8]; 3]> {
+        self.model.rgb
+    }
+
+    /// The light direction (lu, lv, lw), unit length, lw ≥ 0; +lu right, +lv up.
+    pub fn light(&self) -> [f32; 3] {
+        self.light
+    }
+
+    /// The folded weights of the frame's light.
+    pub fn weights(&self) -> &Weights {
+        &self.weights
+    }
+
+    /// The folded weights of another light (lu, lv), computed by the host for this map's
+    /// basis and quantisation.
+    pub fn weights_for(&self, lu: f32, lv: f32) -> Result<Weights, String> {
+        let host = self.host.ok_or("the host offers no light weights")?;
+        let function = host.light_weights.ok_or("the host offers no light weights")?;
+        let mut out = FoldedWeights::default();
+        match function(host.context, lu, lv, &mut out) {
+            abi::STATUS_OK if out.terms as usize == self.model.terms => Ok(Weights(out)),
+            status => Err(format!("the host could not compute light weights (status {status})")),
+        }
+    }
+
+    /// The region of the frame.
+    pub fn region(&self) -> Region {
+        self.region
+    }
+
+    /// The output rows of the region this call renders.
+    pub fn rows(&self) -> Range<u32> {
+        self.rows.clone()
+    }
+
+    /// The value of coefficient channel `channel` at pixel `index` under `weights`.
+    #[inline]
+    pub fn channel_value(&self, channel: usize, index: usize, weights: &Weights) -> f32 {
+        let mut value = weights.constant();
+        for (k, f) in weights.factors().iter().enumerate() {
+            value += f32::from(self.plane(channel, k)[index]) * f;
+        }
+        value
+    }
+
+    /// The relit colour (0..255, not clamped) of pixel `index` under `weights`, as the
+    /// built-in directional light computes it: LRGB colour × luminance / 255, RGB per
+    /// channel, LUM grey.
+    #[inline]
+    pub fn relit_rgb(&self, index: usize, weights: &Weights) -> [f32; 3] {
+        match (self.model.layout, self.model.rgb) {
+            (Layout::Rgb, _) => [0, 1, 2].map(|c| self.channel_value(c, index, weights)),
+            (Layout::Lrgb, Some(rgb)) => {
+                let l = self.channel_value(0, index, weights) / 255.0;
+                rgb.map(|p| f32::from(p[index]) * l)
+            }
+            _ => [self.channel_value(0, index, weights); 3],
+        }
+    }
+
+    /// The brightness (0..255, not clamped) of pixel `index` under `weights`: the luminance
+    /// function for LRGB and LUM, the mean of the three channels for RGB.
+    #[inline]
+    pub fn brightness(&self, index: usize, weights: &Weights) -> f32 {
+        match self.model.layout {
+            Layout::Rgb => (0..3).map(|c| self.channel_value(c, index, weights)).sum::<f32>() / 3.0,
+            Layout::Lrgb | Layout::Lum => self.channel_value(0, index, weights),
+        }
+    }
+
+    /// The unit surface normal (x right, y up, z out) at pixel `index`, if the effect asked
+    /// for normals ([`EffectSpec::with_normals`]).
+    #[inline]
+    pub fn normal(&self, index: usize) -> Option<[f32; 3]> {
+        let planes = self.model.normals?;
+        Some(planes.map(|p| f32::from(p[index]) / self.model.normal_one))
+    }
+
+    /// Fills `out` for a pointwise effect: calls `pixel(index)` with the map index of every
+    /// output pixel of this call's rows, in output order, and stores the RGBA it returns.
+    pub fn fill_pointwise(&self, out: &mut [u8], mut pixel: impl FnMut(usize) -> [u8; 4]) {
+        let width = self.region.output_width() as usize;
+        for (row, j) in out.chunks_exact_mut(width * 4).zip(self.rows()) {
+            let y = self.region.source_row(j);
+            for (i, px) in row.chunks_exact_mut(4).enumerate() {
+                let index = self.index(self.region.source_column(i as u32), y);
+                px.copy_from_slice(&pixel(index));
+            }
+        }
+    }
+
+    fn param_value(&self, name: &str) -> (f64, &ParamSpecKind) {
+        let position = self.spec.params.iter().position(|p| p.name == name);
+        let Some(i) = position else {
+            panic!("effect '{}' declares no parameter '{name}'", self.spec.name);
+        };
+        (self.params[i], &self.spec.params[i].kind)
+    }
+
+    /// The value of float (or int) parameter `name`. Panics (caught, reported as an error)
+    /// if the effect declares no such parameter.
+    pub fn float(&self, name: &str) -> f32 {
+        self.param_value(name).0 as f32
+    }
+
+    /// The value of int parameter `name`.
+    pub fn int(&self, name: &str) -> i64 {
+        self.param_value(name).0 as i64
+    }
+
+    /// The value of bool parameter `name`.
+    pub fn bool(&self, name: &str) -> bool {
+        self.param_value(name).0 != 0.0
+    }
+
+    /// The index of the chosen option of choice parameter `name`.
+    pub fn choice(&self, name: &str) -> usize {
+        self.param_value(name).0 as usize
+    }
+
+    /// The name of the chosen option of choice parameter `name`.
+    pub fn choice_name(&self, name: &str) -> &str {
+        match self.param_value(name) {
+            (v, ParamSpecKind::Choice { options, .. }) => options.get(v as usize).map_or("", String::as_str),
+            _ => panic!("parameter '{name}' of effect '{}' is not a choice", self.spec.name),
+        }
+    }
+
+    /// The value of colour parameter `name`.
+    pub fn colour(&self, name: &str) -> [u8; 3] {
+        let packed = self.param_value(name).0 as u32;
+        [(packed >> 16) as u8, (packed >> 8) as u8, packed as u8]
+    }
+}
+
+/// Rounds and clamps a 0..255 intensity to a byte (NaN gives 0).
+#[inline]
+pub fn to_byte(v: f32) -> u8 {
+    // `as` saturates and maps NaN to 0.
+    (v + 0.5) as u8
+}

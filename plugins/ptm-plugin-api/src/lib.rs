@@ -1,0 +1,77 @@
+//! # ptm-plugin-api: write ptm lighting effects as dynamic libraries, in safe Rust
+//!
+//! A plugin is a `cdylib` crate that depends on this crate only. It implements
+//! [`PluginEffect`] for each effect and lists them in [`export_plugin!`], which generates the
+//! two C symbols the host looks for ([`abi::ABI_VERSION_SYMBOL`], [`abi::ENTRY_SYMBOL`]),
+//! builds the `#[repr(C)]` descriptors once, and wraps every call in `catch_unwind`, so a panic
+//! in an effect becomes an error message in the host, never a crash. The author writes no
+//! `unsafe`.
+//!
+//! The ABI itself is in [`abi`]: plain C types, a version function the host calls first, and
+//! `struct_size` fields so that structures can grow in later minor versions. Nothing of the
+//! Rust ABI crosses the boundary, so a plugin need not be built with the host's compiler. See
+//! docs/plugins.md for the author's guide.
+//!
+//! ```
+//! use ptm_plugin_api::{EffectSpec, ParamSpec, PluginEffect, RenderInput, to_byte};
+//!
+//! /// The relit image, brighter or darker by a number of photographic stops.
+//! struct Exposure;
+//!
+//! impl PluginEffect for Exposure {
+//!     fn spec(&self) -> EffectSpec {
+//!         EffectSpec::new("exposure", "Exposure", "The relit image times 2^stops.")
+//!             .param(ParamSpec::float("stops", "Stops", "Brightness change in stops.", -4.0, 4.0, 0.1, 0.0))
+//!     }
+//!
+//!     fn render(&self, input: &RenderInput<'_>, out: &mut [u8]) -> Result<(), String> {
+//!         let gain = input.float("stops").exp2();
+//!         input.fill_pointwise(out, |i| {
+//!             let [r, g, b] = input.relit_rgb(i, input.weights()).map(|c| to_byte(c * gain));
+//!             [r, g, b, 255]
+//!         });
+//!         Ok(())
+//!     }
+//! }
+//!
+//! ptm_plugin_api::export_plugin!(name: "exposure-doc", version: "0.1.0", effects: [Exposure]);
+//! # fn main() {}
+//! ```
+
+pub mod abi;
+mod author;
+mod export;
+pub mod testing;
+
+pub use author::{
+    Basis, EffectSpec, Layout, Locality, ParamSpec, ParamSpecKind, PluginEffect, Region, RenderInput, Weights, to_byte,
+};
+pub use export::{ExportCell, Plugin};
+
+/// Exports a library's effects: `export_plugin!(name: "...", version: "...", effects: [A, B::new()])`.
+///
+/// Generates `ptm_plugin_abi_version` and `ptm_plugin_entry`. Use it once per library, at the
+/// crate root. The effects are constructed once, on the host's first call.
+#[macro_export]
+macro_rules! export_plugin {
+    (name: $name:expr, version: $version:expr, effects: [$($effect:expr),+ $(,)?] $(,)?) => {
+        /// The ABI version this library was built against (called by the host first).
+        #[allow(unsafe_code)]
+        // SAFETY: the symbol name is unique to ptm plugins and the signature is the ABI's
+        // `AbiVersionFn`.
+        #[unsafe(no_mangle)]
+        pub extern "C" fn ptm_plugin_abi_version() -> u32 {
+            $crate::abi::ABI_VERSION
+        }
+
+        /// The library's descriptor (called by the host after the version check).
+        #[allow(unsafe_code)]
+        // SAFETY: the symbol name is unique to ptm plugins and the signature is the ABI's
+        // `EntryFn`; the body cannot unwind (the export catches panics).
+        #[unsafe(no_mangle)]
+        pub extern "C" fn ptm_plugin_entry(host_abi: u32) -> *const $crate::abi::PluginDescriptor {
+            static EXPORTED: $crate::ExportCell = $crate::ExportCell::new();
+            EXPORTED.descriptor(host_abi, || $crate::Plugin::new($name, $version)$(.effect($effect))+)
+        }
+    };
+}

@@ -1,0 +1,180 @@
+//! Unit-testing a plugin without the host: [`TestModel`] is a small PTM map in memory and
+//! [`TestModel::render`] calls an effect through the same C entry point the host uses, so a
+//! test exercises the export code as well as the effect.
+
+use std::ffi::c_void;
+
+use crate::PluginEffect;
+use crate::abi::{self, FoldedWeights};
+use crate::author::{Layout, ParamSpecKind};
+
+/// A PTM-basis map (HP scale and bias convention) for tests.
+#[derive(Clone, Debug)]
+pub struct TestModel {
+    /// Pixels per row.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// The colour layout.
+    pub layout: Layout,
+    /// Per-term scale: value = (byte − bias) · scale.
+    pub scale: [f32; 6],
+    /// Per-term bias.
+    pub bias: [f32; 6],
+    /// `channels × 6` planes of width·height bytes (index channel · 6 + term).
+    pub coefficients: Vec<Vec<u8>>,
+    /// For LRGB: R, G, B planes.
+    pub rgb: Vec<Vec<u8>>,
+    /// Normals (Q15: 32767 = 1), or none.
+    pub normals: Option<[Vec<i16>; 3]>,
+}
+
+impl TestModel {
+    /// A LUM map whose brightness is `a3·lu + a4·lv + a5` at every pixel (scale 1, bias 0),
+    /// with normals pointing straight up.
+    pub fn uniform(width: u32, height: u32, a3: u8, a4: u8, a5: u8) -> Self {
+        let n = width as usize * height as usize;
+        let mut coefficients = vec![vec![0u8; n]; 6];
+        coefficients[3] = vec![a3; n];
+        coefficients[4] = vec![a4; n];
+        coefficients[5] = vec![a5; n];
+        Self {
+            width,
+            height,
+            layout: Layout::Lum,
+            scale: [1.0; 6],
+            bias: [0.0; 6],
+            coefficients,
+            rgb: Vec::new(),
+            normals: Some([vec![0; n], vec![0; n], vec![32767; n]]),
+        }
+    }
+
+    /// The folded PTM weights of light (lu, lv).
+    pub fn weights(&self, lu: f32, lv: f32) -> FoldedWeights {
+        let w = [lu * lu, lv * lv, lu * lv, lu, lv, 1.0];
+        let mut out = FoldedWeights { terms: 6, ..Default::default() };
+        for (k, w) in w.into_iter().enumerate() {
+            out.factors[k] = self.scale[k] * w;
+            out.constant -= self.bias[k] * self.scale[k] * w;
+        }
+        out
+    }
+
+    /// Renders the whole map with `effect` under light (lu, lv), the parameters at their
+    /// defaults except those named in `params` (values encoded as the ABI passes them).
+    pub fn render(
+        &self,
+        effect: impl PluginEffect,
+        lu: f32,
+        lv: f32,
+        params: &[(&str, f64)],
+    ) -> Result<Vec<u8>, String> {
+        let spec = effect.spec();
+        let values: Vec<f64> = spec
+            .params
+            .iter()
+            .map(|p| {
+                params.iter().find(|(n, _)| *n == p.name).map(|(_, v)| *v).unwrap_or(match &p.kind {
+                    ParamSpecKind::Float { default, .. } => f64::from(*default),
+                    ParamSpecKind::Int { default, .. } => f64::from(*default),
+                    ParamSpecKind::Bool { default } => f64::from(u8::from(*default)),
+                    ParamSpecKind::Choice { default, .. } => *default as f64,
+                    ParamSpecKind::Colour { default: [r, g, b] } => {
+                        f64::from(u32::from(*r) << 16 | u32::from(*g) << 8 | u32::from(*b))
+                    }
+                })
+            })
+            .collect();
+        let plugin = crate::Plugin::new("test", "0").effect(effect);
+        let cell = crate::ExportCell::new();
+        let descriptor = cell.descriptor(abi::ABI_VERSION, || plugin);
+        // A reference to a descriptor the cell owns, alive until the end of this function.
+        let descriptor = descriptor_ref(descriptor).ok_or("the effect could not be exported")?;
+        let entry = first_effect(descriptor);
+        let planes: Vec<*const u8> = self.coefficients.iter().map(|p| p.as_ptr()).collect();
+        let rgb: Vec<*const u8> = self.rgb.iter().map(|p| p.as_ptr()).collect();
+        let normals: Vec<*const i16> = self.normals.iter().flatten().map(|p| p.as_ptr()).collect();
+        let mut scale = [0.0; abi::MAX_TERMS];
+        let mut bias = [0.0; abi::MAX_TERMS];
+        scale[..6].copy_from_slice(&self.scale);
+        bias[..6].copy_from_slice(&self.bias);
+        let model = abi::ModelView {
+            struct_size: size_of::<abi::ModelView>(),
+            width: self.width,
+            height: self.height,
+            basis: abi::BASIS_PTM,
+            terms: 6,
+            layout: match self.layout {
+                Layout::Lrgb => abi::LAYOUT_LRGB,
+                Layout::Rgb => abi::LAYOUT_RGB,
+                Layout::Lum => abi::LAYOUT_LUM,
+            },
+            quantisation: abi::QUANT_PTM,
+            scale,
+            bias,
+            coefficient_planes: planes.as_ptr(),
+            coefficient_plane_count: planes.len(),
+            rgb_planes: if rgb.is_empty() { std::ptr::null() } else { rgb.as_ptr() },
+            rgb_plane_count: rgb.len(),
+            normal_planes: if normals.is_empty() { std::ptr::null() } else { normals.as_ptr() },
+            normal_plane_count: normals.len(),
+            normal_one: 32767.0,
+        };
+        let host = abi::HostServices {
+            struct_size: size_of::<abi::HostServices>(),
+            context: self as *const TestModel as *const c_void,
+            light_weights: Some(test_light_weights),
+        };
+        let lw = (1.0 - lu * lu - lv * lv).max(0.0).sqrt();
+        let mut out = vec![0u8; self.width as usize * self.height as usize * 4];
+        let mut error = [0u8; 1024];
+        let request = abi::RenderRequest {
+            struct_size: size_of::<abi::RenderRequest>(),
+            model: &model,
+            light: [lu, lv, lw],
+            weights: self.weights(lu, lv),
+            region: abi::RegionC { x: 0, y: 0, width: self.width, height: self.height, step: 1 },
+            first_row: 0,
+            row_count: self.height,
+            params: values.as_ptr(),
+            param_count: values.len(),
+            out: out.as_mut_ptr(),
+            out_len: out.len(),
+            error: error.as_mut_ptr(),
+            error_capacity: error.len(),
+            host: &host,
+        };
+        let render = entry.render.ok_or("no render function")?;
+        match render(entry.instance, &request) {
+            abi::STATUS_OK => Ok(out),
+            status => {
+                let len = error.iter().position(|&b| b == 0).unwrap_or(0);
+                Err(format!("status {status}: {}", String::from_utf8_lossy(&error[..len])))
+            }
+        }
+    }
+}
+
+#[allow(unsafe_code)]
+fn descriptor_ref<'a>(ptr: *const abi::PluginDescriptor) -> Option<&'a abi::PluginDescriptor> {
+    // SAFETY: the pointer comes from an `ExportCell` that outlives every use in `render`.
+    unsafe { ptr.as_ref() }
+}
+
+#[allow(unsafe_code)]
+fn first_effect(descriptor: &abi::PluginDescriptor) -> &abi::EffectDescriptor {
+    // SAFETY: the export always writes at least one valid effect pointer.
+    unsafe { &**descriptor.effects }
+}
+
+extern "C" fn test_light_weights(context: *const c_void, lu: f32, lv: f32, out: *mut FoldedWeights) -> abi::Status {
+    #[allow(unsafe_code)]
+    // SAFETY: `context` is the `TestModel` of the render in progress and `out` the plugin's
+    // own `FoldedWeights`.
+    unsafe {
+        let model = &*(context as *const TestModel);
+        out.write(model.weights(lu, lv));
+    }
+    abi::STATUS_OK
+}
