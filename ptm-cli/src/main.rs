@@ -25,6 +25,10 @@ enum Command {
     Normals(commands::normals::Args),
     /// Convert between formats that have writers.
     Convert(commands::convert::Args),
+    /// List every effect with its parameters, ranges and defaults.
+    Effects(commands::effects::Args),
+    /// Time every effect against a streaming baseline (on FILE or a generated map).
+    Bench(commands::bench::Args),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +38,8 @@ fn main() -> ExitCode {
         Command::Render(args) => commands::render::run(args),
         Command::Normals(args) => commands::normals::run(args),
         Command::Convert(args) => commands::convert::run(args),
+        Command::Effects(args) => commands::effects::run(args),
+        Command::Bench(args) => commands::bench::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

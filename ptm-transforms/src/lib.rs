@@ -28,11 +28,14 @@
 //! ```
 
 mod effect;
+pub mod baseline;
+pub mod blur;
 pub mod effects;
+pub mod envmap;
 mod error;
+pub mod kernels;
+mod light_path;
 mod params;
-#[cfg(all(feature = "plugins", not(target_arch = "wasm32")))]
-pub mod plugin_host;
 #[cfg(all(feature = "plugins", not(target_arch = "wasm32")))]
 pub mod plugin_host;
 mod registry;
@@ -40,6 +43,7 @@ mod renderer;
 
 pub use effect::{Effect, EffectInfo, Frame, Locality, Prepared, Region};
 pub use error::EffectError;
+pub use light_path::LightPath;
 pub use params::{ParamDesc, ParamKind, ParamValue, Params};
 pub use registry::EffectRegistry;
 pub use renderer::Renderer;

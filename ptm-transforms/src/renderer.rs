@@ -9,7 +9,7 @@ use crate::{Effect, EffectError, Frame, Locality, Params, Prepared};
 
 /// Output pixels per band when a pointwise effect's rows are split across threads: large
 /// enough to amortise scheduling, small enough to balance two to sixteen cores.
-const PIXELS_PER_BAND: usize = 1 << 15;
+pub(crate) const PIXELS_PER_BAND: usize = 1 << 15;
 
 /// An effect prepared for one map and one set of parameters.
 pub struct Renderer {

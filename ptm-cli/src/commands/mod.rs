@@ -1,9 +1,10 @@
 //! One module per subcommand, plus what they share.
 
+pub mod bench;
 pub mod convert;
+pub mod effects;
 pub mod info;
 pub mod normals;
-pub mod plugins;
 pub mod plugins;
 pub mod render;
 
