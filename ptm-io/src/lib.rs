@@ -20,5 +20,9 @@ pub use registry::{
 
 /// Adds every built-in reader and writer, in the order they are asked.
 fn register_builtins(registry: &mut Registry) {
+    registry.add_reader(Box::new(ptm::jpeg::JpegPtmReader));
+    registry.add_reader(Box::new(ptm::jpeg::RefusedPtmReader));
+    registry.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::LRGB));
+    registry.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::RGB));
     let _ = registry;
 }

@@ -2,5 +2,6 @@
 //! module per body encoding.
 
 pub mod header;
+pub mod jpeg;
 
 pub use header::{CompressionHeader, PtmHeader, parse_header, probe_format};

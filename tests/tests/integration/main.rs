@@ -1,3 +1,4 @@
 //! The integration tests, one module per area (as ripgrep groups them).
 
 mod fixtures;
+mod jpeg;

@@ -1,0 +1,107 @@
+//! Decoding a 4096 × 4096 `PTM_FORMAT_JPEG_LRGB` file: the whole read (planes decoded in
+//! parallel) against decoding the same nine JPEG streams one after another.
+//!
+//! Besides criterion's report it prints its own measurement: the best of several runs of each,
+//! and their ratio, so that the speed-up can be quoted directly.
+
+use std::hint::black_box;
+use std::io::Cursor;
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use ptm_io::ptm::jpeg::decode_plane;
+use ptm_io::ptm::parse_header;
+use ptm_io::{Limits, ReadContext, Registry, WriteOptions};
+
+const SIDE: u32 = 4096;
+
+/// A 4096² LRGB map with smooth, photograph-like planes, written as JPEG_LRGB at quality 90.
+fn file() -> Vec<u8> {
+    let centre = SIDE as f32 / 2.0;
+    let map = ptm_core::synthetic::from_normals(
+        SIDE,
+        SIDE,
+        |x, y| {
+            let (u, v) = ((x as f32 - centre) / centre * 0.8, (centre - y as f32) / centre * 0.8);
+            let ripple = 0.08 * ((x as f32 * 0.05).sin() + (y as f32 * 0.031).cos());
+            let (u, v) = (u + ripple, v - ripple);
+            let z = (1.0 - u * u - v * v).max(0.05).sqrt();
+            let l = (u * u + v * v + z * z).sqrt();
+            [u / l, v / l, z / l]
+        },
+        |x, y| [(x / 16 % 256) as u8, (y / 16 % 256) as u8, ((x ^ y) / 32 % 256) as u8],
+    )
+    .expect("generated map");
+    let mut out = Vec::new();
+    Registry::with_builtins()
+        .writer("JPEG_LRGB")
+        .expect("JPEG_LRGB writer")
+        .write(&map, &mut out, &WriteOptions { jpeg_quality: 90, crop_width_to_multiple_of_8: false })
+        .expect("encode");
+    out
+}
+
+/// The nine JPEG streams of the file, cut out by the header's sizes.
+fn streams(bytes: &[u8]) -> Vec<&[u8]> {
+    let mut input = Cursor::new(bytes);
+    let header = parse_header(&mut input, &mut ReadContext::new("bench", Limits::default())).expect("header");
+    let c = header.compression.expect("compression block");
+    let mut at = header.body_offset as usize;
+    c.compressed_size
+        .iter()
+        .zip(&c.side_info_size)
+        .map(|(&len, &side)| {
+            let stream = &bytes[at..at + len as usize];
+            at += len as usize + side as usize;
+            stream
+        })
+        .collect()
+}
+
+fn read_whole(registry: &Registry, bytes: &[u8]) {
+    black_box(registry.read_bytes(bytes, "bench.ptm").expect("read"));
+}
+
+fn decode_one_after_another(streams: &[&[u8]]) {
+    for s in streams {
+        black_box(decode_plane(s, SIDE, SIDE).expect("decode"));
+    }
+}
+
+fn best_of(runs: usize, mut f: impl FnMut()) -> Duration {
+    (0..runs)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed()
+        })
+        .min()
+        .expect("at least one run")
+}
+
+fn bench(c: &mut Criterion) {
+    let bytes = file();
+    let streams = streams(&bytes);
+    let registry = Registry::with_builtins();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+
+    let whole = best_of(5, || read_whole(&registry, &bytes));
+    let sequential = best_of(5, || decode_one_after_another(&streams));
+    println!(
+        "jpeg_decode: {SIDE}×{SIDE} JPEG_LRGB, {} MB, {threads} threads: whole read (parallel decode + rebuild) \
+         {:.1} ms, nine streams one after another {:.1} ms, ratio sequential / parallel = {:.2}",
+        bytes.len() as f64 / 1e6,
+        whole.as_secs_f64() * 1e3,
+        sequential.as_secs_f64() * 1e3,
+        sequential.as_secs_f64() / whole.as_secs_f64()
+    );
+
+    let mut group = c.benchmark_group("jpeg_decode_4096");
+    group.sample_size(10);
+    group.bench_function("read_whole_file_parallel", |b| b.iter(|| read_whole(&registry, &bytes)));
+    group.bench_function("nine_streams_one_after_another", |b| b.iter(|| decode_one_after_another(&streams)));
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
