@@ -79,6 +79,23 @@ fn best_of(runs: usize, mut f: impl FnMut()) -> Duration {
         .expect("at least one run")
 }
 
+/// A control with no memory traffic: the same pure arithmetic on 1 thread and on all threads,
+/// split in nine parts like the planes. Its ratio is what the machine gives at this moment
+/// (on a shared machine other processes take cores), so the decode's ratio can be judged.
+fn compute_ratio() -> f64 {
+    fn work(seed: u64) -> u64 {
+        (0..30_000_000u64).fold(seed, |x, _| x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1))
+    }
+    let one = best_of(3, || {
+        black_box((0..9u64).map(work).collect::<Vec<_>>());
+    });
+    let all = best_of(3, || {
+        use rayon::prelude::*;
+        black_box((0..9u64).into_par_iter().map(work).collect::<Vec<_>>());
+    });
+    one.as_secs_f64() / all.as_secs_f64()
+}
+
 fn bench(c: &mut Criterion) {
     let bytes = file();
     let streams = streams(&bytes);
@@ -95,6 +112,7 @@ fn bench(c: &mut Criterion) {
         sequential.as_secs_f64() * 1e3,
         sequential.as_secs_f64() / whole.as_secs_f64()
     );
+    println!("jpeg_decode: control, pure arithmetic on {threads} threads vs 1: ratio {:.2}", compute_ratio());
 
     let mut group = c.benchmark_group("jpeg_decode_4096");
     group.sample_size(10);
