@@ -7,9 +7,8 @@
 import { test, before, after } from "node:test";
 import assert from "node:assert/strict";
 import { createServer } from "node:http";
-import { readFile, mkdir, writeFile, mkdtemp, rm } from "node:fs/promises";
+import { readFile, mkdir, writeFile } from "node:fs/promises";
 import { join, extname, resolve, dirname } from "node:path";
-import { tmpdir } from "node:os";
 import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
 
@@ -26,7 +25,6 @@ const TYPES = { ".html": "text/html", ".js": "text/javascript", ".wasm": "applic
 let server;
 let origin;
 let browser;
-let userDataDir;
 const consoleLines = [];
 
 /** A static file server for `dist` on 127.0.0.1, on a port the system picks. */
@@ -53,9 +51,9 @@ async function serve() {
 before(async () => {
     await mkdir(shots, { recursive: true });
     await serve();
-    userDataDir = await mkdtemp(join(tmpdir(), "ptm-chromium-"));
     browser = await chromium.launch({
         executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
+        // playwright starts each browser with a new, empty profile of its own.
         headless: true,
         args: [
             "--no-sandbox",
@@ -70,7 +68,6 @@ before(async () => {
             "--disable-background-networking",
             "--disable-component-update",
             "--disable-sync",
-            `--user-data-dir=${userDataDir}`,
         ],
     });
 });
@@ -78,7 +75,6 @@ before(async () => {
 after(async () => {
     await browser?.close();
     await new Promise((ok) => (server ? server.close(ok) : ok()));
-    if (userDataDir) await rm(userDataDir, { recursive: true, force: true });
     await writeFile(join(shots, "console.log"), consoleLines.join("\n") + "\n");
 });
 
@@ -89,7 +85,7 @@ async function openViewer(query = "") {
     page.on("console", (message) => consoleLines.push(`[${message.type()}] ${message.text()}`));
     page.on("pageerror", (error) => consoleLines.push(`[pageerror] ${error.message}`));
     await page.goto(`${origin}/${query}`);
-    await page.waitForSelector("#ptm_canvas");
+    await page.waitForSelector("#ptm_canvas", { state: "attached", timeout: START_TIMEOUT_MS });
     await page.waitForFunction(() => ["running", "failed"].includes(document.body.dataset.ptmState), null, {
         timeout: START_TIMEOUT_MS,
     });
@@ -170,9 +166,20 @@ test("a 2048 × 2048 LRGB map relights in the page, and the times are printed", 
     const { context, page } = await openViewer("?lrgb=2048&bench=5");
     await page.waitForFunction(() => document.body.dataset.ptmBench !== undefined, null, { timeout: START_TIMEOUT_MS });
     const bench = await page.evaluate(() => document.body.dataset.ptmBench);
-    const viewFrameMs = await page.evaluate(() => document.body.dataset.ptmFrameMs);
+    // A light drag on the fitted view: what a user waits for per move.
+    const middle = { x: VIEWPORT.width / 2, y: VIEWPORT.height / 2 };
+    const moves = [];
+    await page.mouse.move(middle.x, middle.y);
+    await page.mouse.down();
+    for (let step = 1; step <= 8; step += 1) {
+        await page.mouse.move(middle.x + 20 * step, middle.y - 15 * step);
+        await page.waitForTimeout(250);
+        moves.push(Number(await page.evaluate(() => document.body.dataset.ptmFrameMs)));
+    }
+    await page.mouse.up();
     await settledScreenshot(page, "03-lrgb-2048.png");
-    console.log(`web frame time: ${bench}; the fitted view's last render took ${viewFrameMs} ms`);
+    console.log(`web frame time: ${bench}`);
+    console.log(`web frame time: fitted view of the 2048 × 2048 LRGB map while dragging the light: ${moves.map((m) => m.toFixed(1)).join(", ")} ms`);
     assert.match(bench, /^2048×2048 LRGB 5 full-resolution relights/);
     const median = Number(/median ([0-9.]+)/.exec(bench)[1]);
     assert.ok(median > 0, `no time measured: ${bench}`);
