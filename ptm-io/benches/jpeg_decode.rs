@@ -62,10 +62,12 @@ fn read_whole(registry: &Registry, bytes: &[u8]) {
     black_box(registry.read_bytes(bytes, "bench.ptm").expect("read"));
 }
 
+/// Keeps all nine planes, as a reader must: dropping each plane at once would let the allocator
+/// hand the same warm 16 MB back every time, a saving no real read can have (measured: about
+/// 150 ms of the 9 × 16 MB first touches).
 fn decode_one_after_another(streams: &[&[u8]]) {
-    for s in streams {
-        black_box(decode_plane(s, SIDE, SIDE).expect("decode"));
-    }
+    let planes: Vec<Vec<u8>> = streams.iter().map(|s| decode_plane(s, SIDE, SIDE).expect("decode")).collect();
+    black_box(planes);
 }
 
 fn best_of(runs: usize, mut f: impl FnMut()) -> Duration {
