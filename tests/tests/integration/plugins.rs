@@ -1,0 +1,330 @@
+//! Effect plugins end to end: the example plugins build, load and render like built-ins; every
+//! broken fixture plugin gives a clear error naming the library, from the library API and from
+//! the `ptm` command, and never crashes the host.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Arc, OnceLock};
+
+use ptm_core::{Light, ReflectanceMap, synthetic};
+use ptm_tests::{fixture, max_abs_diff, run_ptm, target_dir};
+use ptm_transforms::plugin_host::{self, PluginError};
+use ptm_transforms::{EffectError, EffectRegistry, Frame, Locality, ParamValue, Params, Region, Renderer};
+
+/// The example plugins with the effect each provides.
+const EXAMPLES: [(&str, &str); 4] = [
+    ("ptm-plugin-template", "exposure"),
+    ("ptm-plugin-cavity", "cavity"),
+    ("ptm-plugin-light-sensitivity", "light-sensitivity"),
+    ("ptm-plugin-raking-pair", "raking-pair"),
+];
+
+/// The broken fixture plugins.
+const FIXTURES: [&str; 6] = [
+    "ptm-fixture-not-a-plugin",
+    "ptm-fixture-abi-major",
+    "ptm-fixture-abi-minor",
+    "ptm-fixture-bad-descriptor",
+    "ptm-fixture-render-error",
+    "ptm-fixture-render-panic",
+];
+
+/// Builds every plugin of the workspace once per test process (cargo test does not build
+/// cdylib-only members), in this test's profile and target directory, and returns the path of
+/// `package`'s library.
+fn library(package: &str) -> PathBuf {
+    static BUILT: OnceLock<()> = OnceLock::new();
+    let profile_dir = target_dir();
+    BUILT.get_or_init(|| {
+        let mut cmd = Command::new(env!("CARGO"));
+        cmd.args(["build", "--quiet"]);
+        for p in EXAMPLES.iter().map(|(p, _)| *p).chain(FIXTURES) {
+            cmd.args(["-p", p]);
+        }
+        if profile_dir.file_name().is_some_and(|n| n == "release") {
+            cmd.arg("--release");
+        }
+        let status = cmd.status().expect("run cargo build for the plugins");
+        assert!(status.success(), "cargo build of the plugins failed");
+    });
+    let file = format!("{}{}{}", std::env::consts::DLL_PREFIX, package.replace('-', "_"), std::env::consts::DLL_SUFFIX);
+    let path = profile_dir.join(file);
+    assert!(path.is_file(), "{} was not built", path.display());
+    path
+}
+
+/// A 40 × 30 LRGB map of a dome on a plane, with colour.
+fn dome() -> Arc<ReflectanceMap> {
+    let normal = |x: u32, y: u32| {
+        let (u, v) = ((x as f32 - 20.0) / 16.0, (15.0 - y as f32) / 16.0);
+        let r2 = u * u + v * v;
+        if r2 < 0.8 { [u, v, (1.0 - r2).sqrt()] } else { [0.0, 0.0, 1.0] }
+    };
+    let map = synthetic::from_normals(40, 30, normal, |x, y| [(x * 6) as u8, (y * 8) as u8, 200]).unwrap();
+    Arc::new(map)
+}
+
+fn render(
+    registry: &EffectRegistry,
+    name: &str,
+    map: &Arc<ReflectanceMap>,
+    params: &Params,
+    frame: &Frame,
+) -> Result<Vec<u8>, EffectError> {
+    let renderer = Renderer::new(registry.lookup(name)?.clone(), Arc::clone(map), params)?;
+    renderer.render(frame)
+}
+
+fn registry_with(package: &str) -> EffectRegistry {
+    let mut registry = EffectRegistry::with_builtins();
+    plugin_host::load_into(&mut registry, &library(package)).unwrap();
+    registry
+}
+
+#[test]
+fn every_example_plugin_loads_lists_and_renders() {
+    let map = dome();
+    let full = Frame { light: Light::new(0.4, 0.3), region: Region::full(&map) };
+    let part = Frame { light: Light::new(-0.5, 0.1), region: Region { x: 3, y: 5, width: 31, height: 20, step: 2 } };
+    for (package, effect) in EXAMPLES {
+        let mut registry = EffectRegistry::with_builtins();
+        let builtins = registry.names().len();
+        let names = plugin_host::load_into(&mut registry, &library(package)).unwrap();
+        assert_eq!(names, [effect], "{package}");
+        assert_eq!(registry.names().len(), builtins + 1);
+        let info = registry.lookup(effect).unwrap().info().clone();
+        assert!(!info.label.is_empty() && info.description.contains(package), "{info:?}");
+        for frame in [full, part] {
+            let rgba = render(&registry, effect, &map, &Params::default(), &frame).unwrap();
+            assert_eq!(rgba.len(), frame.region.output_len(), "{effect}");
+            assert!(rgba.chunks(4).all(|p| p[3] == 255), "{effect}: alpha");
+            let first = &rgba[..3];
+            assert!(rgba.chunks(4).any(|p| &p[..3] != first), "{effect}: a flat image");
+        }
+    }
+}
+
+#[test]
+fn the_template_renders_exactly_what_the_builtin_directional_light_does() {
+    let registry = registry_with("ptm-plugin-template");
+    let map = dome();
+    for light in [Light::new(0.0, 0.0), Light::new(0.6, -0.3), Light::new(-0.2, 0.9)] {
+        let frame = Frame { light, region: Region::full(&map) };
+        let builtin = render(&registry, "directional", &map, &Params::default(), &frame).unwrap();
+        let plugin = render(&registry, "exposure", &map, &Params::default(), &frame).unwrap();
+        assert!(max_abs_diff(&builtin, &plugin) <= 1, "light {light:?}");
+        // One stop up doubles the values (clamped at 255).
+        let mut params = Params::default();
+        params.set("stops", ParamValue::Float(1.0));
+        let doubled = render(&registry, "exposure", &map, &params, &frame).unwrap();
+        for (d, b) in doubled.iter().zip(&builtin) {
+            assert!(d.abs_diff((u16::from(*b) * 2).min(255) as u8) <= 2, "{d} vs 2 × {b}");
+        }
+    }
+}
+
+#[test]
+fn plugin_parameters_and_capabilities_reach_the_registry() {
+    let mut registry = EffectRegistry::with_builtins();
+    for (package, _) in EXAMPLES {
+        plugin_host::load_into(&mut registry, &library(package)).unwrap();
+    }
+    let exposure = registry.lookup("exposure").unwrap().info();
+    assert_eq!(exposure.locality, Locality::Pointwise, "pointwise and thread-safe: split into bands");
+    assert_eq!(exposure.params[0].name, "stops");
+    assert_eq!(exposure.params[0].default, ParamValue::Float(0.0));
+    let cavity = registry.lookup("cavity").unwrap().info();
+    assert_eq!(cavity.locality, Locality::Neighbourhood);
+    assert_eq!(cavity.params[0].default, ParamValue::Choice("shade".into()));
+    let raking = registry.lookup("raking-pair").unwrap().info();
+    assert_eq!(raking.params[1].default, ParamValue::Colour([255, 140, 30]));
+    // Values are checked against the plugin's ranges like a built-in's.
+    let mut params = Params::default();
+    params.set("stops", ParamValue::Float(99.0));
+    let err = Renderer::new(registry.lookup("exposure").unwrap().clone(), dome(), &params).unwrap_err();
+    assert!(matches!(err, EffectError::ParamOutOfRange { .. }), "{err}");
+    // Changing a parameter changes the output.
+    let map = dome();
+    let frame = Frame { light: Light::new(0.3, 0.3), region: Region::full(&map) };
+    let mut strong = Params::default();
+    strong.set("strength", ParamValue::Float(8.0));
+    let a = render(&registry, "cavity", &map, &Params::default(), &frame).unwrap();
+    let b = render(&registry, "cavity", &map, &strong, &frame).unwrap();
+    assert_ne!(a, b);
+}
+
+#[test]
+fn a_name_already_registered_is_refused_whole() {
+    let mut registry = registry_with("ptm-plugin-template");
+    let before = registry.names();
+    let err = plugin_host::load_into(&mut registry, &library("ptm-plugin-template")).unwrap_err();
+    assert!(matches!(&err, PluginError::NameTaken { name, .. } if name == "exposure"), "{err}");
+    assert!(err.to_string().contains("ptm_plugin_template"), "{err}");
+    assert_eq!(registry.names(), before);
+}
+
+fn load_error(package: &str) -> PluginError {
+    let mut registry = EffectRegistry::with_builtins();
+    let before = registry.names();
+    let err = plugin_host::load_into(&mut registry, &library(package)).unwrap_err();
+    assert_eq!(registry.names(), before, "nothing registered from a failed load");
+    let path = library(package);
+    assert!(err.to_string().contains(&path.display().to_string()), "{err} does not name {}", path.display());
+    err
+}
+
+#[test]
+fn a_library_that_is_not_a_plugin_is_refused() {
+    let err = load_error("ptm-fixture-not-a-plugin");
+    assert!(matches!(err, PluginError::NotAPlugin { symbol: "ptm_plugin_abi_version", .. }), "{err}");
+}
+
+#[test]
+fn a_file_that_is_not_a_library_or_is_missing_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = dir.path().join(format!("notes{}", std::env::consts::DLL_SUFFIX));
+    std::fs::write(&text, "not a library").unwrap();
+    for path in [text, dir.path().join("missing.so")] {
+        let err = plugin_host::load_into(&mut EffectRegistry::with_builtins(), &path).unwrap_err();
+        assert!(matches!(err, PluginError::Open { .. }), "{err}");
+        assert!(err.to_string().contains(&path.display().to_string()), "{err}");
+    }
+}
+
+#[test]
+fn other_abi_versions_are_refused_before_the_entry_is_called() {
+    // The fixtures' entry points abort the process: reaching the end proves they were not called.
+    let err = load_error("ptm-fixture-abi-major");
+    assert!(matches!(err, PluginError::AbiMismatch { found: (999, 0), .. }), "{err}");
+    let err = load_error("ptm-fixture-abi-minor");
+    let host = ptm_plugin_api::abi::ABI_MINOR;
+    assert!(matches!(err, PluginError::AbiMismatch { found: (1, m), .. } if m == host + 1), "{err}");
+    assert!(err.to_string().contains("rebuild the plugin"), "{err}");
+}
+
+#[test]
+fn a_bad_descriptor_is_refused_with_the_place_and_problem() {
+    let err = load_error("ptm-fixture-bad-descriptor");
+    let PluginError::BadDescriptor { place, problem, .. } = &err else { panic!("{err}") };
+    assert!(place.contains("bad-range") && place.contains("gain"), "{err}");
+    assert!(problem.contains("must be below max"), "{err}");
+}
+
+#[test]
+fn a_render_error_is_reported_and_the_host_goes_on() {
+    let registry = registry_with("ptm-fixture-render-error");
+    let map = dome();
+    let frame = Frame { light: Light::OVERHEAD, region: Region::full(&map) };
+    for _ in 0..2 {
+        let err = render(&registry, "fixture-render-error", &map, &Params::default(), &frame).unwrap_err();
+        let text = err.to_string();
+        assert!(matches!(err, EffectError::Failed { .. }), "{text}");
+        assert!(text.contains("calibration table is missing") && text.contains("ptm_fixture_render_error"), "{text}");
+    }
+    assert!(render(&registry, "directional", &map, &Params::default(), &frame).is_ok());
+}
+
+#[test]
+fn a_render_panic_is_caught_inside_the_plugin_and_reported() {
+    let registry = registry_with("ptm-fixture-render-panic");
+    let map = dome();
+    let frame = Frame { light: Light::OVERHEAD, region: Region::full(&map) };
+    let err = render(&registry, "fixture-render-panic", &map, &Params::default(), &frame).unwrap_err();
+    let text = err.to_string();
+    assert!(text.contains("panicked") && text.contains("index out of bounds"), "{text}");
+    // The host still works, and so does the plugin's next call (it reports again).
+    assert!(render(&registry, "fixture-render-panic", &map, &Params::default(), &frame).is_err());
+    assert!(render(&registry, "directional", &map, &Params::default(), &frame).is_ok());
+}
+
+#[test]
+fn a_directory_loads_every_library_and_reports_each_failure() {
+    let dir = tempfile::tempdir().unwrap();
+    let copy = |package: &str| {
+        let from = library(package);
+        std::fs::copy(&from, dir.path().join(from.file_name().unwrap())).unwrap();
+    };
+    copy("ptm-plugin-template");
+    copy("ptm-plugin-cavity");
+    copy("ptm-fixture-not-a-plugin");
+    std::fs::write(dir.path().join("README.txt"), "not a library, not even tried").unwrap();
+    let mut registry = EffectRegistry::with_builtins();
+    let results = plugin_host::load_dir(&mut registry, dir.path()).unwrap();
+    assert_eq!(results.len(), 3, "only the libraries: {results:?}");
+    let ok: Vec<&String> = results.iter().filter_map(|(_, r)| r.as_ref().ok()).flatten().collect();
+    assert_eq!(ok, ["cavity", "exposure"]);
+    let failed: Vec<&Path> = results.iter().filter(|(_, r)| r.is_err()).map(|(p, _)| p.as_path()).collect();
+    assert!(failed.len() == 1 && failed[0].to_string_lossy().contains("not_a_plugin"), "{failed:?}");
+    let err = plugin_host::load_dir(&mut registry, &dir.path().join("absent")).unwrap_err();
+    assert!(matches!(err, PluginError::Directory { .. }), "{err}");
+}
+
+#[test]
+fn the_command_line_lists_and_renders_with_a_plugin() {
+    let plugin = library("ptm-plugin-raking-pair");
+    let listing = run_ptm([Path::new("effects"), Path::new("--plugin"), &plugin]);
+    let stdout = String::from_utf8_lossy(&listing.stdout);
+    assert!(listing.status.success(), "{}", String::from_utf8_lossy(&listing.stderr));
+    assert!(
+        stdout.contains("raking-pair") && stdout.contains("--param elevation=") && stdout.contains("directional"),
+        "{stdout}"
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("raking.png");
+    let input = fixture("encoded-8x5/LRGB.ptm");
+    let rendered = Command::new(ptm_tests::ptm_binary())
+        .arg("render")
+        .arg(&input)
+        .args(["--light", "0.5,0.2", "--effect", "raking-pair", "--param", "elevation=20", "--param", "second=#00ff00"])
+        .arg("--plugin")
+        .arg(&plugin)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(rendered.status.success(), "{}", String::from_utf8_lossy(&rendered.stderr));
+    let image = image::open(&out).unwrap().to_rgba8();
+    assert_eq!(image.dimensions(), (8, 5));
+
+    // The same through --plugin-dir and through PTM_PLUGIN_PATH.
+    let plugins = dir.path().join("plugins");
+    std::fs::create_dir(&plugins).unwrap();
+    std::fs::copy(&plugin, plugins.join(plugin.file_name().unwrap())).unwrap();
+    let by_dir = run_ptm([Path::new("effects"), Path::new("--plugin-dir"), &plugins]);
+    assert!(String::from_utf8_lossy(&by_dir.stdout).contains("raking-pair"));
+    let by_env = Command::new(ptm_tests::ptm_binary())
+        .arg("effects")
+        .env(plugin_host::PLUGIN_PATH_VARIABLE, &plugins)
+        .output()
+        .unwrap();
+    assert!(by_env.status.success() && String::from_utf8_lossy(&by_env.stdout).contains("raking-pair"));
+}
+
+#[test]
+fn the_command_line_fails_cleanly_on_every_broken_plugin() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out.png");
+    let input = fixture("encoded-8x5/LRGB.ptm");
+    let cases = [
+        ("ptm-fixture-not-a-plugin", None, "not a ptm effect plugin"),
+        ("ptm-fixture-abi-major", None, "built for plugin ABI 999.0"),
+        ("ptm-fixture-abi-minor", None, "built for plugin ABI 1."),
+        ("ptm-fixture-bad-descriptor", None, "must be below max"),
+        ("ptm-fixture-render-error", Some("fixture-render-error"), "calibration table is missing"),
+        ("ptm-fixture-render-panic", Some("fixture-render-panic"), "panicked"),
+    ];
+    for (package, effect, expected) in cases {
+        let plugin = library(package);
+        let mut cmd = Command::new(ptm_tests::ptm_binary());
+        cmd.arg("render").arg(&input).args(["--effect", effect.unwrap_or("directional")]);
+        let output = cmd.arg("--plugin").arg(&plugin).arg("-o").arg(&out).output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{package}: {stderr}");
+        assert!(stderr.contains("ptm: error:") && stderr.contains(expected), "{package}: {stderr}");
+        assert!(stderr.contains(&*plugin.to_string_lossy()), "{package}: the message names the library: {stderr}");
+    }
+    let missing = run_ptm([Path::new("effects"), Path::new("--plugin-dir"), &dir.path().join("absent")]);
+    assert_eq!(missing.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("cannot read the plugin directory"));
+}
