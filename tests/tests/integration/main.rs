@@ -3,3 +3,4 @@
 mod fixtures;
 mod jpeg;
 mod plugins;
+mod effects;
