@@ -1,0 +1,71 @@
+//! The `info.json` of the Relight web format (docs/formats.md §4; keys as Relight's `saveJSON`
+//! writes them and OpenLIME's `ShaderRTI.init` reads them).
+
+use serde::{Deserialize, Serialize};
+
+/// The parsed `info.json`. Only the keys this project reads or writes are kept; the others
+/// (lights, sigma, basis, …) belong to types that are refused.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RelightInfo {
+    /// Pixels per row.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// The plane images' file suffix ("jpg"; OpenLIME uses it as the layout suffix).
+    #[serde(default = "default_format")]
+    pub format: String,
+    /// The basis: "ptm", "hsh", "sh", "rbf", "bilinear", "dmd" ("lptm" is accepted as ptm + lrgb).
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// "rgb", "lrgb", "ycc", "mrgb" or "mycc".
+    #[serde(default)]
+    pub colorspace: String,
+    /// Coefficient planes (three per image).
+    #[serde(default)]
+    pub nplanes: Option<usize>,
+    /// The JPEG quality the planes were written with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quality: Option<u32>,
+    /// One set of per-plane scale and bias (more than one needs `segments.png`, refused here).
+    #[serde(default)]
+    pub materials: Vec<Material>,
+    /// Physical pixel size, if the capture was calibrated.
+    #[serde(default, rename = "pixelSizeInMM", skip_serializing_if = "Option::is_none")]
+    pub pixel_size_in_mm: Option<f64>,
+}
+
+/// Per-plane dequantisation: coefficient = (byte / 255 − bias) · scale.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Material {
+    /// One scale per plane.
+    pub scale: Vec<f32>,
+    /// One bias per plane.
+    pub bias: Vec<f32>,
+}
+
+fn default_format() -> String {
+    "jpg".to_owned()
+}
+
+impl RelightInfo {
+    /// Parses `info.json`; the error says the line and column.
+    pub fn parse(bytes: &[u8]) -> Result<Self, String> {
+        serde_json::from_slice(bytes).map_err(|e| format!("info.json line {}, column {}: {e}", e.line(), e.column()))
+    }
+
+    /// The JSON text, keys in the order Relight writes them.
+    pub fn to_json(&self) -> String {
+        // Serialising plain structs of numbers and strings cannot fail.
+        serde_json::to_string_pretty(self).unwrap_or_default() + "\n"
+    }
+
+    /// How many plane images there are: ⌈nplanes / 3⌉.
+    pub fn image_count(&self) -> usize {
+        self.nplanes.unwrap_or(0).div_ceil(3)
+    }
+
+    /// The plane images' file names, in order: `plane_0.jpg`, `plane_1.jpg`, …
+    pub fn plane_files(&self) -> Vec<String> {
+        (0..self.image_count()).map(|j| format!("plane_{j}.{}", self.format)).collect()
+    }
+}
