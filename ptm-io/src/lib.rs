@@ -9,6 +9,7 @@
 //! Readers take any byte stream, so the same code serves files, memory (the web viewer) and
 //! tests.
 
+pub mod convert;
 mod error;
 pub mod ptm;
 mod registry;
@@ -20,6 +21,9 @@ pub use registry::{
 
 /// Adds every built-in reader and writer, in the order they are asked.
 fn register_builtins(registry: &mut Registry) {
+    registry.add_reader(Box::new(ptm::raw::RawPtmReader));
+    registry.add_writer(Box::new(ptm::raw_write::RawPtmWriter::LRGB));
+    registry.add_writer(Box::new(ptm::raw_write::RawPtmWriter::RGB));
     registry.add_reader(Box::new(ptm::jpeg::JpegPtmReader));
     registry.add_reader(Box::new(ptm::jpeg::RefusedPtmReader));
     registry.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::LRGB));

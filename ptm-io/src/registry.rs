@@ -38,13 +38,22 @@ pub struct ReadContext<'a> {
     pub limits: Limits,
     /// Things worth telling the user that do not stop the read.
     pub warnings: Vec<String>,
+    /// The length of the whole input in bytes, when known (files, memory), so that readers can
+    /// refuse a body that cannot be there before allocating for it.
+    pub input_len: Option<u64>,
     progress: Option<Progress<'a>>,
 }
 
 impl<'a> ReadContext<'a> {
     /// A context for reading `file`.
     pub fn new(file: impl Into<String>, limits: Limits) -> Self {
-        Self { file: file.into(), limits, warnings: Vec::new(), progress: None }
+        Self { file: file.into(), limits, warnings: Vec::new(), input_len: None, progress: None }
+    }
+
+    /// Records the length of the whole input (see [`ReadContext::input_len`]).
+    pub fn with_input_len(mut self, len: u64) -> Self {
+        self.input_len = Some(len);
+        self
     }
 
     /// Adds a progress callback.
@@ -249,6 +258,9 @@ impl Registry {
             return Ok(Loaded { map, warnings: ctx.warnings, reader: reader.name() });
         }
         let file = File::open(path).map_err(|e| ctx.error(e.into()))?;
+        if let Ok(meta) = file.metadata() {
+            ctx.input_len = Some(meta.len());
+        }
         self.read_from(BufReader::with_capacity(1 << 20, file), ctx)
     }
 
@@ -259,7 +271,8 @@ impl Registry {
 
     /// Reads a file held in memory (the web viewer's path); `name` is used in messages.
     pub fn read_bytes(&self, bytes: &[u8], name: &str) -> Result<Loaded, ReadError> {
-        self.read_from(Cursor::new(bytes), ReadContext::new(name, self.limits))
+        let ctx = ReadContext::new(name, self.limits).with_input_len(bytes.len() as u64);
+        self.read_from(Cursor::new(bytes), ctx)
     }
 
     /// Reads from a buffered stream with a prepared context.
@@ -269,7 +282,8 @@ impl Registry {
         let reader = self.readers.iter().find(|r| r.probe(&head)).ok_or_else(|| {
             ctx.error(ReadErrorKind::UnknownFormat { found: describe_head(&head), supported: self.supported() })
         })?;
-        let mut whole = BufReader::with_capacity(1 << 20, Cursor::new(head).chain(input));
+        // Chain of two BufReads is itself buffered: no second buffer, no extra copy of the body.
+        let mut whole = Cursor::new(head).chain(input);
         let map = reader.read(&mut whole, &mut ctx)?;
         Ok(Loaded { map, warnings: ctx.warnings, reader: reader.name() })
     }
@@ -294,11 +308,22 @@ fn describe_head(head: &[u8]) -> String {
     if head.is_empty() {
         return "nothing: the file is empty".to_owned();
     }
-    let line = head.split(|&b| b == b'\n').next().unwrap_or_default();
-    let line = &line[..line.len().min(40)];
-    match std::str::from_utf8(line) {
-        Ok(s) if s.chars().all(|c| !c.is_control() || c == '\r') => format!("\"{}\"", s.trim_end()),
-        _ => format!("binary bytes {:02x?}", &head[..head.len().min(8)]),
+    let text_line = |line: &[u8]| {
+        let line = &line[..line.len().min(40)];
+        std::str::from_utf8(line)
+            .ok()
+            .filter(|s| s.chars().all(|c| !c.is_control() || c == '\r'))
+            .map(|s| format!("\"{}\"", s.trim_end()))
+    };
+    let mut lines = head.split(|&b| b == b'\n');
+    match text_line(lines.next().unwrap_or_default()) {
+        // A PTM's format is on its second line, and that is the line worth showing.
+        Some(first) if first.starts_with("\"PTM_") => match lines.next().and_then(text_line) {
+            Some(second) => format!("{first} then {second}"),
+            None => first,
+        },
+        Some(first) => first,
+        None => format!("binary bytes {:02x?}", &head[..head.len().min(8)]),
     }
 }
 

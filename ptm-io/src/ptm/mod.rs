@@ -3,5 +3,7 @@
 
 pub mod header;
 pub mod jpeg;
+pub mod raw;
+pub mod raw_write;
 
 pub use header::{CompressionHeader, PtmHeader, parse_header, probe_format};
