@@ -25,6 +25,15 @@ fn status_kib(field: &str) -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
+/// CPU seconds (user + system) this process has used, from /proc/self/stat (100 ticks a second).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after_name = stat.rsplit_once(')').map_or("", |(_, rest)| rest);
+    let fields: Vec<f64> = after_name.split_whitespace().filter_map(|f| f.parse().ok()).collect();
+    // Fields 14 and 15 of the file (utime, stime) are the 12th and 13th after the name.
+    fields.get(11).zip(fields.get(12)).map_or(f64::NAN, |(u, s)| (u + s) / 100.0)
+}
+
 /// Resets VmHWM to the current resident size (Linux: writing 5 to clear_refs).
 fn reset_peak() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
@@ -77,25 +86,31 @@ fn main() {
     for (layout, basis) in
         [(ColorLayout::Lrgb, Basis::Ptm), (ColorLayout::Rgb, Basis::Ptm), (ColorLayout::Rgb, Basis::Hsh { order: 3 })]
     {
-        let options = FitOptions { basis, layout, held_out: Vec::new() };
+        let options = FitOptions { basis, layout, ..FitOptions::default() };
         let peak_reset = reset_peak();
         let mut rates = Vec::new();
+        let mut per_cpu_second = Vec::new();
         let mut kept = false;
         for _ in 0..repeat {
-            let started = Instant::now();
+            let (started, cpu) = (Instant::now(), cpu_seconds());
             let fitted = fit(&capture, &options, None).expect("the generated capture fits");
             rates.push(work / started.elapsed().as_secs_f64());
+            per_cpu_second.push(work / (cpu_seconds() - cpu));
             kept = fitted.kept_floats;
         }
+        per_cpu_second.sort_by(f64::total_cmp);
         let peak = status_kib("VmHWM:").unwrap_or(0) as f64 * 1024.0;
         rates.sort_by(f64::total_cmp);
         println!(
-            "fit {:<16} {:<4}: {:7.1} Mpixel·images/s (min {:.1}, max {:.1} over {repeat} runs; floats kept: {kept}); peak memory {:.1} MiB = {:.3} × the decoded photographs{}",
+            "fit {:<16} {:<4}: {:7.1} Mpixel·images/s wall clock (min {:.1}, max {:.1} over {repeat} runs); {:.1} per CPU-second (min {:.1}, max {:.1}); floats kept: {kept}; peak memory {:.1} MiB = {:.3} × the decoded photographs{}",
             basis.label(),
             layout.name(),
             rates[rates.len() / 2],
             rates[0],
             rates[rates.len() - 1],
+            per_cpu_second[per_cpu_second.len() / 2],
+            per_cpu_second[0],
+            per_cpu_second[per_cpu_second.len() - 1],
             peak / 1048576.0,
             peak / decoded,
             if peak_reset { "" } else { " (peak not reset: includes earlier runs)" }

@@ -23,12 +23,27 @@ pub struct FitOptions {
     pub layout: ColorLayout,
     /// Indices of photographs left out of the fit (to measure how well they are predicted).
     pub held_out: Vec<usize>,
+    /// How fitted values become bytes.
+    pub rounding: Rounding,
+}
+
+/// How a pixel's fitted coefficients are rounded to bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Rounding {
+    /// Each coefficient to its nearest byte: every coefficient within half a step.
+    Nearest,
+    /// The pixel's coefficients together to the nearest point of the byte lattice in the metric
+    /// of the capture's lights (Babai's nearest plane on the Cholesky factor of AᵀA): the renders
+    /// under the capture's lights move least, at the price of single coefficients moving by more
+    /// than half a step when the basis' terms are correlated, as the PTM monomials are.
+    #[default]
+    Lattice,
 }
 
 impl Default for FitOptions {
     /// An LRGB PTM from every photograph, as HP's fitter makes by default.
     fn default() -> Self {
-        Self { basis: Basis::Ptm, layout: ColorLayout::Lrgb, held_out: Vec::new() }
+        Self { basis: Basis::Ptm, layout: ColorLayout::Lrgb, held_out: Vec::new(), rounding: Rounding::default() }
     }
 }
 
@@ -164,14 +179,22 @@ pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_
 
     // Pass 2: the bytes, rounded to the nearest step.
     let mut coefficients = vec![vec![0u8; pixels]; sets * terms];
-    let quantise = |k: usize, v: f32| {
-        let a = quantisation.affine(k);
-        ((v - a.add) / a.mul).round().clamp(0.0, 255.0) as u8
-    };
+    let quantiser = Quantiser::new(&quantisation, design.gram(), terms, options.rounding);
     if keep_floats {
-        coefficients.par_iter_mut().zip(&floats).enumerate().for_each(|(p, (out, values))| {
-            for (o, &v) in out.iter_mut().zip(values) {
-                *o = quantise(p % terms, v);
+        bands_of(&mut coefficients, band).into_par_iter().enumerate().for_each(|(b, mut out)| {
+            let first = b * band;
+            let count = band.min(pixels - first);
+            let mut values = [0.0f32; MAX_TERMS];
+            for i in 0..count {
+                for s in 0..sets {
+                    for (j, v) in values[..terms].iter_mut().enumerate() {
+                        *v = floats[s * terms + j][first + i];
+                    }
+                    let bytes = quantiser.bytes(&values);
+                    for (j, &byte) in bytes[..terms].iter().enumerate() {
+                        out[s * terms + j][i] = byte;
+                    }
+                }
             }
         });
         drop(floats);
@@ -180,10 +203,17 @@ pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_
             let first = b * band;
             let count = band.min(pixels - first);
             let mut block = Block::new();
+            let mut values = [0.0f32; MAX_TERMS];
             for_each_block(&fitter, width, first, count, &mut block, |at, block| {
-                for (p, plane) in out.iter_mut().enumerate() {
-                    for (o, &v) in plane[at..at + block.len].iter_mut().zip(&block.coef[p]) {
-                        *o = quantise(p % terms, v);
+                for x in 0..block.len {
+                    for s in 0..sets {
+                        for (j, v) in values[..terms].iter_mut().enumerate() {
+                            *v = block.coef[s * terms + j][x];
+                        }
+                        let bytes = quantiser.bytes(&values);
+                        for (j, &byte) in bytes[..terms].iter().enumerate() {
+                            out[s * terms + j][at + x] = byte;
+                        }
                     }
                 }
             });
@@ -215,6 +245,68 @@ pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_
         source,
     })?;
     Ok(Fitted { map, condition: design.condition(), kept_floats: keep_floats, warnings })
+}
+
+/// Turns one pixel's fitted values into bytes.
+struct Quantiser {
+    terms: usize,
+    /// Byte → value per term: value = byte · mul + add.
+    mul: [f32; MAX_TERMS],
+    add: [f32; MAX_TERMS],
+    /// For [`Rounding::Lattice`]: the upper Cholesky factor R of S·AᵀA·S (S = the steps), row-major
+    /// terms × terms; `None` rounds each term alone.
+    factor: Option<Vec<f64>>,
+}
+
+impl Quantiser {
+    fn new(quantisation: &Quantisation, gram: &[f32], terms: usize, rounding: Rounding) -> Self {
+        let mut mul = [1.0; MAX_TERMS];
+        let mut add = [0.0; MAX_TERMS];
+        for k in 0..terms {
+            let a = quantisation.affine(k);
+            (mul[k], add[k]) = (a.mul, a.add);
+        }
+        let factor = (rounding == Rounding::Lattice).then(|| {
+            let m = nalgebra::DMatrix::from_fn(terms, terms, |i, j| {
+                f64::from(gram[i * terms + j]) * f64::from(mul[i]) * f64::from(mul[j])
+            });
+            m.cholesky().map(|c| {
+                let r = c.l().transpose();
+                (0..terms * terms).map(|n| r[(n / terms, n % terms)]).collect()
+            })
+        });
+        Self { terms, mul, add, factor: factor.flatten() }
+    }
+
+    /// The bytes of one pixel's values (`values[..terms]`), rounded as configured.
+    #[inline]
+    fn bytes(&self, values: &[f32; MAX_TERMS]) -> [u8; MAX_TERMS] {
+        let t = self.terms;
+        let mut ideal = [0.0f64; MAX_TERMS];
+        for j in 0..t {
+            ideal[j] = f64::from((values[j] - self.add[j]) / self.mul[j]);
+        }
+        let mut out = [0u8; MAX_TERMS];
+        match &self.factor {
+            None => {
+                for j in 0..t {
+                    out[j] = ideal[j].round().clamp(0.0, 255.0) as u8;
+                }
+            }
+            Some(r) => {
+                // Nearest plane, last term first: each byte compensates the rounding already
+                // done in the terms after it.
+                let mut error = [0.0f64; MAX_TERMS];
+                for j in (0..t).rev() {
+                    let carried: f64 = (j + 1..t).map(|i| r[j * t + i] * error[i]).sum();
+                    let byte = (ideal[j] - carried / r[j * t + j]).round().clamp(0.0, 255.0);
+                    error[j] = byte - ideal[j];
+                    out[j] = byte as u8;
+                }
+            }
+        }
+        out
+    }
 }
 
 /// Scale and bias per term from the range of the fitted values (over all colour channels), so

@@ -64,47 +64,45 @@ impl Fitter<'_> {
             a.fill(0.0);
         }
         block.brightest.fill(0.0);
-        let mut values = [[0.0f32; BLOCK]; 3];
-        let mut pairs = self.photos.chunks_exact(2);
+        // Four photographs per sweep quarter the loads and stores of the accumulators.
+        let mut groups = self.photos.chunks_exact(4);
         let mut k = 0;
-        // Two photographs per sweep halve the loads and stores of the accumulators.
-        for pair in &mut pairs {
-            let mut second = [[0.0f32; BLOCK]; 3];
-            widen(&pair[0][start * 3..(start + len) * 3], &mut values);
-            widen(&pair[1][start * 3..(start + len) * 3], &mut second);
-            if lrgb {
-                track_brightest(&values, &mut block.brightest);
-                track_brightest(&second, &mut block.brightest);
-            }
-            let (w0, w1) = (self.design.column(k), self.design.column(k + 1));
-            for c in 0..3 {
-                for j in 0..terms {
-                    let (f0, f1) = (w0[j], w1[j]);
-                    let (v0, v1) = (&values[c], &second[c]);
-                    for ((a, x0), x1) in block.coef[c * terms + j].iter_mut().zip(v0).zip(v1) {
-                        *a += f0 * x0 + f1 * x1;
-                    }
-                }
-            }
-            k += 2;
+        for group in &mut groups {
+            self.sweep::<4>(group, k, start, len, block);
+            k += 4;
         }
-        for photo in pairs.remainder() {
-            widen(&photo[start * 3..(start + len) * 3], &mut values);
-            if lrgb {
-                track_brightest(&values, &mut block.brightest);
-            }
-            let w = self.design.column(k);
-            for (c, plane) in values.iter().enumerate() {
-                for (j, &f) in w.iter().enumerate() {
-                    for (a, x) in block.coef[c * terms + j].iter_mut().zip(plane) {
-                        *a += f * x;
-                    }
-                }
-            }
+        for photo in groups.remainder() {
+            self.sweep::<1>(std::slice::from_ref(photo), k, start, len, block);
             k += 1;
         }
         if lrgb {
             self.split_luminance(block);
+        }
+    }
+
+    /// Adds photographs `first..first + G` (bytes in `photos`) into the block's accumulators.
+    #[inline]
+    fn sweep<const G: usize>(&self, photos: &[&[u8]], first: usize, start: usize, len: usize, block: &mut Block) {
+        let terms = self.design.terms();
+        let mut values = [[[0.0f32; BLOCK]; 3]; G];
+        for (v, photo) in values.iter_mut().zip(photos) {
+            widen(&photo[start * 3..(start + len) * 3], v);
+            if self.layout == ColorLayout::Lrgb {
+                track_brightest(v, &mut block.brightest);
+            }
+        }
+        let columns: [&[f32]; G] = std::array::from_fn(|g| self.design.column(first + g));
+        for c in 0..3 {
+            for j in 0..terms {
+                let factors: [f32; G] = std::array::from_fn(|g| columns[g][j]);
+                for (x, a) in block.coef[c * terms + j].iter_mut().enumerate() {
+                    let mut sum = *a;
+                    for g in 0..G {
+                        sum += factors[g] * values[g][c][x];
+                    }
+                    *a = sum;
+                }
+            }
         }
     }
 

@@ -41,7 +41,7 @@ pub mod synthetic;
 pub use capture::{Capture, Photo};
 pub use design::{Design, MAX_CONDITION, MIN_LIGHTS, WARN_CONDITION};
 pub use error::FitError;
-pub use fit::{FitOptions, Fitted, choose_quantisation, fit};
+pub use fit::{FitOptions, Fitted, Rounding, choose_quantisation, fit};
 pub use kernel::LUMA;
 pub use lights::{LightEntry, LightFile, UNIT_TOLERANCE};
 pub use quality::{ImageQuality, QualityReport, Summary, assess, float_ceiling, psnr};
