@@ -25,6 +25,8 @@ enum Command {
     Normals(commands::normals::Args),
     /// Convert between formats that have writers.
     Convert(commands::convert::Args),
+    /// Build a PTM (or an HSH .rti) from photographs and a light file.
+    Fit(commands::fit::Args),
     /// List every effect with its parameters, ranges and defaults.
     Effects(commands::effects::Args),
     /// Time every effect against a streaming baseline (on FILE or a generated map).
@@ -38,6 +40,7 @@ fn main() -> ExitCode {
         Command::Render(args) => commands::render::run(args),
         Command::Normals(args) => commands::normals::run(args),
         Command::Convert(args) => commands::convert::run(args),
+        Command::Fit(args) => commands::fit::run(args),
         Command::Effects(args) => commands::effects::run(args),
         Command::Bench(args) => commands::bench::run(args),
     };

@@ -82,6 +82,8 @@ impl Fitter<'_> {
 
     /// Adds photographs `first..first + G` (bytes in `photos`) into the block's accumulators.
     #[inline]
+    // Indices keep the three nested loops (channel, term, photograph) readable and unrolled.
+    #[allow(clippy::needless_range_loop)]
     fn sweep<const G: usize>(&self, photos: &[&[u8]], first: usize, start: usize, len: usize, block: &mut Block) {
         let terms = self.design.terms();
         let mut values = [[[0.0f32; BLOCK]; 3]; G];

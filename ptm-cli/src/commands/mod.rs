@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod convert;
+pub mod fit;
 pub mod effects;
 pub mod info;
 pub mod normals;

@@ -1,5 +1,6 @@
 //! The integration tests, one module per area (as ripgrep groups them).
 
+mod fit;
 mod fixtures;
 mod jpeg;
 mod plugins;
