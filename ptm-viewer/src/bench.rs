@@ -1,0 +1,81 @@
+//! The viewer's own benchmark (`ptm-viewer --bench`): one light move on a large map, as the
+//! render worker does it (render of the visible region at the resolution shown, plus the image
+//! for the texture), for a fitted view and a 1:1 view. It prints every figure: the region, the
+//! median, the range and the frames per second.
+
+use std::sync::Arc;
+
+use egui::{Rect, pos2, vec2};
+use ptm_core::{Basis, ColorLayout, Light, synthetic};
+use ptm_transforms::{EffectRegistry, Frame, Params};
+use web_time::Instant;
+
+use crate::render::{DisplayMode, RenderCore, RenderRequest};
+use crate::view::ViewTransform;
+
+/// The largest texture side egui-wgpu asks for (docs/rust-notes.md §1.2).
+const MAX_TEXTURE_SIDE: u32 = 8192;
+
+/// One measured case.
+#[derive(Clone, Debug)]
+pub struct BenchCase {
+    /// "fit" or "1:1".
+    pub view: &'static str,
+    /// Output pixels rendered per light move.
+    pub output: [u32; 2],
+    /// Map pixels per output pixel.
+    pub step: u32,
+    /// Milliseconds per light move, sorted.
+    pub millis: Vec<f64>,
+}
+
+impl BenchCase {
+    /// The median time.
+    pub fn median(&self) -> f64 {
+        self.millis[self.millis.len() / 2]
+    }
+}
+
+/// Light moves on a `side` × `side` LRGB map of noise in a `view` × … view, `moves` times per
+/// case.
+pub fn light_moves(side: u32, view: [f32; 2], moves: usize) -> Result<Vec<BenchCase>, String> {
+    let map = Arc::new(synthetic::noise(side, side, Basis::Ptm, ColorLayout::Lrgb, 11).map_err(|e| e.to_string())?);
+    let viewport = Rect::from_min_size(pos2(0.0, 0.0), vec2(view[0], view[1]));
+    let effect = EffectRegistry::with_builtins().default_effect().ok_or("no effect")?.clone();
+    let views = [
+        ("fit", ViewTransform::fitted([side, side], viewport)),
+        ("1:1", ViewTransform { zoom: 1.0, centre: [side as f32 / 2.0; 2], fit: false }),
+    ];
+    let mut cases = Vec::new();
+    for (name, transform) in views {
+        let region = transform.visible_region(viewport, [side, side], 1.0, MAX_TEXTURE_SIDE).ok_or("not visible")?;
+        let mut core = RenderCore::default();
+        let mut millis = Vec::with_capacity(moves);
+        // The first render prepares the effect (once per parameter change, not per move).
+        for k in 0..=moves {
+            let request = RenderRequest {
+                map: map.clone(),
+                effect: effect.clone(),
+                params: Params::default(),
+                mode: DisplayMode::Relit,
+                frame: Frame { light: Light::from_angles(k as f32 * 0.1, 0.6), region },
+                generation: k as u64,
+            };
+            let started = Instant::now();
+            let out = core.render(&request).map_err(|f| f.message)?;
+            let elapsed = started.elapsed().as_secs_f64() * 1000.0;
+            std::hint::black_box(out);
+            if k > 0 {
+                millis.push(elapsed);
+            }
+        }
+        millis.sort_by(f64::total_cmp);
+        cases.push(BenchCase {
+            view: name,
+            output: [region.output_width(), region.output_height()],
+            step: region.step,
+            millis,
+        });
+    }
+    Ok(cases)
+}

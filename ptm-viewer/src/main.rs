@@ -1,0 +1,131 @@
+//! The `ptm-viewer` binary: parses the command line and runs [`ptm_viewer::ViewerApp`].
+
+use std::path::PathBuf;
+
+use anyhow::{Context as _, bail};
+use ptm_viewer::{ViewerApp, ViewerOptions};
+
+const USAGE: &str = "\
+usage: ptm-viewer [FILE] [--screenshot OUT.png] [--plugin PATH]... [--plugin-dir DIR] [--size WxH]
+       ptm-viewer --bench [--side N] [--moves N] [--size WxH]
+
+  FILE               a map to open (PTM, RTI/HSH, Relight directory); none: the built-in sample
+  --screenshot OUT   render the first view, save a screenshot of the window as PNG, exit
+  --plugin PATH      load an effect plugin (repeatable)
+  --plugin-dir DIR   load every plugin in a directory
+  --size WxH         window (or benchmark view) size in points, default 1280x800
+  --bench            time light moves on a SIDE x SIDE LRGB map (default 4096) and exit";
+
+#[derive(Default)]
+struct Args {
+    file: Option<PathBuf>,
+    screenshot: Option<PathBuf>,
+    plugins: Vec<PathBuf>,
+    plugin_dir: Option<PathBuf>,
+    size: Option<[f32; 2]>,
+    bench: bool,
+    side: Option<u32>,
+    moves: Option<usize>,
+}
+
+fn parse_args() -> anyhow::Result<Args> {
+    let mut args = Args::default();
+    let mut it = std::env::args_os().skip(1);
+    while let Some(arg) = it.next() {
+        let mut value = |name: &str| it.next().with_context(|| format!("{name} needs a value\n{USAGE}"));
+        match arg.to_str() {
+            Some("--screenshot") => args.screenshot = Some(value("--screenshot")?.into()),
+            Some("--plugin") => args.plugins.push(value("--plugin")?.into()),
+            Some("--plugin-dir") => args.plugin_dir = Some(value("--plugin-dir")?.into()),
+            Some("--size") => {
+                let text = value("--size")?.to_string_lossy().into_owned();
+                let (w, h) = text.split_once('x').with_context(|| format!("--size {text}: expected WxH"))?;
+                args.size = Some([w.parse().context("--size width")?, h.parse().context("--size height")?]);
+            }
+            Some("--bench") => args.bench = true,
+            Some("--side") => args.side = Some(value("--side")?.to_string_lossy().parse().context("--side")?),
+            Some("--moves") => args.moves = Some(value("--moves")?.to_string_lossy().parse().context("--moves")?),
+            Some("-h" | "--help") => {
+                println!("{USAGE}");
+                std::process::exit(0);
+            }
+            Some(flag) if flag.starts_with("--") => bail!("unknown option {flag}\n{USAGE}"),
+            _ if args.file.is_none() => args.file = Some(PathBuf::from(&arg)),
+            _ => bail!("only one FILE can be opened\n{USAGE}"),
+        }
+    }
+    Ok(args)
+}
+
+#[cfg(feature = "plugins")]
+fn plugin_loader() -> Option<ptm_viewer::platform::PluginLoader> {
+    Some(std::sync::Arc::new(|registry: &mut ptm_transforms::EffectRegistry, path: &std::path::Path| {
+        ptm_transforms::plugin_host::load_into(registry, path).map_err(|e| e.to_string())
+    }))
+}
+
+#[cfg(not(feature = "plugins"))]
+fn plugin_loader() -> Option<ptm_viewer::platform::PluginLoader> {
+    None
+}
+
+fn bench(args: &Args) -> anyhow::Result<()> {
+    let side = args.side.unwrap_or(4096);
+    let view = args.size.unwrap_or([1280.0, 800.0]);
+    let moves = args.moves.unwrap_or(40);
+    println!(
+        "light move on a {side} × {side} LRGB map in a {} × {} view, {moves} moves per case, {} threads",
+        view[0],
+        view[1],
+        rayon::current_num_threads()
+    );
+    for case in ptm_viewer::bench::light_moves(side, view, moves).map_err(anyhow::Error::msg)? {
+        let (min, max) = (case.millis[0], case.millis[case.millis.len() - 1]);
+        println!(
+            "{:>4}: {} × {} output pixels (step {}): median {:.2} ms, range {:.2}–{:.2} ms, {:.0} moves/s",
+            case.view,
+            case.output[0],
+            case.output[1],
+            case.step,
+            case.median(),
+            min,
+            max,
+            1000.0 / case.median()
+        );
+    }
+    Ok(())
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = parse_args()?;
+    if args.bench {
+        return bench(&args);
+    }
+    if let Some(out) = &args.screenshot {
+        // Do not report an old file as this run's screenshot.
+        let _ = std::fs::remove_file(out);
+    }
+    let size = args.size.unwrap_or([1280.0, 800.0]);
+    let options = ViewerOptions {
+        file: args.file,
+        preferences_path: ptm_viewer::platform::default_preferences_path(),
+        plugin_loader: plugin_loader(),
+        plugins: args.plugins,
+        plugin_dir: args.plugin_dir,
+        screenshot: args.screenshot.clone(),
+        ..ViewerOptions::default()
+    };
+    let native = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("ptm viewer")
+            .with_inner_size(size)
+            .with_drag_and_drop(true),
+        ..eframe::NativeOptions::default()
+    };
+    eframe::run_native("ptm viewer", native, Box::new(|cc| Ok(Box::new(ViewerApp::new(&cc.egui_ctx, options)))))
+        .map_err(|e| anyhow::anyhow!("the window could not run: {e}"))?;
+    if let Some(out) = &args.screenshot {
+        anyhow::ensure!(out.exists(), "no screenshot was written to {}", out.display());
+    }
+    Ok(())
+}

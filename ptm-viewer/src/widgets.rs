@@ -1,0 +1,166 @@
+//! The viewer's own widgets: the light sphere, controls generated from parameter descriptors,
+//! and the reflectance-function hemisphere of one pixel.
+
+use egui::{Color32, ColorImage, Response, Role, Sense, Stroke, Ui, Vec2, WidgetInfo, pos2};
+use ptm_core::{Light, ReflectanceMap};
+use ptm_transforms::{ParamDesc, ParamKind, ParamValue, Params};
+
+/// A disc showing the light direction seen from above (lu right, lv up); clicking or dragging
+/// in it sets the light. Returns whether the light changed.
+pub fn light_sphere(ui: &mut Ui, light: &mut Light, side: f32) -> bool {
+    let (rect, response) = ui.allocate_exact_size(Vec2::splat(side), Sense::click_and_drag());
+    response.widget_info(|| WidgetInfo::labeled(Role::Canvas, ui.is_enabled(), "Light direction"));
+    let centre = rect.center();
+    let radius = side * 0.5 - 2.0;
+    let mut changed = false;
+    if let Some(p) = response.interact_pointer_pos().filter(|_| response.dragged() || response.clicked()) {
+        let d = (p - centre) / radius;
+        let new = Light::new(d.x, -d.y);
+        changed = new != *light;
+        *light = new;
+    }
+    let painter = ui.painter_at(rect);
+    let visuals = ui.visuals();
+    painter.circle_filled(centre, radius, visuals.extreme_bg_color);
+    // Rings at 30° and 60° elevation help read the light's height.
+    for elevation in [30f32, 60.0] {
+        painter.circle_stroke(
+            centre,
+            radius * elevation.to_radians().cos(),
+            Stroke::new(1.0, visuals.weak_text_color()),
+        );
+    }
+    painter.circle_stroke(centre, radius, Stroke::new(1.5, visuals.strong_text_color()));
+    let dot = centre + egui::vec2(light.lu(), -light.lv()) * radius;
+    painter.line_segment([centre, dot], Stroke::new(1.0, visuals.weak_text_color()));
+    painter.circle_filled(dot, 5.0, Color32::from_rgb(255, 210, 80));
+    painter.circle_stroke(dot, 5.0, Stroke::new(1.0, Color32::BLACK));
+    changed
+}
+
+/// One control per parameter, built from the descriptors alone; `browse` is asked for a path
+/// when a path parameter's "Browse…" button is pressed. Returns whether any value changed.
+pub fn param_controls(
+    ui: &mut Ui,
+    descs: &[ParamDesc],
+    params: &mut Params,
+    browse: &mut dyn FnMut(&ParamDesc) -> Option<String>,
+) -> bool {
+    let mut changed = false;
+    for desc in descs {
+        let value = params.get(&desc.name).cloned().unwrap_or_else(|| desc.default.clone());
+        if let Some(new) = param_control(ui, desc, value.clone(), browse)
+            && new != value
+        {
+            params.set(desc.name.clone(), new);
+            changed = true;
+        }
+    }
+    changed
+}
+
+fn param_control(
+    ui: &mut Ui,
+    desc: &ParamDesc,
+    value: ParamValue,
+    browse: &mut dyn FnMut(&ParamDesc) -> Option<String>,
+) -> Option<ParamValue> {
+    let hint = desc.description.as_str();
+    match (&desc.kind, value) {
+        (ParamKind::Float { min, max, step }, ParamValue::Float(mut v)) => {
+            let mut slider = egui::Slider::new(&mut v, *min..=*max).text(&desc.label);
+            if *step > 0.0 {
+                slider = slider.step_by(f64::from(*step));
+            }
+            ui.add(slider).on_hover_text(hint);
+            Some(ParamValue::Float(v))
+        }
+        (ParamKind::Int { min, max }, ParamValue::Int(mut v)) => {
+            ui.add(egui::Slider::new(&mut v, *min..=*max).text(&desc.label)).on_hover_text(hint);
+            Some(ParamValue::Int(v))
+        }
+        (ParamKind::Bool, ParamValue::Bool(mut v)) => {
+            ui.checkbox(&mut v, &desc.label).on_hover_text(hint);
+            Some(ParamValue::Bool(v))
+        }
+        (ParamKind::Choice { options }, ParamValue::Choice(mut v)) => {
+            egui::ComboBox::from_label(&desc.label).selected_text(v.clone()).show_ui(ui, |ui| {
+                for option in options {
+                    ui.selectable_value(&mut v, option.clone(), option);
+                }
+            });
+            Some(ParamValue::Choice(v))
+        }
+        (ParamKind::Colour, ParamValue::Colour(mut rgb)) => {
+            ui.horizontal(|ui| {
+                let label = ui.label(&desc.label);
+                ui.color_edit_button_srgb(&mut rgb).labelled_by(label.id).on_hover_text(hint);
+            });
+            Some(ParamValue::Colour(rgb))
+        }
+        (ParamKind::Path, ParamValue::Path(mut path)) => {
+            ui.label(&desc.label).on_hover_text(hint);
+            ui.horizontal(|ui| {
+                let response = ui.add(egui::TextEdit::singleline(&mut path).desired_width(140.0).hint_text("none"));
+                response.widget_info(|| WidgetInfo::labeled(Role::TextInput, true, &desc.label));
+                if ui.button("Browse…").on_hover_text(hint).clicked()
+                    && let Some(chosen) = browse(desc)
+                {
+                    path = chosen;
+                }
+                if !path.is_empty() && ui.button("Clear").clicked() {
+                    path.clear();
+                }
+            });
+            Some(ParamValue::Path(path))
+        }
+        // A value of the wrong kind (an old saved state): show nothing, keep the default.
+        _ => Some(desc.default.clone()),
+    }
+}
+
+/// The reflectance function of map pixel (x, y): the colour it takes under every light
+/// direction, drawn as the hemisphere seen from above (lu right, lv up), `side` pixels square.
+/// Outside the disc is transparent. Uses the model's reference formula, not the effect.
+pub fn reflectance_image(map: &ReflectanceMap, x: u32, y: u32, side: usize) -> ColorImage {
+    let mut pixels = vec![Color32::TRANSPARENT; side * side];
+    let half = side as f32 / 2.0;
+    for (k, px) in pixels.iter_mut().enumerate() {
+        let p = pos2((k % side) as f32 + 0.5, (k / side) as f32 + 0.5);
+        let (lu, lv) = ((p.x - half) / half, (half - p.y) / half);
+        if lu * lu + lv * lv <= 1.0 {
+            let rgb = map.evaluate(x, y, Light::new(lu, lv)).map(|c| (c + 0.5).clamp(0.0, 255.0) as u8);
+            *px = Color32::from_rgb(rgb[0], rgb[1], rgb[2]);
+        }
+    }
+    ColorImage::new([side, side], pixels)
+}
+
+/// Draws a response's outline when it has keyboard focus (the image area takes arrow keys).
+pub fn focus_outline(ui: &Ui, response: &Response) {
+    if response.has_focus() {
+        ui.painter().rect_stroke(
+            response.rect.shrink(1.0),
+            0.0,
+            ui.visuals().selection.stroke,
+            egui::StrokeKind::Inside,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use ptm_core::synthetic;
+
+    use super::*;
+
+    #[test]
+    fn hemisphere_is_bright_where_the_surface_faces() {
+        // A surface tilted towards +u reflects most light coming from +u.
+        let map = synthetic::from_normals(4, 4, |_, _| [0.5, 0.0, 0.866], |_, _| [255; 3]).unwrap();
+        let img = reflectance_image(&map, 1, 1, 33);
+        let at = |i: usize, j: usize| img.pixels[j * 33 + i];
+        assert_eq!(at(0, 0), Color32::TRANSPARENT);
+        assert!(at(26, 16).r() > at(6, 16).r() + 40, "{:?} vs {:?}", at(26, 16), at(6, 16));
+    }
+}
