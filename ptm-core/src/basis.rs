@@ -153,6 +153,33 @@ mod tests {
     }
 
     #[test]
+    fn hsh_order_3_matches_the_cartesian_form() {
+        // Relight's trig-free form of the same basis (docs/formats.md §3.3), with k = √(lz/(1+lz)):
+        // an independent derivation that catches a wrong sign or factor in any term.
+        use std::f64::consts::PI;
+        for (az, el) in [(0.3f32, 1.2f32), (2.0, 0.5), (4.0, 0.9), (5.5, 0.2), (1.0, 1.5)] {
+            let light = Light::from_angles(az, el);
+            let [x, y, z] = light.direction().map(f64::from);
+            let k = (z / (1.0 + z)).sqrt();
+            let want = [
+                1.0 / (2.0 * PI).sqrt(),
+                (6.0 / PI).sqrt() * x * k,
+                (3.0 / (2.0 * PI)).sqrt() * (2.0 * z - 1.0),
+                (6.0 / PI).sqrt() * y * k,
+                -(30.0 / PI).sqrt() * (x * x - y * y) * z / (1.0 + z),
+                (30.0 / PI).sqrt() * x * (2.0 * z - 1.0) * k,
+                (5.0 / (2.0 * PI)).sqrt() * (6.0 * z * z - 6.0 * z + 1.0),
+                (30.0 / PI).sqrt() * y * (2.0 * z - 1.0) * k,
+                -2.0 * (30.0 / PI).sqrt() * x * y * z / (1.0 + z),
+            ];
+            let got = Basis::Hsh { order: 3 }.weights(light);
+            for (t, (g, w)) in got.as_slice().iter().zip(want).enumerate() {
+                assert!((f64::from(*g) - w).abs() < 1e-5, "term {t} at ({az}, {el}): {g} vs {w}");
+            }
+        }
+    }
+
+    #[test]
     fn hsh_grazing_light_is_clamped() {
         let a = Basis::Hsh { order: 2 }.weights(Light::new(1.0, 0.0));
         let b = Basis::Hsh { order: 2 }.weights(Light::from_angles(0.0, 0.04));

@@ -11,8 +11,11 @@
 
 pub mod convert;
 mod error;
+pub mod hsh;
 pub mod ptm;
 mod registry;
+pub mod relight;
+pub mod rti;
 
 pub use error::{ReadError, ReadErrorKind, WriteError, WriteErrorKind};
 pub use registry::{
@@ -28,5 +31,11 @@ fn register_builtins(registry: &mut Registry) {
     registry.add_reader(Box::new(ptm::jpeg::RefusedPtmReader));
     registry.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::LRGB));
     registry.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::RGB));
+    registry.add_reader(Box::new(rti::RtiReader));
+    registry.add_reader(Box::new(hsh::HshReader));
+    registry.add_reader(Box::new(relight::RelightReader));
+    registry.add_writer(Box::new(rti::RtiWriter));
+    registry.add_writer(Box::new(hsh::HshWriter));
+    registry.add_writer(Box::new(relight::RelightWriter));
     let _ = registry;
 }

@@ -5,3 +5,4 @@ mod fixtures;
 mod jpeg;
 mod plugins;
 mod effects;
+mod rti;
