@@ -6,3 +6,7 @@ mod jpeg;
 mod plugins;
 mod effects;
 mod rti;
+mod cli_ptm;
+mod hello_example;
+mod ptm_files;
+mod robustness;
