@@ -4,15 +4,16 @@
 # wasm-opt (binaryen) when it is there, and web/index.html. Serve it with scripts/web-serve.sh.
 #
 # Installs what it needs when missing, and nothing else: the Rust target (rustup),
-# wasm-bindgen-cli at exactly the version Cargo.lock pins (crates.io), binaryen (Debian).
+# wasm-bindgen-cli at exactly the version Cargo.lock pins (crates.io), binaryen's wasm-opt
+# (npm, into web/test/node_modules).
 # Safe to run again. Environment: DIST (output folder), CARGO_TARGET_DIR (cargo's folder),
-# WASM_OPT=0 (skip wasm-opt).
+# WASM_OPT=1 (run wasm-opt; off by default until its output has passed the browser test).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 dist=${DIST:-dist}
 target_dir=${CARGO_TARGET_DIR:-target}
-sudo=""
-[ "$(id -u)" -ne 0 ] && sudo="sudo"
+# The oldest wasm-opt whose output was checked in the browser (binaryen 108 breaks the page).
+min_wasm_opt=132
 
 rustup target list --installed | grep -qx wasm32-unknown-unknown || rustup target add wasm32-unknown-unknown
 
@@ -29,11 +30,20 @@ if [ "$(wasm-bindgen --version 2>/dev/null | awk '{print $2}')" != "$wanted" ]; 
     # of C compilation (aws-lc).
     cargo install wasm-bindgen-cli --version "$wanted" --no-default-features
 fi
-if [ "${WASM_OPT:-1}" != 0 ] && ! command -v wasm-opt >/dev/null; then
-    echo "web-build: installing binaryen (wasm-opt)"
-    $sudo apt-get update -qq || true
-    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends binaryen \
-        || echo "web-build: binaryen not installed; the .wasm stays unoptimised"
+# wasm-opt from npm's binaryen (pinned in web/test/package-lock.json): Debian 12's binaryen 108
+# mistranslates the reference-types table that wasm-bindgen's glue fills, and the page then
+# fails to start ("WebAssembly.Table.set(): Argument 1 is invalid").
+wasm_opt=""
+if [ "${WASM_OPT:-0}" = 1 ]; then
+    [ -x web/test/node_modules/.bin/wasm-opt ] || (cd web/test && npm ci --no-audit --no-fund) \
+        || echo "web-build: npm could not install binaryen"
+    candidate=web/test/node_modules/.bin/wasm-opt
+    version=$("$candidate" --version 2>/dev/null | awk '{print $3}')
+    if [ "${version:-0}" -ge "$min_wasm_opt" ] 2>/dev/null; then
+        wasm_opt=$candidate
+    else
+        echo "web-build: no wasm-opt ≥ $min_wasm_opt (found '${version:-none}'); the .wasm stays unoptimised"
+    fi
 fi
 
 # Debug line tables would only be stripped again by wasm-bindgen. SIMD128 lets the relighting
@@ -50,9 +60,9 @@ rm -rf "$dist"
 mkdir -p "$dist"
 wasm-bindgen --target web --no-typescript --out-dir "$dist" --out-name ptm_viewer "$raw"
 wasm="$dist/ptm_viewer_bg.wasm"
-if [ "${WASM_OPT:-1}" != 0 ] && command -v wasm-opt >/dev/null; then
+if [ -n "$wasm_opt" ]; then
     # -O3 rather than -Oz: frame time matters more than a few hundred KiB.
-    wasm-opt -O3 --enable-simd --enable-bulk-memory --enable-nontrapping-float-to-int --enable-sign-ext \
+    "$wasm_opt" -O3 --enable-simd --enable-bulk-memory --enable-nontrapping-float-to-int --enable-sign-ext \
         --enable-mutable-globals --enable-reference-types --enable-multivalue "$wasm" -o "$wasm.opt"
     mv "$wasm.opt" "$wasm"
 fi
