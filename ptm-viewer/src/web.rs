@@ -72,11 +72,7 @@ async fn run(request: PageRequest) -> Result<(), String> {
         .dyn_into::<web_sys::HtmlCanvasElement>()
         .map_err(|_| format!("#{CANVAS_ID} is not a canvas"))?;
     eframe::WebRunner::new()
-        .start(
-            canvas,
-            eframe::WebOptions::default(),
-            Box::new(move |cc| Ok(Box::new(WebViewer::new(cc, request)))),
-        )
+        .start(canvas, eframe::WebOptions::default(), Box::new(move |cc| Ok(Box::new(WebViewer::new(cc, request)))))
         .await
         .map_err(|e| format!("{e:?}"))
 }
