@@ -103,7 +103,13 @@ impl FormatReader for RawPtmReader {
             let present = len.saturating_sub(header.body_offset);
             if present < body_len {
                 return Err(ctx.error(ReadErrorKind::Truncated {
-                    what: format!("the {} body ({}×{}, {})", header.format, header.width, header.height, body.description()),
+                    what: format!(
+                        "the {} body ({}×{}, {})",
+                        header.format,
+                        header.width,
+                        header.height,
+                        body.description()
+                    ),
                     offset: header.body_offset,
                     expected: body_len,
                     found: present,
@@ -129,7 +135,8 @@ impl FormatReader for RawPtmReader {
                 (coefficients.into(), albedo.into())
             }
             Body::Rgb => {
-                let mut channels = [new_planes::<TERMS>(pixels), new_planes::<TERMS>(pixels), new_planes::<TERMS>(pixels)];
+                let mut channels =
+                    [new_planes::<TERMS>(pixels), new_planes::<TERMS>(pixels), new_planes::<TERMS>(pixels)];
                 for (channel, what) in channels.iter_mut().zip(["the red block", "the green block", "the blue block"]) {
                     body_reader.block(what, slices(channel))?;
                 }

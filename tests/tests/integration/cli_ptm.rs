@@ -139,7 +139,8 @@ fn convert_round_trips_and_converts_layouts() {
     let dir = tempfile::tempdir().unwrap();
     let input = fixture("encoded-8x5/RGB.ptm");
     let same = dir.path().join("same.ptm");
-    let result = run_ptm(["convert".as_ref(), input.as_os_str(), same.as_os_str(), "--format".as_ref(), "rgb".as_ref()]);
+    let result =
+        run_ptm(["convert".as_ref(), input.as_os_str(), same.as_os_str(), "--format".as_ref(), "rgb".as_ref()]);
     assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
     let (a, b) = (parse(&input), parse(&same));
     assert_eq!(a.body, b.body);
@@ -147,7 +148,8 @@ fn convert_round_trips_and_converts_layouts() {
 
     // RGB → LRGB (luminance split) is lossy but close: compare the relit images.
     let lrgb = dir.path().join("lrgb.ptm");
-    let result = run_ptm(["convert".as_ref(), input.as_os_str(), lrgb.as_os_str(), "--format".as_ref(), "LRGB".as_ref()]);
+    let result =
+        run_ptm(["convert".as_ref(), input.as_os_str(), lrgb.as_os_str(), "--format".as_ref(), "LRGB".as_ref()]);
     assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
     let converted = parse(&lrgb);
     assert!(!converted.rgb_layout);
@@ -193,7 +195,14 @@ fn errors_exit_non_zero_with_a_message_naming_the_file() {
     let message = String::from_utf8_lossy(&result.stderr);
     assert!(message.contains("LRGB") && message.contains("RGB"), "{message}");
 
-    let result = run_ptm(["render".as_ref(), fixture("encoded-8x5/LRGB.ptm").as_os_str(), "--light".as_ref(), "2,2".as_ref(), "-o".as_ref(), out.as_os_str()]);
+    let result = run_ptm([
+        "render".as_ref(),
+        fixture("encoded-8x5/LRGB.ptm").as_os_str(),
+        "--light".as_ref(),
+        "2,2".as_ref(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
     assert!(!result.status.success());
     assert!(String::from_utf8_lossy(&result.stderr).contains("unit circle"));
 }

@@ -75,10 +75,7 @@ fn hp_header_layout_is_kept_for_strict_readers() {
     registry.writer("LRGB").unwrap().write(&map, &mut written, &WriteOptions::default()).unwrap();
     let offset = header_of(&original).body_offset as usize;
     // HP's own header comes back byte for byte.
-    assert_eq!(
-        String::from_utf8_lossy(&written[..offset]),
-        String::from_utf8_lossy(&original[..offset])
-    );
+    assert_eq!(String::from_utf8_lossy(&written[..offset]), String::from_utf8_lossy(&original[..offset]));
 }
 
 #[test]
@@ -112,7 +109,8 @@ fn crlf_shared_lines_and_float_biases_read_the_same_body() {
     let scales: Vec<String> = h.scale.iter().map(f32::to_string).collect();
     // Width and height on one line, scale and bias on one line, CR LF endings, trailing
     // spaces, and a bias given as a float.
-    let text = format!("PTM_1.2 \r\nPTM_FORMAT_LRGB\r\n8 5\r\n{} 218.5 114 -3044 -8127 -5508 -370 \r\n", scales.join(" "));
+    let text =
+        format!("PTM_1.2 \r\nPTM_FORMAT_LRGB\r\n8 5\r\n{} 218.5 114 -3044 -8127 -5508 -370 \r\n", scales.join(" "));
     let mut file = text.into_bytes();
     file.extend_from_slice(&original[h.body_offset as usize..]);
     let map = registry.read_bytes(&file, "crlf.ptm").unwrap().map;
