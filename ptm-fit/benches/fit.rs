@@ -29,9 +29,10 @@ fn status_kib(field: &str) -> Option<u64> {
 fn cpu_seconds() -> f64 {
     let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
     let after_name = stat.rsplit_once(')').map_or("", |(_, rest)| rest);
-    let fields: Vec<f64> = after_name.split_whitespace().filter_map(|f| f.parse().ok()).collect();
+    let fields: Vec<&str> = after_name.split_whitespace().collect();
     // Fields 14 and 15 of the file (utime, stime) are the 12th and 13th after the name.
-    fields.get(11).zip(fields.get(12)).map_or(f64::NAN, |(u, s)| (u + s) / 100.0)
+    let ticks = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    (ticks(11) + ticks(12)) / 100.0
 }
 
 /// Resets VmHWM to the current resident size (Linux: writing 5 to clear_refs).
