@@ -164,14 +164,31 @@ pub fn to_byte(v: f32) -> u8 {
     (v + 0.5) as u8
 }
 
+/// Writes packed RGBA words to the output bytes.
+#[inline(always)]
+fn store_words(out: &mut [u8], words: &[u32]) {
+    for (px, w) in out.chunks_exact_mut(4).zip(words) {
+        px.copy_from_slice(&w.to_le_bytes());
+    }
+}
+
+/// One opaque RGBA pixel as a little-endian word.
+#[inline(always)]
+fn word(r: f32, g: f32, b: f32) -> u32 {
+    u32::from(to_byte(r)) | u32::from(to_byte(g)) << 8 | u32::from(to_byte(b)) << 16 | 0xff00_0000
+}
+
 /// Writes RGBA pixels (alpha 255) from three channel slices of `out.len() / 4` values.
 #[inline(always)]
 pub fn store_rgb(out: &mut [u8], r: &[f32], g: &[f32], b: &[f32]) {
     let n = out.len() / 4;
     let (r, g, b) = (&r[..n], &g[..n], &b[..n]);
-    for (i, px) in out.chunks_exact_mut(4).enumerate() {
-        px.copy_from_slice(&[to_byte(r[i]), to_byte(g[i]), to_byte(b[i]), 255]);
+    let mut words = [0u32; CHUNK];
+    // Packing into words first keeps the arithmetic loop free of byte shuffles, so it vectorises.
+    for (i, w) in words[..n].iter_mut().enumerate() {
+        *w = word(r[i], g[i], b[i]);
     }
+    store_words(out, &words[..n]);
 }
 
 /// Writes RGBA pixels `colour_c · value · scale`, the LRGB rule (colour bytes times a luminance).
@@ -180,15 +197,12 @@ pub fn store_modulated(out: &mut [u8], value: &[f32], colour: [&[u8]; 3], scale:
     let n = out.len() / 4;
     let v = &value[..n];
     let [r, g, b] = colour.map(|c| &c[..n]);
-    for (i, px) in out.chunks_exact_mut(4).enumerate() {
+    let mut words = [0u32; CHUNK];
+    for (i, w) in words[..n].iter_mut().enumerate() {
         let l = v[i] * scale;
-        px.copy_from_slice(&[
-            to_byte(f32::from(r[i]) * l),
-            to_byte(f32::from(g[i]) * l),
-            to_byte(f32::from(b[i]) * l),
-            255,
-        ]);
+        *w = word(f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l);
     }
+    store_words(out, &words[..n]);
 }
 
 /// Per-span working memory: gather buffers and channel values, on the stack of the caller.
