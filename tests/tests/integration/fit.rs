@@ -46,16 +46,18 @@ fn fixture_fit_renders_like_hps_own_fit() {
     let capture_lights: Vec<Light> = capture.photos().iter().map(|p| p.light).collect();
     let (worst, rms) = render_difference(&ours, &hp, &capture_lights);
     eprintln!("ours vs HP at the 12 capture lights: worst {worst:.2}, rms {rms:.3}");
-    assert!(worst <= 4.0 && rms <= 1.2, "at the capture lights: worst {worst}, rms {rms}");
+    // Measured: worst 1.35, RMS 0.43 grey levels (of 255), at the capture's lights and between them.
+    assert!(worst <= 2.0 && rms <= 0.6, "at the capture lights: worst {worst}, rms {rms}");
     let (worst, rms) = render_difference(&ours, &hp, &lights_between_the_fixture_lights());
     eprintln!("ours vs HP between the capture lights: worst {worst:.2}, rms {rms:.3}");
-    assert!(worst <= 4.0 && rms <= 1.2, "between the capture lights: worst {worst}, rms {rms}");
+    assert!(worst <= 2.0 && rms <= 0.6, "between the capture lights: worst {worst}, rms {rms}");
     // Far from every light of the capture (all within 16° of the horizon) both fits
     // extrapolate; they still agree to a few grey levels.
     let overhead: Vec<Light> = (0..8).map(|i| Light::from_angles(i as f32 * 0.785, 1.2)).collect();
     let (worst, rms) = render_difference(&ours, &hp, &overhead);
     eprintln!("ours vs HP at high lights: worst {worst:.2}, rms {rms:.3}");
-    assert!(worst <= 12.0 && rms <= 5.0, "at high lights: worst {worst}, rms {rms}");
+    // Measured: worst 4.77, RMS 1.41.
+    assert!(worst <= 6.0 && rms <= 2.0, "at high lights: worst {worst}, rms {rms}");
     // HP's split: the colour block holds the source colour (the brightest photograph).
     let brightest = &capture.photos()[0].pixels;
     for i in 0..ours.pixel_count() {
