@@ -409,8 +409,10 @@ fn crop_to_multiple_of_8_keeps_the_left_columns() {
         &WriteOptions { jpeg_quality: 90, crop_width_to_multiple_of_8: true },
     );
     assert!(e.unwrap_err().to_string().contains("leaves none"));
-    let e = registry.writer("JPEG_RGB").unwrap().write(&map, &mut Vec::new(), &WriteOptions::default());
-    assert!(e.unwrap_err().to_string().contains("the map is LRGB, the format RGB"));
+    // An LRGB map written as JPEG_RGB goes through the layout conversion of ptm_io::convert.
+    let mut rgb = Vec::new();
+    registry.writer("JPEG_RGB").unwrap().write(&map, &mut rgb, &WriteOptions::default()).unwrap();
+    assert_eq!(read(&rgb).unwrap().map.layout(), ColorLayout::Rgb);
 }
 
 fn error_of(bytes: &[u8]) -> String {
@@ -560,9 +562,9 @@ fn cli_info_shows_the_compression_fields_and_convert_writes_jpeg() {
         std::ffi::OsStr::new("--format"),
         std::ffi::OsStr::new("JPEG_RGB"),
     ]);
-    // An LRGB map is not silently turned into RGB: the writer says why.
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("the map is LRGB, the format RGB"));
+    // LRGB to RGB goes through the layout conversion.
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(registry().open(&target).unwrap().map.source().format, "PTM_FORMAT_JPEG_RGB");
     let out = ptm_tests::run_ptm([
         std::ffi::OsStr::new("convert"),
         jpeg.as_os_str(),

@@ -7,7 +7,7 @@ use std::io::Write;
 
 use image::ExtendedColorType;
 use image::codecs::jpeg::JpegEncoder;
-use ptm_core::{Basis, ColorLayout, QuantConvention, ReflectanceMap};
+use ptm_core::{ColorLayout, ReflectanceMap};
 
 use super::{JPEG_LRGB, JPEG_RGB, for_each_plane};
 use crate::{FormatWriter, WriteErrorKind, WriteOptions};
@@ -52,17 +52,12 @@ impl FormatWriter for JpegPtmWriter {
     }
 
     fn write(&self, map: &ReflectanceMap, out: &mut dyn Write, options: &WriteOptions) -> Result<(), WriteErrorKind> {
-        if map.basis() != Basis::Ptm {
-            return Err(self.incompatible(map, "PTM files hold only the PTM (biquadratic) basis"));
-        }
-        if map.layout() != self.layout {
-            return Err(self
-                .incompatible(map, format!("the map is {}, the format {}", map.layout().name(), self.layout.name())));
-        }
+        // Another layout (or HSH-style scale and bias) goes through the shared conversion, as
+        // for the raw writers; HSH maps are refused there.
+        let converted =
+            crate::convert::to_ptm_layout(map, self.layout).map_err(|e| self.incompatible(map, e.to_string()))?;
+        let map: &ReflectanceMap = &converted;
         let q = map.quantisation();
-        if q.convention != QuantConvention::PtmScaleBias {
-            return Err(self.incompatible(map, "its scale and bias are not PTM's (byte − bias) · scale"));
-        }
         let quality = options.jpeg_quality;
         if !(1..=100).contains(&quality) {
             return Err(self.incompatible(map, format!("JPEG quality must be 1 to 100, not {quality}")));
