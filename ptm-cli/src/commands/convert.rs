@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
+use clap::builder::PossibleValuesParser;
 use ptm_io::{Registry, WriteOptions};
 
 /// Arguments of `ptm convert`.
@@ -12,8 +13,9 @@ pub struct Args {
     input: PathBuf,
     /// The file (or directory) to write.
     output: PathBuf,
-    /// The format to write (see `ptm convert --help` for the list).
-    #[arg(long)]
+    /// The format to write. Maps of another colour layout are converted where that is
+    /// meaningful (docs/formats-supported.md).
+    #[arg(long, ignore_case = true, value_parser = PossibleValuesParser::new(writer_names()))]
     format: String,
     /// JPEG quality for the JPEG-based formats (1 to 100).
     #[arg(long, default_value_t = 90, value_parser = clap::value_parser!(u8).range(1..=100))]
@@ -23,12 +25,20 @@ pub struct Args {
     crop_width_to_multiple_of_8: bool,
 }
 
+/// The names of the built-in writers, for `--help` and for checking `--format`.
+fn writer_names() -> Vec<&'static str> {
+    Registry::with_builtins().writers().map(|w| w.name()).collect()
+}
+
 /// Reads one format and writes another.
 pub fn run(args: Args) -> Result<()> {
     let registry = Registry::with_builtins();
     let map = super::open_map(&args.input)?;
     let options =
         WriteOptions { jpeg_quality: args.quality, crop_width_to_multiple_of_8: args.crop_width_to_multiple_of_8 };
-    registry.save(&map, &args.output, &args.format, &options)?;
+    let spinner = super::progress::spinner(format!("writing {}", args.output.display()));
+    let saved = registry.save(&map, &args.output, &args.format, &options);
+    spinner.finish_and_clear();
+    saved?;
     Ok(())
 }

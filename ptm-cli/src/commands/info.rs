@@ -34,6 +34,7 @@ pub fn run(args: Args) -> Result<()> {
     for (label, value) in &src.details {
         println!("{:<10} {value}", format!("{label}:"));
     }
-    println!("memory:    {} bytes", map.bytes_in_memory());
+    let bytes = map.bytes_in_memory();
+    println!("memory:    {bytes} bytes ({:.1} MiB)", bytes as f64 / f64::from(1 << 20));
     Ok(())
 }

@@ -6,6 +6,7 @@ pub mod fit;
 pub mod effects;
 pub mod info;
 pub mod normals;
+pub mod progress;
 pub mod plugins;
 pub mod render;
 
@@ -14,9 +15,16 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use ptm_core::ReflectanceMap;
 
-/// Opens a map with the built-in readers and prints the reader's warnings.
+/// Opens a map with the built-in readers, with a progress bar, and prints the reader's warnings.
 pub fn open_map(path: &Path) -> Result<ReflectanceMap> {
-    let loaded = ptm_io::open(path)?;
+    let bar = progress::bytes(format!("reading {}", path.display()));
+    let mut report = |done: u64, total: u64| {
+        bar.set_length(total);
+        bar.set_position(done);
+    };
+    let loaded = ptm_io::Registry::with_builtins().open_with_progress(path, Some(&mut report));
+    bar.finish_and_clear();
+    let loaded = loaded?;
     for w in &loaded.warnings {
         eprintln!("ptm: warning: {}: {w}", path.display());
     }
