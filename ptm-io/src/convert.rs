@@ -169,9 +169,9 @@ fn requantise(
     }
     let mut planes = vec![vec![0u8; pixels]; channels * TERMS];
     for p in 0..pixels {
-        for c in 0..channels {
-            for (k, v) in value(p, c).into_iter().enumerate() {
-                planes[c * TERMS + k][p] = (v / scale[k] + bias[k]).round().clamp(0.0, 255.0) as u8;
+        for (c, channel_planes) in planes.chunks_mut(TERMS).enumerate() {
+            for ((plane, v), (s, b)) in channel_planes.iter_mut().zip(value(p, c)).zip(scale.iter().zip(&bias)) {
+                plane[p] = (v / s + b).round().clamp(0.0, 255.0) as u8;
             }
         }
     }

@@ -24,13 +24,13 @@ pub use registry::{
 
 /// Adds every built-in reader and writer, in the order they are asked.
 fn register_builtins(registry: &mut Registry) {
+    registry.add_reader(Box::new(ptm::raw::RawPtmReader));
+    registry.add_writer(Box::new(ptm::raw_write::RawPtmWriter::LRGB));
+    registry.add_writer(Box::new(ptm::raw_write::RawPtmWriter::RGB));
     registry.add_reader(Box::new(ptm::jpeg::JpegPtmReader));
     registry.add_reader(Box::new(ptm::jpeg::RefusedPtmReader));
     registry.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::LRGB));
     registry.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::RGB));
-    registry.add_reader(Box::new(ptm::raw::RawPtmReader));
-    registry.add_writer(Box::new(ptm::raw_write::RawPtmWriter::LRGB));
-    registry.add_writer(Box::new(ptm::raw_write::RawPtmWriter::RGB));
     registry.add_reader(Box::new(rti::RtiReader));
     registry.add_reader(Box::new(hsh::HshReader));
     registry.add_reader(Box::new(relight::RelightReader));

@@ -27,9 +27,9 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-mod effect;
 pub mod baseline;
 pub mod blur;
+mod effect;
 pub mod effects;
 pub mod envmap;
 mod error;

@@ -40,6 +40,7 @@ pub struct RenderRequest {
 }
 
 /// A rendered view.
+#[derive(Debug)]
 pub struct RenderOutput {
     /// The request's generation.
     pub generation: u64,

@@ -330,7 +330,8 @@ impl ViewerApp {
                 map.height(),
                 map.layout().name(),
                 map.basis().label()
-            ));
+            ))
+            .on_hover_text(format!("format: {} · read by: {}", map.source().format, self.doc.reader));
             ui.separator();
             match self.cursor_pixel {
                 Some([x, y]) => ui.label(format!("pixel ({x}, {y})")),

@@ -53,7 +53,7 @@ impl ViewTransform {
     pub fn pixel_at(&self, viewport: Rect, map_size: [u32; 2], screen: Pos2) -> Option<[u32; 2]> {
         let p = self.screen_to_map(viewport, screen);
         let inside = p.x >= 0.0 && p.y >= 0.0 && p.x < map_size[0] as f32 && p.y < map_size[1] as f32;
-        inside.then(|| [p.x as u32, p.y as u32])
+        inside.then_some([p.x as u32, p.y as u32])
     }
 
     /// Zooms by `factor`, keeping the map point under `anchor` where it is on screen.

@@ -2,12 +2,12 @@
 
 pub mod bench;
 pub mod convert;
-pub mod fit;
 pub mod effects;
+pub mod fit;
 pub mod info;
 pub mod normals;
-pub mod progress;
 pub mod plugins;
+pub mod progress;
 pub mod render;
 
 use std::path::Path;

@@ -1,12 +1,12 @@
 //! The integration tests, one module per area (as ripgrep groups them).
 
+mod cli_ptm;
+mod effects;
 mod fit;
 mod fixtures;
+mod hello_example;
 mod jpeg;
 mod plugins;
-mod effects;
-mod rti;
-mod cli_ptm;
-mod hello_example;
 mod ptm_files;
 mod robustness;
+mod rti;

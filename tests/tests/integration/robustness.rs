@@ -75,7 +75,8 @@ fn mutate(original: &[u8], rng: &mut SeededRng) -> Vec<u8> {
     for _ in 0..edits {
         let len = bytes.len().max(1) as u64;
         // Half of the edits go into the first 128 bytes, where the header is.
-        let at = if rng.next_u64() % 2 == 0 { rng.next_u64() % len.min(128) } else { rng.next_u64() % len } as usize;
+        let at = if rng.next_u64().is_multiple_of(2) { rng.next_u64() % len.min(128) } else { rng.next_u64() % len }
+            as usize;
         let interesting = INTERESTING[(rng.next_u64() % INTERESTING.len() as u64) as usize];
         let random = rng.next_u64() as u8;
         match rng.next_u64() % 6 {
