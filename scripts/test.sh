@@ -14,6 +14,13 @@ export LIBGL_ALWAYS_SOFTWARE=1
 cargo build --workspace --all-targets
 cargo test --workspace --no-fail-fast
 
+# The real viewer in a real window under Xvfb: it opens a fixture, renders a few frames, saves a
+# screenshot of its window and exits on its own; the PNG must show a picture, not a blank.
+mkdir -p target/viewer
+timeout 300 xvfb-run -a -s "-screen 0 1280x800x24" \
+    cargo run -q -p ptm-viewer -- tests/fixtures/encoded-8x5/LRGB.ptm --screenshot target/viewer/screenshot.png
+cargo run -q -p ptm-viewer --example png_stats -- target/viewer/screenshot.png --min-colours 64
+
 # The web viewer (docs/web.md): the wasm build, served on loopback and driven in headless
 # Chromium; screenshots go to target/web-screenshots/. It needs ptm-viewer in the workspace.
 packages=$(cargo metadata --no-deps --format-version 1)
