@@ -38,10 +38,17 @@ pub fn target_dir() -> PathBuf {
 }
 
 /// Builds (once per test process) and returns the path of the `ptm` binary of this profile.
+/// `scripts/test.sh` has just built every target and names the binary in `PTM_TEST_BINARY`,
+/// because `cargo build -p ptm-cli` alone resolves other features and would build it again.
 pub fn ptm_binary() -> PathBuf {
     static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     BUILT
         .get_or_init(|| {
+            if let Some(prebuilt) = std::env::var_os("PTM_TEST_BINARY").map(PathBuf::from)
+                && prebuilt.is_file()
+            {
+                return prebuilt;
+            }
             let profile_dir = target_dir();
             let release = profile_dir.file_name().is_some_and(|n| n == "release");
             let mut cmd = Command::new(env!("CARGO"));

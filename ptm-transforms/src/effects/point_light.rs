@@ -4,7 +4,7 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use ptm_core::{Affine, Basis, ColorLayout, ReflectanceMap};
+use ptm_core::{Affine, Basis, Light, ReflectanceMap};
 
 use super::shared::{AMBIENT, ambient_param};
 use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, render_spans};
@@ -17,7 +17,9 @@ const FALLOFF: &str = "falloff";
 /// picks the spot: the light disc maps onto the image) and `height` × the image's longer side
 /// above the surface. Each pixel gets its own direction l = normalise(light − pixel), and the
 /// biquadratic is evaluated with it. With fall-off, intensity × (height / distance)², which is
-/// 1 right under the light.
+/// 1 right under the light. PTM maps evaluate the biquadratic directly; other bases (HSH)
+/// compute the basis weights of each pixel's own direction, which costs trigonometry per pixel
+/// but is the same formula.
 pub struct PointLight {
     info: EffectInfo,
 }
@@ -45,16 +47,6 @@ impl PointLight {
 impl Effect for PointLight {
     fn info(&self) -> &EffectInfo {
         &self.info
-    }
-
-    fn supports(&self, basis: Basis, _layout: ColorLayout) -> Result<(), String> {
-        match basis {
-            Basis::Ptm => Ok(()),
-            Basis::Hsh { .. } => Err(
-                "the point light evaluates the basis with a new direction at every pixel, which is cheap for the PTM biquadratic only"
-                    .into(),
-            ),
-        }
     }
 
     fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
@@ -120,6 +112,11 @@ impl SpanKernel for PointKernel<'_> {
             *v = dy * inv;
             *f = if falloff { d * d * inv * inv } else { 1.0 };
         }
+        if map.basis() != Basis::Ptm {
+            self.span_any_basis(span);
+            self.scratch.store_lit(map, span, px);
+            return;
+        }
         for ch in 0..map.layout().coefficient_channels() {
             let mut a: [&[u8]; 6] = [&[]; 6];
             for ((a, b), k) in a.iter_mut().zip(self.bytes.iter_mut()).zip(0..6) {
@@ -135,5 +132,28 @@ impl SpanKernel for PointKernel<'_> {
             }
         }
         self.scratch.store_lit(map, span, px);
+    }
+}
+
+impl PointKernel<'_> {
+    /// Any linear basis: the weights of each pixel's own light direction, dotted with its
+    /// dequantised coefficients.
+    fn span_any_basis(&mut self, span: Span) {
+        let map = self.map;
+        let basis = map.basis();
+        let terms = basis.term_count();
+        let overhead = basis.weights(Light::OVERHEAD);
+        let quantisation = map.quantisation();
+        for i in 0..span.len {
+            let (u, v, f) = (self.dir[0][i], self.dir[1][i], self.dir[2][i]);
+            let weights = basis.weights(Light::new(u, v)).add_scaled(&overhead, self.ambient / f.max(1e-6));
+            let index = span.start + i * span.step;
+            for ch in 0..map.layout().coefficient_channels() {
+                let value: f32 = (0..terms)
+                    .map(|k| quantisation.affine(k).apply(map.plane(ch, k)[index]) * weights.as_slice()[k])
+                    .sum();
+                self.scratch.lit[ch][i] = f * value;
+            }
+        }
     }
 }

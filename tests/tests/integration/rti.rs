@@ -507,12 +507,27 @@ fn effects_on_hsh_maps() {
         }
     }
     // The effects that need only "evaluate under a light" and normals work on HSH.
-    for name in ["directional", "specular", "environment", "normals"] {
+    for name in ["directional", "specular", "point-light", "environment", "normals"] {
         assert!(works.contains(&name.to_owned()), "{name} should work on HSH: refused {refused:?}");
     }
     // PTM-only effects say so.
     let diffuse = refused.iter().find(|(n, _)| n == "diffuse-gain").expect("diffuse gain refuses HSH");
     assert!(diffuse.1.contains("PTM"), "{}", diffuse.1);
+    // The point light on HSH: each pixel is the map's own evaluation under the direction from
+    // that pixel to the light (placed as docs/effects.md says, 0.5 × the longer side high).
+    let light = Light::new(0.2, -0.4);
+    let point = render(&map, "point-light", light);
+    let (w, h) = (32.0f32, 20.0f32);
+    let (lx, ly, d) = (w * (1.0 + light.lu()) / 2.0, h * (1.0 + light.lv()) / 2.0, 0.5 * w);
+    for (x, y) in [(0u32, 0u32), (7, 3), (31, 19), (16, 10)] {
+        let (dx, dy) = (lx - (x as f32 + 0.5), ly - (h - (y as f32 + 0.5)));
+        let len = (dx * dx + dy * dy + d * d).sqrt();
+        let want = map.evaluate(x, y, Light::new(dx / len, dy / len));
+        let i = 4 * (y as usize * 32 + x as usize);
+        for c in 0..3 {
+            assert!((f32::from(point[i + c]) - want[c].clamp(0.0, 255.0)).abs() <= 1.0, "point light at ({x},{y})");
+        }
+    }
     // Directional on HSH is the map's own evaluation.
     let rgba = render(&map, "directional", Light::new(-0.3, 0.5));
     let want = map.evaluate(7, 3, Light::new(-0.3, 0.5));
