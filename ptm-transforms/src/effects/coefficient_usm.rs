@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use ptm_core::ReflectanceMap;
+use ptm_core::{Basis, ColorLayout, ReflectanceMap};
 
 use super::highpass::{Combine, Sharpened, usm_params};
 use super::shared::ambient_param;
@@ -23,9 +23,7 @@ impl CoefficientUsm {
             info: EffectInfo {
                 name: "coefficient-usm".into(),
                 label: "Coefficient unsharp masking".into(),
-                description:
-                    "Sharpens every coefficient plane, a + g·(a − blur(a)), then relights: all layouts and bases."
-                        .into(),
+                description: "Sharpens every coefficient plane of a PTM, a + g·(a − blur(a)), then relights.".into(),
                 params,
                 follows_light: true,
                 locality: Locality::Pointwise,
@@ -37,6 +35,17 @@ impl CoefficientUsm {
 impl Effect for CoefficientUsm {
     fn info(&self) -> &EffectInfo {
         &self.info
+    }
+
+    fn supports(&self, basis: Basis, _layout: ColorLayout) -> Result<(), String> {
+        match basis {
+            Basis::Ptm => Ok(()),
+            Basis::Hsh { .. } => {
+                Err("coefficient unsharp masking is defined on the six PTM coefficient planes (RTIViewer's \
+                 mode); for HSH maps use image-usm or normal-usm"
+                    .into())
+            }
+        }
     }
 
     fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {

@@ -58,7 +58,7 @@ impl Effect for DiffuseGain {
         match basis {
             Basis::Ptm => Ok(()),
             Basis::Hsh { .. } => Err(
-                "diffuse gain scales the curvature terms a0, a1, a2 of the PTM biquadratic; hemispherical harmonics have no such terms (try coefficient-usm or specular)"
+                "diffuse gain scales the curvature terms a0, a1, a2 of the PTM biquadratic; hemispherical harmonics have no such terms (try image-usm or specular)"
                     .into(),
             ),
         }

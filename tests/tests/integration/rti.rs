@@ -513,6 +513,8 @@ fn effects_on_hsh_maps() {
     // PTM-only effects say so.
     let diffuse = refused.iter().find(|(n, _)| n == "diffuse-gain").expect("diffuse gain refuses HSH");
     assert!(diffuse.1.contains("PTM"), "{}", diffuse.1);
+    let coefficient = refused.iter().find(|(n, _)| n == "coefficient-usm").expect("coefficient USM refuses HSH");
+    assert!(coefficient.1.contains("PTM"), "{}", coefficient.1);
     // The point light on HSH: each pixel is the map's own evaluation under the direction from
     // that pixel to the light (placed as docs/effects.md says, 0.5 × the longer side high).
     let light = Light::new(0.2, -0.4);
