@@ -11,6 +11,7 @@
 
 pub mod convert;
 mod error;
+mod header_lines;
 pub mod hsh;
 pub mod ptm;
 mod registry;

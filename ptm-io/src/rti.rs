@@ -19,10 +19,8 @@ use std::io::{BufRead, Read, Write};
 
 use ptm_core::{Basis, ColorLayout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 
+use crate::header_lines::HeaderLines;
 use crate::{FormatReader, FormatWriter, ReadContext, ReadError, ReadErrorKind, WriteErrorKind, WriteOptions};
-
-/// The longest header line accepted, so that binary data is not read as one huge line.
-const MAX_LINE: u64 = 64 * 1024;
 
 /// The most header lines (comments included) before the numbers must have appeared.
 const MAX_HEADER_LINES: usize = 10_000;
@@ -72,40 +70,6 @@ pub(crate) fn hsh_order(terms: usize) -> Option<u8> {
     (1..=4u8).find(|&o| usize::from(o * o) == terms)
 }
 
-/// Lines of a text header, with the line number and byte offset kept for messages.
-struct HeaderLines<'r, 'c, 'a> {
-    input: &'r mut dyn BufRead,
-    ctx: &'c ReadContext<'a>,
-    line: usize,
-    offset: u64,
-    buf: Vec<u8>,
-}
-
-impl HeaderLines<'_, '_, '_> {
-    fn next_line(&mut self, wanted: &str) -> Result<String, ReadError> {
-        self.buf.clear();
-        let n = Read::take(&mut *self.input, MAX_LINE)
-            .read_until(b'\n', &mut self.buf)
-            .map_err(|e| self.ctx.error(e.into()))?;
-        self.line += 1;
-        if n == 0 || self.buf.last() != Some(&b'\n') {
-            let problem = if n as u64 >= MAX_LINE {
-                format!("line is longer than {MAX_LINE} bytes: not an RTI header")
-            } else {
-                format!("the file ends inside the header, where {wanted} should be")
-            };
-            return Err(self.error(problem));
-        }
-        self.offset += n as u64;
-        let text = std::str::from_utf8(&self.buf).map_err(|_| self.error(format!("{wanted}: not text")))?;
-        Ok(text.trim_end_matches(['\n', '\r', ' ', '\t']).to_owned())
-    }
-
-    fn error(&self, problem: String) -> ReadError {
-        self.ctx.error(ReadErrorKind::Header { line: self.line, problem })
-    }
-}
-
 /// The names of the seven header numbers, in order.
 const FIELDS: [&str; 7] = [
     "the RTI type",
@@ -120,7 +84,7 @@ const FIELDS: [&str; 7] = [
 /// Parses the header; on return `input` is at the first scale. Sizes are checked against the
 /// limits as soon as they are read.
 pub fn parse_header(input: &mut dyn BufRead, ctx: &mut ReadContext<'_>) -> Result<RtiHeader, ReadError> {
-    let mut lines = HeaderLines { input, ctx, line: 0, offset: 0, buf: Vec::new() };
+    let mut lines = HeaderLines::new(input, ctx, "RTI");
     let mut comments = Vec::new();
     let mut values: Vec<i64> = Vec::with_capacity(FIELDS.len());
     while values.len() < FIELDS.len() {

@@ -1,8 +1,11 @@
 //! `ptm normals FILE -o OUT.png`.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use anyhow::Result;
+use ptm_core::Light;
+use ptm_transforms::{EffectRegistry, Frame, Params, Region, Renderer};
 
 /// Arguments of `ptm normals`.
 #[derive(clap::Args)]
@@ -14,19 +17,17 @@ pub struct Args {
     output: PathBuf,
 }
 
-/// Writes the normals as (n + 1) / 2 in RGB.
+/// Writes the normals as (n + 1) / 2 in RGB: the built-in `normals` effect over the whole map,
+/// so the command and the effect cannot drift apart.
 pub fn run(args: Args) -> Result<()> {
-    let map = super::open_map(&args.file)?;
+    let map = Arc::new(super::open_map(&args.file)?);
     let spinner = super::progress::spinner(format!("computing the normals of {}", args.file.display()));
-    let normals = map.normals();
+    let registry = EffectRegistry::with_builtins();
+    let renderer = Renderer::new(registry.lookup("normals")?.clone(), Arc::clone(&map), &Params::default())?;
+    let region = Region::full(&map);
+    let rgba = renderer.render(&Frame { light: Light::OVERHEAD, region })?;
     spinner.set_message(format!("writing {}", args.output.display()));
-    let rgba = (0..map.pixel_count())
-        .flat_map(|i| {
-            let [x, y, z] = normals.get(i).map(|c| ((c + 1.0) * 127.5).round().clamp(0.0, 255.0) as u8);
-            [x, y, z, 255]
-        })
-        .collect();
-    let saved = super::save_png(&args.output, map.width(), map.height(), rgba);
+    let saved = super::save_png(&args.output, region.output_width(), region.output_height(), rgba);
     spinner.finish_and_clear();
     saved
 }

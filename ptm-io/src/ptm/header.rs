@@ -6,12 +6,10 @@
 //! after the newline that ends the line holding the last number; nothing after it is skipped,
 //! since a raw body may begin with bytes that look like white space.
 
-use std::io::{BufRead, Read};
+use std::io::BufRead;
 
-use crate::{ReadContext, ReadError, ReadErrorKind};
-
-/// The longest header line accepted, so that a binary file is not read as one huge line.
-const MAX_LINE: u64 = 64 * 1024;
+use crate::header_lines::HeaderLines;
+use crate::{ReadContext, ReadError};
 
 /// The fields of a PTM header.
 #[derive(Clone, Debug, PartialEq)]
@@ -77,47 +75,9 @@ pub fn probe_format(head: &[u8]) -> Option<&str> {
     (version.starts_with("PTM_") && format.starts_with("PTM_FORMAT_")).then_some(format)
 }
 
-/// Reads lines and splits them into tokens, keeping count of lines and bytes.
-struct Lines<'r, 'c, 'a> {
-    input: &'r mut dyn BufRead,
-    ctx: &'c ReadContext<'a>,
-    line: usize,
-    offset: u64,
-    buf: Vec<u8>,
-}
-
-impl Lines<'_, '_, '_> {
-    /// The next line without its ending, or an error at end of file.
-    fn next_line(&mut self, wanted: &str) -> Result<String, ReadError> {
-        self.buf.clear();
-        let n = Read::take(&mut *self.input, MAX_LINE)
-            .read_until(b'\n', &mut self.buf)
-            .map_err(|e| self.ctx.error(e.into()))?;
-        self.line += 1;
-        if n == 0 {
-            return Err(self.error(format!("the file ends where {wanted} should be")));
-        }
-        if self.buf.last() != Some(&b'\n') {
-            let problem = if n as u64 >= MAX_LINE {
-                format!("line is longer than {MAX_LINE} bytes: not a PTM header")
-            } else {
-                format!("the file ends inside the header, where {wanted} should be")
-            };
-            return Err(self.error(problem));
-        }
-        self.offset += n as u64;
-        let text = std::str::from_utf8(&self.buf).map_err(|_| self.error(format!("{wanted}: not text")))?;
-        Ok(text.trim_end_matches(['\n', '\r', ' ', '\t']).to_owned())
-    }
-
-    fn error(&self, problem: String) -> ReadError {
-        self.ctx.error(ReadErrorKind::Header { line: self.line, problem })
-    }
-}
-
 /// Parses the header from the first byte of the file; on return `input` is at the body.
 pub fn parse_header(input: &mut dyn BufRead, ctx: &mut ReadContext<'_>) -> Result<PtmHeader, ReadError> {
-    let mut lines = Lines { input, ctx, line: 0, offset: 0, buf: Vec::new() };
+    let mut lines = HeaderLines::new(input, ctx, "PTM");
     let version = lines.next_line("the version (PTM_1.2)")?.trim().to_owned();
     if !version.starts_with("PTM_") {
         return Err(lines.error(format!("expected a version such as PTM_1.2, found \"{version}\"")));
@@ -225,7 +185,7 @@ pub fn parse_header(input: &mut dyn BufRead, ctx: &mut ReadContext<'_>) -> Resul
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::Limits;
+    use crate::{Limits, ReadErrorKind};
 
     fn parse(text: &[u8]) -> Result<PtmHeader, ReadError> {
         let mut ctx = ReadContext::new("test.ptm", Limits::default());
