@@ -15,15 +15,16 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use criterion::Criterion;
-use ptm_core::{Basis, ColorLayout, Light, ReflectanceMap, synthetic};
+use ptm_core::{Basis, ColorLayout, FoldedWeights, Light, ReflectanceMap, synthetic};
 use ptm_plugin_template::expose_pixel;
+use ptm_transforms::kernels::{CHUNK, Scratch, Span, SpanKernel, render_spans};
 use ptm_transforms::{
     Effect, EffectError, EffectInfo, EffectRegistry, Frame, Locality, ParamDesc, Params, Prepared, Region, Renderer,
     plugin_host,
 };
 
-/// `exposure` built in: the plugin's parameters and per-pixel code, with the relit colour
-/// computed as the plugin API's `RenderInput::relit_rgb` does (folded weights, LRGB).
+/// `exposure` built in: the plugin's parameters and per-pixel code, with the relit colour from
+/// the built-ins' span kernel (`Scratch::relit`), as a built-in effect would be written.
 struct BuiltinExposure {
     info: EffectInfo,
 }
@@ -68,25 +69,48 @@ impl Prepared for PreparedExposure {
     fn render(&self, frame: &Frame, rows: Range<u32>, out: &mut [u8]) -> Result<(), EffectError> {
         let map = &*self.map;
         let weights = map.quantisation().fold(&map.basis().weights(frame.light));
-        let factors = weights.factors();
-        let region = frame.region;
-        let width = region.output_width() as usize;
-        let planes = map.planes();
-        let rgb = map.albedo();
-        for (row, j) in out.chunks_exact_mut(width * 4).zip(rows) {
-            let y = region.source_row(j);
-            for (i, px) in row.chunks_exact_mut(4).enumerate() {
-                let index = y as usize * map.width() as usize + region.source_column(i as u32) as usize;
-                let mut l = weights.constant;
-                for (k, f) in factors.iter().enumerate() {
-                    l += f32::from(planes[k][index]) * f;
-                }
-                let l = l / 255.0;
-                let relit = [0, 1, 2].map(|c| f32::from(rgb[c][index]) * l);
-                px.copy_from_slice(&expose_pixel(relit, self.gain, self.inverse_gamma));
-            }
-        }
+        let kernel = ExposureKernel {
+            map,
+            weights,
+            gain: self.gain,
+            inverse_gamma: self.inverse_gamma,
+            scratch: Scratch::default(),
+        };
+        render_spans(map.width(), &frame.region, rows, out, kernel);
         Ok(())
+    }
+}
+
+/// What a built-in author writes: the shared relighting kernel, then the effect's own
+/// arithmetic per pixel.
+struct ExposureKernel<'a> {
+    map: &'a ReflectanceMap,
+    weights: FoldedWeights,
+    gain: f32,
+    inverse_gamma: f32,
+    scratch: Scratch,
+}
+
+impl SpanKernel for ExposureKernel<'_> {
+    #[inline(always)]
+    fn span(&mut self, span: Span, out: &mut [u8]) {
+        self.scratch.relit(self.map, &self.weights, span);
+        let [r, g, b] = &self.scratch.lit;
+        // As the plugin does: the gamma test out of the loop, one closure for each case.
+        let (gain, inverse_gamma) = (self.gain, self.inverse_gamma);
+        if inverse_gamma == 1.0 {
+            store(out, [r, g, b], |rgb| expose_pixel(rgb, gain, 1.0));
+        } else {
+            store(out, [r, g, b], |rgb| expose_pixel(rgb, gain, inverse_gamma));
+        }
+    }
+}
+
+/// Stores `pixel` of each relit colour of the span.
+#[inline(always)]
+fn store(out: &mut [u8], [r, g, b]: [&[f32; CHUNK]; 3], pixel: impl Fn([f32; 3]) -> [u8; 4]) {
+    for (i, px) in out.chunks_exact_mut(4).enumerate() {
+        px.copy_from_slice(&pixel([r[i], g[i], b[i]]));
     }
 }
 

@@ -63,9 +63,24 @@ pub trait SpanKernel {
 pub fn render_spans<K: SpanKernel>(map_width: u32, region: &Region, rows: Range<u32>, out: &mut [u8], kernel: K) {
     let run = Run { map_width, region, rows, out, kernel };
     #[cfg(target_arch = "x86_64")]
-    pulp::Arch::new().dispatch(run);
+    arch().dispatch(run);
     #[cfg(not(target_arch = "x86_64"))]
     run.go();
+}
+
+/// AVX2 with FMA, if the processor has them, detected once (detection tests a dozen features,
+/// which would cost more than a span's work).
+#[cfg(target_arch = "x86_64")]
+fn v3() -> Option<pulp::x86::V3> {
+    static V3: std::sync::OnceLock<Option<pulp::x86::V3>> = std::sync::OnceLock::new();
+    *V3.get_or_init(pulp::x86::V3::try_new)
+}
+
+/// The processor's best instruction set, detected once (detection tests a dozen features).
+#[cfg(target_arch = "x86_64")]
+fn arch() -> pulp::Arch {
+    static ARCH: std::sync::OnceLock<pulp::Arch> = std::sync::OnceLock::new();
+    *ARCH.get_or_init(pulp::Arch::new)
 }
 
 struct Run<'a, K> {
@@ -157,16 +172,21 @@ fn fused<T: Copy + Into<f32>, const K: usize>(
     K
 }
 
-/// Rounds and saturates a 0..255 intensity to a byte (NaN gives 0).
+/// Rounds (to nearest, ties to even) and saturates a 0..255 intensity to a byte; NaN gives 0.
 #[inline(always)]
 pub fn to_byte(v: f32) -> u8 {
-    // `as` saturates and maps NaN to 0.
-    (v + 0.5) as u8
+    // LLVM turns every saturating float-to-integer `as` into one scalar conversion per lane,
+    // which cost more than the whole lighting sum. Clamped first (the comparisons also send NaN
+    // to 0), the value plus 2^23 is a float whose unit in the last place is 1, so its low
+    // mantissa byte is the rounded value: an add and a bit cast, both vector instructions.
+    let v = if v > 0.0 { v } else { 0.0 };
+    let v = if v < 255.0 { v } else { 255.0 };
+    (v + 8_388_608.0).to_bits() as u8
 }
 
 /// Writes packed RGBA words to the output bytes.
 #[inline(always)]
-fn store_words(out: &mut [u8], words: &[u32]) {
+pub fn store_words(out: &mut [u8], words: &[u32]) {
     for (px, w) in out.chunks_exact_mut(4).zip(words) {
         px.copy_from_slice(&w.to_le_bytes());
     }
@@ -174,7 +194,7 @@ fn store_words(out: &mut [u8], words: &[u32]) {
 
 /// One opaque RGBA pixel as a little-endian word.
 #[inline(always)]
-fn word(r: f32, g: f32, b: f32) -> u32 {
+pub fn word(r: f32, g: f32, b: f32) -> u32 {
     u32::from(to_byte(r)) | u32::from(to_byte(g)) << 8 | u32::from(to_byte(b)) << 16 | 0xff00_0000
 }
 
@@ -205,6 +225,214 @@ pub fn store_modulated(out: &mut [u8], value: &[f32], colour: [&[u8]; 3], scale:
     store_words(out, &words[..n]);
 }
 
+/// Most pairs of terms a basis has (sixteen terms).
+pub const MAX_PAIRS: usize = MAX_TERMS / 2;
+
+/// Precomputed signed planes (the unsharp-masking modes' high-pass planes), 8 bits a value
+/// with a scale per row and term, stored two terms to a pixel: `pairs[p][i]` holds terms 2p
+/// and 2p + 1 of pixel i (the second is 0 when the term count is odd), and term k of a pixel
+/// in row y is q · `scale[y · terms + k]`.
+///
+/// Why this shape: a light move reads these planes on top of the map, and at 16 bits the extra
+/// bytes alone made such a frame cost twice a directional one. At 8 bits the values have the
+/// precision of the file's own coefficients (8 bits over their range), finer in rows where the
+/// detail is small, since each row has its own scale. The pairing lets the weighted sum run as
+/// 16-bit multiply-adds of adjacent lanes (`vpmaddwd`), two terms per instruction.
+pub struct PairedPlanes {
+    /// ⌈terms / 2⌉ planes of pixel pairs.
+    pub pairs: Vec<Vec<[i8; 2]>>,
+    /// `height × terms` scales, row by row.
+    pub scale: Vec<f32>,
+    terms: usize,
+}
+
+impl PairedPlanes {
+    /// Quantises `planes` (one per term, `width × height` values each, rows top-down).
+    pub fn quantise(planes: &[Vec<f32>], width: usize) -> Self {
+        let terms = planes.len();
+        let n = planes.first().map_or(0, Vec::len);
+        let height = n.checked_div(width).unwrap_or(0);
+        let mut pairs = vec![vec![[0i8; 2]; n]; terms.div_ceil(2)];
+        let mut scale = vec![1.0f32; height * terms];
+        for (k, values) in planes.iter().enumerate() {
+            for (y, row) in values.chunks_exact(width.max(1)).enumerate() {
+                let largest = row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                let step = if largest > 0.0 { largest / 127.0 } else { 1.0 };
+                scale[y * terms + k] = step;
+                for (pair, &v) in pairs[k / 2][y * width..(y + 1) * width].iter_mut().zip(row) {
+                    pair[k % 2] = (v / step).round().clamp(-127.0, 127.0) as i8;
+                }
+            }
+        }
+        Self { pairs, scale, terms }
+    }
+
+    /// The integer weights of row `y` under the light weights `weights`:
+    /// Σ_k weight_k · value_k = unit · Σ_k q_k · W_k.
+    #[inline(always)]
+    pub fn weights(&self, weights: &[f32], y: u32) -> PairWeights {
+        let terms = self.terms.min(weights.len());
+        let scale = &self.scale[y as usize * self.terms..][..terms];
+        let mut factors = [0.0f32; MAX_TERMS];
+        for ((f, w), s) in factors.iter_mut().zip(weights).zip(scale) {
+            *f = w * s;
+        }
+        let largest = factors.iter().fold(0.0f32, |m, f| m.max(f.abs()));
+        // |q| ≤ 127 and |W| ≤ 16384 keep each 16-bit lane and the 32-bit sum far from overflow.
+        let unit = if largest > 0.0 { largest / 16384.0 } else { 1.0 };
+        let mut pairs = [[0i16; 2]; MAX_PAIRS];
+        for (k, f) in factors[..terms].iter().enumerate() {
+            pairs[k / 2][k % 2] = (f / unit).round() as i16;
+        }
+        PairWeights { pairs, len: terms.div_ceil(2), unit }
+    }
+}
+
+/// One row's weights of [`PairedPlanes`], as integers.
+#[derive(Clone, Copy, Debug)]
+pub struct PairWeights {
+    pairs: [[i16; 2]; MAX_PAIRS],
+    len: usize,
+    unit: f32,
+}
+
+/// `out[i] = unit · Σ_p (a_p · W_2p + b_p · W_2p+1)` over the span, for `P` pairs.
+#[inline(always)]
+fn paired_sum<const P: usize>(planes: &[&[[i8; 2]]], weights: &PairWeights, out: &mut [f32]) {
+    let n = out.len();
+    let planes: [&[[i8; 2]]; P] = std::array::from_fn(|p| &planes[p][..n]);
+    let w: [[i16; 2]; P] = std::array::from_fn(|p| weights.pairs[p]);
+    let unit = weights.unit;
+    #[cfg(target_arch = "x86_64")]
+    let done = match v3() {
+        Some(simd) => paired_sum_avx2(simd, &planes, &w, unit, out),
+        None => 0,
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let done = 0;
+    for (i, o) in out.iter_mut().enumerate().skip(done) {
+        let mut acc = 0i32;
+        for p in 0..P {
+            let [a, b] = planes[p][i];
+            acc += i32::from(a) * i32::from(w[p][0]) + i32::from(b) * i32::from(w[p][1]);
+        }
+        *o = acc as f32 * unit;
+    }
+}
+
+/// [`paired_sum`] eight pixels at a time with `vpmaddwd`, which LLVM does not find in the plain
+/// loop (it widens and uses 32-bit multiplies). Returns how many pixels it wrote (a multiple
+/// of 8). pulp's wrappers keep this free of `unsafe`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn paired_sum_avx2<const P: usize>(
+    simd: pulp::x86::V3,
+    planes: &[&[[i8; 2]]; P],
+    weights: &[[i16; 2]; P],
+    unit: f32,
+    out: &mut [f32],
+) -> usize {
+    use pulp::{f32x8, i8x16, i16x16, i32x8};
+    let lanes: [i16x16; P] = std::array::from_fn(|p| pulp::cast([weights[p]; 8]));
+    let unit = simd.splat_f32x8(unit);
+    let mut done = 0;
+    for (block, o) in out.chunks_exact_mut(8).enumerate() {
+        let i = block * 8;
+        let mut acc: i32x8 = pulp::cast([0i32; 8]);
+        for p in 0..P {
+            let pairs: [[i8; 2]; 8] = planes[p][i..i + 8].try_into().expect("eight pixels");
+            let wide = simd.convert_i8x16_to_i16x16(pulp::cast::<_, i8x16>(pairs));
+            acc = simd.wrapping_add_i32x8(acc, simd.multiply_wrapping_add_adjacent_i16x16(wide, lanes[p]));
+        }
+        let value: f32x8 = simd.mul_f32x8(simd.convert_i32x8_to_f32x8(acc), unit);
+        o.copy_from_slice(&pulp::cast::<f32x8, [f32; 8]>(value));
+        done = i + 8;
+    }
+    done
+}
+
+/// The span's values of `planes` under the light weights `weights` into `out[..span.len]`.
+/// `row` keeps the integer weights of the last row: a row's spans share them.
+#[inline(always)]
+pub fn sum_pairs(
+    span: Span,
+    (planes, weights): (&PairedPlanes, &[f32]),
+    row: &mut Option<(u32, PairWeights)>,
+    gather: &mut [[[i8; 2]; CHUNK]; MAX_PAIRS],
+    out: &mut [f32],
+) {
+    let weights = match *row {
+        Some((y, w)) if y == span.y => w,
+        _ => {
+            let w = planes.weights(weights, span.y);
+            *row = Some((span.y, w));
+            w
+        }
+    };
+    let mut slices: [&[[i8; 2]]; MAX_PAIRS] = [&[]; MAX_PAIRS];
+    for ((s, buf), p) in slices.iter_mut().zip(gather.iter_mut()).zip(&planes.pairs) {
+        *s = span.read(p, buf);
+    }
+    let (slices, out) = (&slices[..weights.len], &mut out[..span.len]);
+    match weights.len {
+        1 => paired_sum::<1>(slices, &weights, out),
+        2 => paired_sum::<2>(slices, &weights, out),
+        3 => paired_sum::<3>(slices, &weights, out),
+        4 => paired_sum::<4>(slices, &weights, out),
+        5 => paired_sum::<5>(slices, &weights, out),
+        6 => paired_sum::<6>(slices, &weights, out),
+        7 => paired_sum::<7>(slices, &weights, out),
+        _ => paired_sum::<8>(slices, &weights, out),
+    }
+}
+
+/// How a high-pass value d enters an LRGB span: colour · (L + `into_luminance` · d) / 255 +
+/// `added` · d.
+#[derive(Clone, Copy, Debug)]
+pub struct DetailMix {
+    /// How much of d is added to the luminance before the colour multiplies it.
+    pub into_luminance: f32,
+    /// How much of d is added to every channel afterwards.
+    pub added: f32,
+}
+
+/// Relighting of an LRGB span in one pass, for bases of `K` ≤ 6 terms:
+/// `colour_c · L / 255` with L = constant + Σ_k byte_k · factor_k, and with `SHARPEN` a
+/// high-pass value `detail[i]` per pixel mixed in by `mix`. Keeping L in a register instead of
+/// a buffer between two loops is what brings the PTM case near the memory limit.
+#[inline(always)]
+fn relight_lrgb<const K: usize, const SHARPEN: bool>(
+    (planes, factors, constant): (&[&[u8]], &[f32], f32),
+    (detail, mix): (&[f32], DetailMix),
+    colour: [&[u8]; 3],
+    out: &mut [u8],
+) {
+    let n = out.len() / 4;
+    let planes: [&[u8]; K] = std::array::from_fn(|k| &planes[k][..n]);
+    let factors: [f32; K] = std::array::from_fn(|k| factors[k] / 255.0);
+    let constant = constant / 255.0;
+    let detail = if SHARPEN { &detail[..n] } else { &[][..] };
+    let (into_luminance, added) = (mix.into_luminance / 255.0, mix.added);
+    let [r, g, b] = colour.map(|c| &c[..n]);
+    let mut words = [0u32; CHUNK];
+    for (i, w) in words[..n].iter_mut().enumerate() {
+        let mut l = constant;
+        for k in 0..K {
+            l += f32::from(planes[k][i]) * factors[k];
+        }
+        // Resolved at compile time; without detail the additions are left out, not made with 0
+        // (x + 0.0 is not free in floating point).
+        *w = if SHARPEN {
+            l += detail[i] * into_luminance;
+            let extra = detail[i] * added;
+            word(f32::from(r[i]) * l + extra, f32::from(g[i]) * l + extra, f32::from(b[i]) * l + extra)
+        } else {
+            word(f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l)
+        };
+    }
+    store_words(out, &words[..n]);
+}
+
 /// Per-span working memory: gather buffers and channel values, on the stack of the caller.
 pub struct Scratch {
     gather: [[u8; CHUNK]; MAX_TERMS],
@@ -224,32 +452,65 @@ impl Scratch {
     /// `self.lit[channel][..span.len]`.
     #[inline(always)]
     pub fn light(&mut self, map: &ReflectanceMap, weights: &FoldedWeights, span: Span) {
-        let terms = map.basis().term_count();
-        for ch in 0..map.layout().coefficient_channels() {
-            let mut planes: [&[u8]; MAX_TERMS] = [&[]; MAX_TERMS];
-            for ((p, buf), k) in planes.iter_mut().zip(self.gather.iter_mut()).zip(0..terms) {
-                *p = span.read(map.plane(ch, k), buf);
-            }
-            weighted_sum(&planes[..terms], weights.factors(), weights.constant, &mut self.lit[ch][..span.len]);
+        let [a, b, c] = &mut self.lit;
+        light_into(&mut self.gather, map, weights, span, [a, b, c]);
+    }
+
+    /// Relights the span under `weights` and writes it as colour: [`Self::light`] then
+    /// [`Self::store_lit`], in one pass where the layout allows (LRGB with 1, 4 or 6 terms).
+    #[inline(always)]
+    pub fn relight(&mut self, map: &ReflectanceMap, weights: &FoldedWeights, span: Span, out: &mut [u8]) {
+        if !self.relight_lrgb(map, weights, None, span, out) {
+            self.light(map, weights, span);
+            self.store_lit(map, span, out);
         }
     }
 
-    /// Evaluates arbitrary planes (for example precomputed ones) under factors into `out`.
+    /// The one-pass relighting of an LRGB span with 1, 4 or 6 terms, with the high-pass values
+    /// `detail` (one per pixel of the span) mixed in if given; false (nothing written) for
+    /// other maps, which take the general path.
     #[inline(always)]
-    pub fn sum_planes<T: Copy + Into<f32>>(
+    pub fn relight_lrgb(
+        &mut self,
+        map: &ReflectanceMap,
+        weights: &FoldedWeights,
+        detail: Option<(&[f32], DetailMix)>,
         span: Span,
-        planes: &[Vec<T>],
-        factors: &[f32],
-        constant: f32,
-        gather: &mut [[T; CHUNK]],
-        out: &mut [f32],
-    ) {
-        let mut slices: [&[T]; MAX_TERMS] = [&[]; MAX_TERMS];
-        let n = planes.len().min(MAX_TERMS);
-        for ((s, buf), p) in slices.iter_mut().zip(gather.iter_mut()).zip(planes) {
-            *s = span.read(p, buf);
+        out: &mut [u8],
+    ) -> bool {
+        let terms = map.basis().term_count();
+        if map.layout() != ColorLayout::Lrgb || !matches!(terms, 1 | 4 | 6) {
+            return false;
         }
-        weighted_sum(&slices[..n], &factors[..n], constant, &mut out[..span.len]);
+        let Self { gather, colour, .. } = self;
+        let mut planes: [&[u8]; MAX_TERMS] = [&[]; MAX_TERMS];
+        for ((p, buf), k) in planes.iter_mut().zip(gather.iter_mut()).zip(0..terms) {
+            *p = span.read(map.plane(0, k), buf);
+        }
+        let colour = Self::colour(colour, map, span);
+        let planes = &planes[..terms];
+        // Factors go in as slices: passing `&FoldedWeights` into the loops measured 15 % slower.
+        let (factors, constant) = (weights.factors(), weights.constant);
+        let lum = (planes, factors, constant);
+        let none = (&[][..], DetailMix { into_luminance: 0.0, added: 0.0 });
+        match (terms, detail) {
+            (1, None) => relight_lrgb::<1, false>(lum, none, colour, out),
+            (4, None) => relight_lrgb::<4, false>(lum, none, colour, out),
+            (_, None) => relight_lrgb::<6, false>(lum, none, colour, out),
+            (1, Some(d)) => relight_lrgb::<1, true>(lum, d, colour, out),
+            (4, Some(d)) => relight_lrgb::<4, true>(lum, d, colour, out),
+            (_, Some(d)) => relight_lrgb::<6, true>(lum, d, colour, out),
+        }
+        true
+    }
+
+    /// Evaluates the span's relit colour (0..255, not clamped) into `self.lit[0..3]`: LRGB
+    /// colour × L / 255, RGB per channel, LUM grey.
+    #[inline(always)]
+    pub fn relit(&mut self, map: &ReflectanceMap, weights: &FoldedWeights, span: Span) {
+        let Self { gather, colour, lit } = self;
+        let [a, b, c] = lit;
+        relit_into(gather, colour, map, weights, span, [a, b, c]);
     }
 
     /// The span's colour bytes of an LRGB map (R, G, B).
@@ -272,6 +533,54 @@ impl Scratch {
             }
             ColorLayout::Rgb => store_rgb(out, &self.lit[0][..n], &self.lit[1][..n], &self.lit[2][..n]),
             ColorLayout::Lum => store_rgb(out, &self.lit[0][..n], &self.lit[0][..n], &self.lit[0][..n]),
+        }
+    }
+}
+
+/// [`Scratch::light`] into `out[channel][..span.len]` (channels the layout lacks untouched).
+#[inline(always)]
+fn light_into(
+    gather: &mut [[u8; CHUNK]; MAX_TERMS],
+    map: &ReflectanceMap,
+    weights: &FoldedWeights,
+    span: Span,
+    out: [&mut [f32]; 3],
+) {
+    let terms = map.basis().term_count();
+    for (ch, out) in out.into_iter().enumerate().take(map.layout().coefficient_channels()) {
+        let mut planes: [&[u8]; MAX_TERMS] = [&[]; MAX_TERMS];
+        for ((p, buf), k) in planes.iter_mut().zip(gather.iter_mut()).zip(0..terms) {
+            *p = span.read(map.plane(ch, k), buf);
+        }
+        weighted_sum(&planes[..terms], weights.factors(), weights.constant, &mut out[..span.len]);
+    }
+}
+
+/// [`Scratch::relit`] into `out[0..3][..span.len]`.
+#[inline(always)]
+fn relit_into(
+    gather: &mut [[u8; CHUNK]; MAX_TERMS],
+    colour: &mut [[u8; CHUNK]; 3],
+    map: &ReflectanceMap,
+    weights: &FoldedWeights,
+    span: Span,
+    [first, second, third]: [&mut [f32]; 3],
+) {
+    let n = span.len;
+    let (first, second, third) = (&mut first[..n], &mut second[..n], &mut third[..n]);
+    light_into(gather, map, weights, span, [&mut *first, &mut *second, &mut *third]);
+    match map.layout() {
+        ColorLayout::Lrgb => {
+            let [r, g, b] = Scratch::colour(colour, map, span).map(|c| &c[..n]);
+            for (i, ((l0, l1), l2)) in first.iter_mut().zip(second.iter_mut()).zip(third.iter_mut()).enumerate() {
+                let l = *l0 * (1.0 / 255.0);
+                (*l0, *l1, *l2) = (f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l);
+            }
+        }
+        ColorLayout::Rgb => {}
+        ColorLayout::Lum => {
+            second.copy_from_slice(first);
+            third.copy_from_slice(first);
         }
     }
 }
@@ -336,7 +645,48 @@ mod tests {
 
     #[test]
     fn bytes_round_and_saturate() {
-        assert_eq!([to_byte(-3.0), to_byte(0.49), to_byte(0.5), to_byte(254.6), to_byte(900.0)], [0, 0, 1, 255, 255]);
+        let values = [-3.0, 0.49, 0.51, 1.5, 2.5, 127.4, 254.6, 255.0, 900.0, f32::INFINITY, f32::NEG_INFINITY];
+        // Ties go to the even neighbour (1.5 → 2, 2.5 → 2).
+        assert_eq!(values.map(to_byte), [0, 0, 1, 2, 2, 127, 255, 255, 255, 255, 0]);
         assert_eq!(to_byte(f32::NAN), 0);
+        // Every value in range rounds to the nearest byte.
+        for i in 0..=25_500 {
+            let v = i as f32 / 100.0;
+            assert!((f32::from(to_byte(v)) - v).abs() <= 0.5, "{v}");
+        }
+    }
+
+    #[test]
+    fn paired_planes_give_the_weighted_sum_of_their_values() {
+        let (width, height, terms) = (37usize, 3usize, 6usize);
+        let mut rng = ptm_core::synthetic::SeededRng::new(11);
+        // Row 1 has detail a hundred times smaller than the others: its own scale keeps it precise.
+        let planes: Vec<Vec<f32>> = (0..terms)
+            .map(|_| {
+                (0..width * height)
+                    .map(|i| {
+                        let size = if i / width == 1 { 0.4 } else { 40.0 };
+                        (rng.unit() * 2.0 - 1.0) * size
+                    })
+                    .collect()
+            })
+            .collect();
+        let paired = PairedPlanes::quantise(&planes, width);
+        let weights = [0.3f32, -0.2, 0.05, 0.6, -0.7, 1.0];
+        let mut gather = [[[0i8; 2]; CHUNK]; MAX_PAIRS];
+        for y in 0..height {
+            let span = Span { start: y * width, step: 1, len: width, x: 0, y: y as u32 };
+            let mut out = [0.0f32; CHUNK];
+            sum_pairs(span, (&paired, &weights), &mut None, &mut gather, &mut out);
+            // Each value is off by at most half a step of its row's scale.
+            let bound: f32 = (0..terms).map(|k| weights[k].abs() * paired.scale[y * terms + k] / 2.0).sum();
+            for x in 0..width {
+                let want: f32 = (0..terms).map(|k| weights[k] * planes[k][y * width + x]).sum();
+                assert!((out[x] - want).abs() <= bound * 1.01 + 1e-4, "row {y} x {x}: {} vs {want}", out[x]);
+            }
+            if y == 1 {
+                assert!(bound < 0.01, "the quiet row keeps its precision: {bound}");
+            }
+        }
     }
 }

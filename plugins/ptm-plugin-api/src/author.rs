@@ -466,6 +466,19 @@ impl<'a> RenderInput<'a> {
         Some(planes.map(|p| f32::from(p[index]) / self.model.normal_one))
     }
 
+    /// Fills `out` for a pointwise effect that starts from the relit colour: calls
+    /// `pixel(index, rgb)` for every output pixel of this call's rows, in output order, with
+    /// the pixel's map index and its relit colour under `weights` (as [`Self::relit_rgb`]
+    /// gives it), and stores the RGBA it returns.
+    ///
+    /// The relighting runs a span of pixels at a time in vectorised loops, and the whole loop,
+    /// `pixel` included, is compiled for AVX2 where the processor has it, so an effect built on
+    /// this costs what the same code built into the host costs (`cargo bench -p ptm-transforms
+    /// --bench plugin_overhead`).
+    pub fn fill_relit(&self, out: &mut [u8], weights: &Weights, pixel: impl FnMut(usize, [f32; 3]) -> [u8; 4]) {
+        crate::simd::dispatch(FillRelit { input: self, out, weights, pixel });
+    }
+
     /// Fills `out` for a pointwise effect: calls `pixel(index)` with the map index of every
     /// output pixel of this call's rows, in output order, and stores the RGBA it returns.
     pub fn fill_pointwise(&self, out: &mut [u8], mut pixel: impl FnMut(usize) -> [u8; 4]) {
@@ -523,9 +536,129 @@ impl<'a> RenderInput<'a> {
     }
 }
 
-/// Rounds and clamps a 0..255 intensity to a byte (NaN gives 0).
+/// The loop of [`RenderInput::fill_relit`].
+struct FillRelit<'i, 'a, 'o, F> {
+    input: &'i RenderInput<'a>,
+    out: &'o mut [u8],
+    weights: &'i Weights,
+    pixel: F,
+}
+
+/// Output pixels relit together: their values stay in L1 between the relighting and the
+/// effect's own loop.
+const SPAN: usize = 256;
+
+impl<F: FnMut(usize, [f32; 3]) -> [u8; 4]> crate::simd::PixelLoop for FillRelit<'_, '_, '_, F> {
+    #[inline(always)]
+    fn run(self) {
+        let Self { input, out, weights, mut pixel } = self;
+        let region = input.region;
+        let width = region.output_width() as usize;
+        let step = region.step as usize;
+        let mut gather = [[0u8; SPAN]; abi::MAX_TERMS];
+        let mut rgb = [[0.0f32; SPAN]; 3];
+        for (row, j) in out.chunks_exact_mut(width * 4).zip(input.rows()) {
+            let y = region.source_row(j);
+            for (c, span) in row.chunks_mut(SPAN * 4).enumerate() {
+                let first = input.index(region.source_column((c * SPAN) as u32), y);
+                let count = span.len() / 4;
+                input.relit_span(weights, (first, step, count), &mut gather, &mut rgb);
+                let [r, g, b] = &rgb;
+                for (i, px) in span.chunks_exact_mut(4).enumerate() {
+                    px.copy_from_slice(&pixel(first + i * step, [r[i], g[i], b[i]]));
+                }
+            }
+        }
+    }
+}
+
+impl RenderInput<'_> {
+    /// The relit colour of `count` ≤ [`SPAN`] pixels `step` apart from map index `first` into
+    /// `rgb[0..3][..count]`: the per-span form of [`Self::relit_rgb`], in plain loops over whole
+    /// slices so that they vectorise (the same shape as the host's built-in kernels, which this
+    /// dependency-free crate cannot call).
+    #[inline(always)]
+    fn relit_span(
+        &self,
+        weights: &Weights,
+        (first, step, count): (usize, usize, usize),
+        gather: &mut [[u8; SPAN]; abi::MAX_TERMS],
+        rgb: &mut [[f32; SPAN]; 3],
+    ) {
+        let terms = self.model.terms;
+        let (factors, constant) = (weights.factors(), weights.constant());
+        for (ch, out) in rgb.iter_mut().enumerate().take(self.model.layout.channels()) {
+            let mut planes: [&[u8]; abi::MAX_TERMS] = [&[]; abi::MAX_TERMS];
+            for ((p, buf), k) in planes.iter_mut().zip(gather.iter_mut()).zip(0..terms) {
+                *p = span_values(self.plane(ch, k), (first, step, count), buf);
+            }
+            let out = &mut out[..count];
+            match terms {
+                1 => weighted_sum::<1>(&planes, factors, constant, out),
+                4 => weighted_sum::<4>(&planes, factors, constant, out),
+                6 => weighted_sum::<6>(&planes, factors, constant, out),
+                9 => weighted_sum::<9>(&planes, factors, constant, out),
+                _ => weighted_sum::<16>(&planes, factors, constant, out),
+            }
+        }
+        let [r, g, b] = rgb;
+        let (r, g, b) = (&mut r[..count], &mut g[..count], &mut b[..count]);
+        match (self.model.layout, self.model.rgb) {
+            (Layout::Rgb, _) => {}
+            (Layout::Lrgb, Some(colour)) => {
+                let [g0, g1, g2, ..] = gather;
+                let run = (first, step, count);
+                let (cr, cg, cb) =
+                    (span_values(colour[0], run, g0), span_values(colour[1], run, g1), span_values(colour[2], run, g2));
+                for i in 0..count {
+                    let l = r[i] * (1.0 / 255.0);
+                    (r[i], g[i], b[i]) = (f32::from(cr[i]) * l, f32::from(cg[i]) * l, f32::from(cb[i]) * l);
+                }
+            }
+            _ => {
+                g.copy_from_slice(r);
+                b.copy_from_slice(r);
+            }
+        }
+    }
+}
+
+/// The values of `plane` at `count` pixels `step` apart from `first`: a slice of it when they
+/// are adjacent, else gathered into `buf`.
+#[inline(always)]
+fn span_values<'a>(plane: &'a [u8], (first, step, count): (usize, usize, usize), buf: &'a mut [u8; SPAN]) -> &'a [u8] {
+    if step == 1 {
+        return &plane[first..first + count];
+    }
+    for (i, b) in buf[..count].iter_mut().enumerate() {
+        *b = plane[first + i * step];
+    }
+    &buf[..count]
+}
+
+/// `out[i] = constant + Σ_k factors[k] · planes[k][i]` for `K` terms.
+#[inline(always)]
+fn weighted_sum<const K: usize>(planes: &[&[u8]], factors: &[f32], constant: f32, out: &mut [f32]) {
+    let n = out.len();
+    let planes: [&[u8]; K] = std::array::from_fn(|k| &planes[k][..n]);
+    let factors: [f32; K] = std::array::from_fn(|k| factors[k]);
+    for (i, o) in out.iter_mut().enumerate() {
+        let mut acc = constant;
+        for k in 0..K {
+            acc += f32::from(planes[k][i]) * factors[k];
+        }
+        *o = acc;
+    }
+}
+
+/// Rounds (to nearest, ties to even) and clamps a 0..255 intensity to a byte; NaN gives 0.
+/// The same rounding as the host's built-in effects.
 #[inline]
 pub fn to_byte(v: f32) -> u8 {
-    // `as` saturates and maps NaN to 0.
-    (v + 0.5) as u8
+    // A saturating float-to-integer `as` compiles to one scalar conversion per value even in
+    // vectorised loops. Clamped first (the comparisons also send NaN to 0), v + 2^23 is a float
+    // whose last place is worth 1, so its low mantissa byte is the rounded value.
+    let v = if v > 0.0 { v } else { 0.0 };
+    let v = if v < 255.0 { v } else { 255.0 };
+    (v + 8_388_608.0).to_bits() as u8
 }

@@ -404,6 +404,72 @@ mod tests {
         }
     }
 
+    /// Renders with `fill_relit` and fails if any pixel's relit colour differs from
+    /// `relit_rgb`'s for the same pixel (beyond float rounding), or if the index is wrong.
+    struct RelitAgrees;
+
+    impl PluginEffect for RelitAgrees {
+        fn spec(&self) -> EffectSpec {
+            EffectSpec::new("relit-agrees", "Relit agrees", "Checks fill_relit against relit_rgb.")
+        }
+
+        fn render(&self, input: &RenderInput<'_>, out: &mut [u8]) -> Result<(), String> {
+            let mut worst = (0.0f32, 0usize);
+            let mut visited = Vec::new();
+            input.fill_relit(out, input.weights(), |index, rgb| {
+                let want = input.relit_rgb(index, input.weights());
+                for (got, want) in rgb.iter().zip(want) {
+                    let gap = (got - want).abs() / want.abs().max(1.0);
+                    if gap > worst.0 {
+                        worst = (gap, index);
+                    }
+                }
+                visited.push(index);
+                [0, 0, 0, 255]
+            });
+            let region = input.region();
+            let expected: Vec<usize> = input
+                .rows()
+                .flat_map(|j| {
+                    (0..region.output_width()).map(move |i| input.index(region.source_column(i), region.source_row(j)))
+                })
+                .collect();
+            if visited != expected {
+                return Err("pixels visited out of order".into());
+            }
+            if worst.0 > 1e-5 {
+                return Err(format!("relative gap {} at pixel {}", worst.0, worst.1));
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn fill_relit_gives_what_relit_rgb_gives_for_every_layout_and_step() {
+        let mut seed = 7u32;
+        let mut byte = move || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 24) as u8
+        };
+        // 601 columns: two full spans and a part one per row.
+        let (width, height) = (601u32, 5u32);
+        let n = (width * height) as usize;
+        for layout in [Layout::Lrgb, Layout::Rgb, Layout::Lum] {
+            let mut model = TestModel::uniform(width, height, 0, 0, 0);
+            model.layout = layout;
+            model.scale = [0.9, 1.1, 0.7, 1.3, 0.8, 1.0];
+            model.bias = [120.0, 130.0, 128.0, 100.0, 90.0, 10.0];
+            model.coefficients = (0..6 * layout.channels()).map(|_| (0..n).map(|_| byte()).collect()).collect();
+            if layout == Layout::Lrgb {
+                model.rgb = (0..3).map(|_| (0..n).map(|_| byte()).collect()).collect();
+            }
+            for step in [1, 2, 7] {
+                let result = model.render_at_step(RelitAgrees, 0.3, -0.5, &[], step);
+                assert!(result.is_ok(), "{layout:?} step {step}: {result:?}");
+            }
+        }
+    }
+
     #[test]
     fn errors_and_panics_become_status_codes_with_messages() {
         let model = TestModel::uniform(3, 2, 0, 0, 10);

@@ -41,6 +41,7 @@
 pub mod abi;
 mod author;
 mod export;
+mod simd;
 pub mod testing;
 
 pub use author::{

@@ -70,6 +70,20 @@ impl TestModel {
         lv: f32,
         params: &[(&str, f64)],
     ) -> Result<Vec<u8>, String> {
+        self.render_at_step(effect, lu, lv, params, 1)
+    }
+
+    /// [`TestModel::render`] at reduced resolution: output pixel (i, j) shows map pixel
+    /// (i·step, j·step), as the viewer renders a zoomed-out view.
+    pub fn render_at_step(
+        &self,
+        effect: impl PluginEffect,
+        lu: f32,
+        lv: f32,
+        params: &[(&str, f64)],
+        step: u32,
+    ) -> Result<Vec<u8>, String> {
+        let step = step.max(1);
         let spec = effect.spec();
         let values: Vec<f64> = spec
             .params
@@ -127,16 +141,17 @@ impl TestModel {
             light_weights: Some(test_light_weights),
         };
         let lw = (1.0 - lu * lu - lv * lv).max(0.0).sqrt();
-        let mut out = vec![0u8; self.width as usize * self.height as usize * 4];
+        let (columns, rows) = (self.width.div_ceil(step), self.height.div_ceil(step));
+        let mut out = vec![0u8; columns as usize * rows as usize * 4];
         let mut error = [0u8; 1024];
         let request = abi::RenderRequest {
             struct_size: size_of::<abi::RenderRequest>(),
             model: &model,
             light: [lu, lv, lw],
             weights: self.weights(lu, lv),
-            region: abi::RegionC { x: 0, y: 0, width: self.width, height: self.height, step: 1 },
+            region: abi::RegionC { x: 0, y: 0, width: self.width, height: self.height, step },
             first_row: 0,
-            row_count: self.height,
+            row_count: rows,
             params: values.as_ptr(),
             param_count: values.len(),
             out: out.as_mut_ptr(),

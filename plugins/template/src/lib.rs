@@ -35,7 +35,14 @@ impl PluginEffect for Exposure {
     fn render(&self, input: &RenderInput<'_>, out: &mut [u8]) -> Result<(), String> {
         let gain = input.float("stops").exp2();
         let inverse_gamma = 1.0 / input.float("gamma");
-        input.fill_pointwise(out, |index| expose_pixel(input.relit_rgb(index, input.weights()), gain, inverse_gamma));
+        // `fill_relit` relights a row span at a time in the host's vectorised loop; the closure
+        // only does this effect's own arithmetic. The gamma test is taken out of the loop: left
+        // inside, the compiler may evaluate `powf` for every pixel and select afterwards.
+        if inverse_gamma == 1.0 {
+            input.fill_relit(out, input.weights(), |_, rgb| expose_pixel(rgb, gain, 1.0));
+        } else {
+            input.fill_relit(out, input.weights(), |_, rgb| expose_pixel(rgb, gain, inverse_gamma));
+        }
         Ok(())
     }
 }
@@ -49,8 +56,7 @@ pub fn expose_pixel(rgb: [f32; 3], gain: f32, inverse_gamma: f32) -> [u8; 4] {
         let v = (v * gain).clamp(0.0, 255.0);
         if inverse_gamma == 1.0 { v } else { 255.0 * (v / 255.0).powf(inverse_gamma) }
     };
-    let [r, g, b] = rgb.map(|c| to_byte(curve(c)));
-    [r, g, b, 255]
+    [to_byte(curve(rgb[0])), to_byte(curve(rgb[1])), to_byte(curve(rgb[2])), 255]
 }
 
 ptm_plugin_api::export_plugin!(name: "ptm-plugin-template", version: env!("CARGO_PKG_VERSION"), effects: [Exposure]);

@@ -66,7 +66,6 @@ struct DirectionalKernel<'a> {
 impl SpanKernel for DirectionalKernel<'_> {
     #[inline(always)]
     fn span(&mut self, span: Span, out: &mut [u8]) {
-        self.scratch.light(self.map, &self.weights, span);
-        self.scratch.store_lit(self.map, span, out);
+        self.scratch.relight(self.map, &self.weights, span, out);
     }
 }

@@ -4,16 +4,20 @@
 //! L = Σ a_k w_k, each coefficient a_k, or the luma Y of the lit colour. Because blurring and
 //! lighting are both linear, x − blur(x) = Σ_k w_k (a_k − blur(a_k)) for the light's weights
 //! w_k. So `prepare` blurs once per parameter change and keeps the high-pass planes
-//! d_k = y_k − blur(y_k) (quantised to 16 bits), and a frame costs one more weighted sum per
-//! pixel: a light move never blurs. (RTIViewer blurs the lit image per frame instead.)
+//! d_k = y_k − blur(y_k) (8 bits with a scale per row, two terms to a pixel so that the sum
+//! runs as integer multiply-adds: `kernels::PairedPlanes`), and a frame costs one more weighted
+//! sum per pixel: a light move never blurs. (RTIViewer blurs the lit image per frame instead.)
 
 use std::ops::Range;
 use std::sync::Arc;
 
-use ptm_core::{ColorLayout, FoldedWeights, MAX_TERMS, Quantisation, ReflectanceMap};
+use ptm_core::{ColorLayout, FoldedWeights, ReflectanceMap, Weights};
 
 use super::shared::light_weights;
-use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, render_spans, to_byte};
+use crate::kernels::{
+    CHUNK, DetailMix, MAX_PAIRS, PairWeights, PairedPlanes, Scratch, Span, SpanKernel, render_spans, store_words,
+    sum_pairs, word,
+};
 use crate::{EffectError, Frame, ParamDesc, Params, Prepared, blur};
 
 /// The ITU-R BT.601 luma weights (0.114 for blue, not RTIViewer's 0.144 typo, docs/peer-viewers.md §3.5).
@@ -56,9 +60,9 @@ pub enum Source {
     Luma,
 }
 
-/// High-pass planes, one set per channel, with their quantisation.
+/// High-pass planes, one set per channel.
 pub struct HighPass {
-    channels: Vec<(Vec<Vec<u16>>, Quantisation)>,
+    channels: Vec<PairedPlanes>,
 }
 
 impl HighPass {
@@ -83,7 +87,6 @@ impl HighPass {
         let mut out = Vec::with_capacity(channels);
         for ch in 0..channels {
             let mut planes = Vec::with_capacity(terms);
-            let (mut scale, mut bias) = (Vec::with_capacity(terms), Vec::with_capacity(terms));
             for k in 0..terms {
                 let affine = map.quantisation().affine(k);
                 let mut values: Vec<f32> = match (source, map.layout()) {
@@ -98,23 +101,12 @@ impl HighPass {
                 let mut low = values.clone();
                 blur::box_blur(&mut low, w, h, radius, passes);
                 values.iter_mut().zip(&low).for_each(|(v, l)| *v -= l);
-                let (q, s, b) = quantise(&values);
-                planes.push(q);
-                scale.push(s);
-                bias.push(b);
+                planes.push(values);
             }
-            out.push((planes, Quantisation::ptm(scale, bias)));
+            out.push(PairedPlanes::quantise(&planes, w));
         }
         Self { channels: out }
     }
-}
-
-/// 16-bit quantisation of a plane: value = (q − bias) · scale.
-fn quantise(values: &[f32]) -> (Vec<u16>, f32, f32) {
-    let (lo, hi) = values.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-    let scale = if hi > lo { (hi - lo) / 65535.0 } else { 1.0 };
-    let q = values.iter().map(|&v| ((v - lo) / scale).round().clamp(0.0, 65535.0) as u16).collect();
-    (q, scale, -lo / scale)
 }
 
 /// How the sharpened term enters the output.
@@ -155,20 +147,16 @@ impl Prepared for Sharpened {
     fn render(&self, frame: &Frame, rows: Range<u32>, out: &mut [u8]) -> Result<(), EffectError> {
         let map = &*self.map;
         let weights = light_weights(map, frame.light, &self.params);
-        let detail_weights = self.highpass.channels.iter().map(|(_, q)| q.fold(&weights));
-        let mut folded_detail = [map.quantisation().fold(&weights); 3];
-        for (f, d) in folded_detail.iter_mut().zip(detail_weights) {
-            *f = d;
-        }
         let kernel = SharpenKernel {
             map,
             highpass: &self.highpass,
             combine: self.combine,
             gain: self.gain,
             weights: map.quantisation().fold(&weights),
-            detail_weights: folded_detail,
+            light_weights: weights,
+            row_weights: [None; 3],
             scratch: Scratch::default(),
-            gather: [[0; CHUNK]; MAX_TERMS],
+            gather: [[[0; 2]; CHUNK]; MAX_PAIRS],
             detail: [[0.0; CHUNK]; 3],
             colour: [[0; CHUNK]; 3],
         };
@@ -183,9 +171,12 @@ struct SharpenKernel<'a> {
     combine: Combine,
     gain: f32,
     weights: FoldedWeights,
-    detail_weights: [FoldedWeights; 3],
+    /// The basis weights (with ambient), for the high-pass planes.
+    light_weights: Weights,
+    /// Per channel, the high-pass planes' integer weights of the last row.
+    row_weights: [Option<(u32, PairWeights)>; 3],
     scratch: Scratch,
-    gather: [[u16; CHUNK]; MAX_TERMS],
+    gather: [[[i8; 2]; CHUNK]; MAX_PAIRS],
     detail: [[f32; CHUNK]; 3],
     colour: [[u8; CHUNK]; 3],
 }
@@ -196,26 +187,32 @@ impl SpanKernel for SharpenKernel<'_> {
         let map = self.map;
         let n = span.len;
         let g = self.gain;
-        self.scratch.light(map, &self.weights, span);
-        for (ch, (planes, _)) in self.highpass.channels.iter().enumerate() {
-            let w = &self.detail_weights[ch];
-            Scratch::sum_planes(span, planes, w.factors(), w.constant, &mut self.gather, &mut self.detail[ch][..n]);
+        let channels = self.highpass.channels.iter().zip(&mut self.detail).zip(&mut self.row_weights);
+        for ((planes, detail), row) in channels {
+            sum_pairs(span, (planes, self.light_weights.as_slice()), row, &mut self.gather, detail);
         }
+        if self.highpass.channels.len() == 1 {
+            let mix = match self.combine {
+                Combine::PerChannel => DetailMix { into_luminance: g, added: 0.0 },
+                Combine::Luma => DetailMix { into_luminance: 0.0, added: g },
+            };
+            if self.scratch.relight_lrgb(map, &self.weights, Some((&self.detail[0][..n], mix)), span, px) {
+                return;
+            }
+        }
+        self.scratch.light(map, &self.weights, span);
         let lit = &mut self.scratch.lit;
         match (self.combine, map.layout()) {
             (Combine::Luma, ColorLayout::Lrgb) => {
                 let rgb = Scratch::colour(&mut self.colour, map, span);
                 let (l, d) = (&lit[0][..n], &self.detail[0][..n]);
                 let [r, gr, b] = rgb.map(|c| &c[..n]);
-                for (i, p) in px.chunks_exact_mut(4).enumerate() {
+                let mut words = [0u32; CHUNK];
+                for (i, w) in words[..n].iter_mut().enumerate() {
                     let (li, di) = (l[i] * (1.0 / 255.0), g * d[i]);
-                    p.copy_from_slice(&[
-                        to_byte(f32::from(r[i]) * li + di),
-                        to_byte(f32::from(gr[i]) * li + di),
-                        to_byte(f32::from(b[i]) * li + di),
-                        255,
-                    ]);
+                    *w = word(f32::from(r[i]) * li + di, f32::from(gr[i]) * li + di, f32::from(b[i]) * li + di);
                 }
+                store_words(px, &words[..n]);
                 return;
             }
             (Combine::Luma, _) => {
