@@ -133,16 +133,6 @@ pub struct FoldedWeights {
 }
 
 impl FoldedWeights {
-    /// Folded weights from their parts: one factor per term (at most [`crate::MAX_TERMS`]; any
-    /// further ones are dropped) and the constant.
-    #[inline]
-    pub fn new(factors: &[f32], constant: f32) -> Self {
-        let len = factors.len().min(crate::MAX_TERMS);
-        let mut all = [0.0; crate::MAX_TERMS];
-        all[..len].copy_from_slice(&factors[..len]);
-        Self { factors: all, len, constant }
-    }
-
     /// One factor per term.
     #[inline]
     pub fn factors(&self) -> &[f32] {

@@ -184,45 +184,43 @@ pub fn to_byte(v: f32) -> u8 {
     (v + 8_388_608.0).to_bits() as u8
 }
 
-/// Writes packed RGBA words to the output bytes.
+/// The output bytes as RGBA pixels. Loops that store one `[u8; 4]` per pixel through this
+/// compile to whole-vector stores; packing into a word buffer and copying it out afterwards
+/// measured 20 % slower on the directional light.
 #[inline(always)]
-pub fn store_words(out: &mut [u8], words: &[u32]) {
-    for (px, w) in out.chunks_exact_mut(4).zip(words) {
-        px.copy_from_slice(&w.to_le_bytes());
-    }
+pub fn pixels(out: &mut [u8]) -> &mut [[u8; 4]] {
+    out.as_chunks_mut::<4>().0
 }
 
-/// One opaque RGBA pixel as a little-endian word.
+/// One opaque RGBA pixel. Packed as a little-endian word first, so that the arithmetic loop
+/// has no byte shuffles and vectorises.
 #[inline(always)]
-pub fn word(r: f32, g: f32, b: f32) -> u32 {
-    u32::from(to_byte(r)) | u32::from(to_byte(g)) << 8 | u32::from(to_byte(b)) << 16 | 0xff00_0000
+pub fn rgba(r: f32, g: f32, b: f32) -> [u8; 4] {
+    (u32::from(to_byte(r)) | u32::from(to_byte(g)) << 8 | u32::from(to_byte(b)) << 16 | 0xff00_0000).to_le_bytes()
 }
 
 /// Writes RGBA pixels (alpha 255) from three channel slices of `out.len() / 4` values.
 #[inline(always)]
 pub fn store_rgb(out: &mut [u8], r: &[f32], g: &[f32], b: &[f32]) {
-    let n = out.len() / 4;
+    let out = pixels(out);
+    let n = out.len();
     let (r, g, b) = (&r[..n], &g[..n], &b[..n]);
-    let mut words = [0u32; CHUNK];
-    // Packing into words first keeps the arithmetic loop free of byte shuffles, so it vectorises.
-    for (i, w) in words[..n].iter_mut().enumerate() {
-        *w = word(r[i], g[i], b[i]);
+    for (i, px) in out.iter_mut().enumerate() {
+        *px = rgba(r[i], g[i], b[i]);
     }
-    store_words(out, &words[..n]);
 }
 
 /// Writes RGBA pixels `colour_c · value · scale`, the LRGB rule (colour bytes times a luminance).
 #[inline(always)]
 pub fn store_modulated(out: &mut [u8], value: &[f32], colour: [&[u8]; 3], scale: f32) {
-    let n = out.len() / 4;
+    let out = pixels(out);
+    let n = out.len();
     let v = &value[..n];
     let [r, g, b] = colour.map(|c| &c[..n]);
-    let mut words = [0u32; CHUNK];
-    for (i, w) in words[..n].iter_mut().enumerate() {
+    for (i, px) in out.iter_mut().enumerate() {
         let l = v[i] * scale;
-        *w = word(f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l);
+        *px = rgba(f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l);
     }
-    store_words(out, &words[..n]);
 }
 
 /// Most pairs of terms a basis has (sixteen terms).
@@ -396,14 +394,30 @@ pub struct DetailMix {
     pub added: f32,
 }
 
+/// A per-pixel value that the one-pass LRGB relighting ([`Scratch::relight_lrgb`]) mixes in.
+#[derive(Clone, Copy, Debug)]
+pub enum PerPixel<'a> {
+    /// Nothing: colour · L / 255.
+    Nothing,
+    /// A high-pass value d per pixel, mixed in as the [`DetailMix`] says.
+    Detail(&'a [f32], DetailMix),
+    /// A factor s per pixel: colour · L · s / 255.
+    Shade(&'a [f32]),
+}
+
+/// The `MODE`s of [`relight_lrgb`], one per [`PerPixel`] case.
+const PLAIN: u8 = 0;
+const DETAIL: u8 = 1;
+const SHADE: u8 = 2;
+
 /// Relighting of an LRGB span in one pass, for bases of `K` ≤ 6 terms:
-/// `colour_c · L / 255` with L = constant + Σ_k byte_k · factor_k, and with `SHARPEN` a
-/// high-pass value `detail[i]` per pixel mixed in by `mix`. Keeping L in a register instead of
-/// a buffer between two loops is what brings the PTM case near the memory limit.
+/// `colour_c · L / 255` with L = constant + Σ_k byte_k · factor_k, and with the per-pixel
+/// `values` mixed in as `MODE` says ([`PerPixel`]). Keeping L in a register instead of a buffer
+/// between loops is what brings the PTM case to the memory limit.
 #[inline(always)]
-fn relight_lrgb<const K: usize, const SHARPEN: bool>(
+fn relight_lrgb<const K: usize, const MODE: u8>(
     (planes, factors, constant): (&[&[u8]], &[f32], f32),
-    (detail, mix): (&[f32], DetailMix),
+    (values, mix): (&[f32], DetailMix),
     colour: [&[u8]; 3],
     out: &mut [u8],
 ) {
@@ -411,26 +425,29 @@ fn relight_lrgb<const K: usize, const SHARPEN: bool>(
     let planes: [&[u8]; K] = std::array::from_fn(|k| &planes[k][..n]);
     let factors: [f32; K] = std::array::from_fn(|k| factors[k] / 255.0);
     let constant = constant / 255.0;
-    let detail = if SHARPEN { &detail[..n] } else { &[][..] };
+    let values = if MODE == PLAIN { &[][..] } else { &values[..n] };
     let (into_luminance, added) = (mix.into_luminance / 255.0, mix.added);
     let [r, g, b] = colour.map(|c| &c[..n]);
-    let mut words = [0u32; CHUNK];
-    for (i, w) in words[..n].iter_mut().enumerate() {
+    for (i, px) in pixels(out)[..n].iter_mut().enumerate() {
         let mut l = constant;
         for k in 0..K {
             l += f32::from(planes[k][i]) * factors[k];
         }
-        // Resolved at compile time; without detail the additions are left out, not made with 0
-        // (x + 0.0 is not free in floating point).
-        *w = if SHARPEN {
-            l += detail[i] * into_luminance;
-            let extra = detail[i] * added;
-            word(f32::from(r[i]) * l + extra, f32::from(g[i]) * l + extra, f32::from(b[i]) * l + extra)
-        } else {
-            word(f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l)
+        // `MODE` is a constant, so only one arm is compiled into each copy; the plain one makes
+        // no additions of 0 (x + 0.0 is not free in floating point).
+        *px = match MODE {
+            DETAIL => {
+                l += values[i] * into_luminance;
+                let extra = values[i] * added;
+                rgba(f32::from(r[i]) * l + extra, f32::from(g[i]) * l + extra, f32::from(b[i]) * l + extra)
+            }
+            SHADE => {
+                l *= values[i];
+                rgba(f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l)
+            }
+            _ => rgba(f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l),
         };
     }
-    store_words(out, &words[..n]);
 }
 
 /// Per-span working memory: gather buffers and channel values, on the stack of the caller.
@@ -460,21 +477,21 @@ impl Scratch {
     /// [`Self::store_lit`], in one pass where the layout allows (LRGB with 1, 4 or 6 terms).
     #[inline(always)]
     pub fn relight(&mut self, map: &ReflectanceMap, weights: &FoldedWeights, span: Span, out: &mut [u8]) {
-        if !self.relight_lrgb(map, weights, None, span, out) {
+        if !self.relight_lrgb(map, weights, PerPixel::Nothing, span, out) {
             self.light(map, weights, span);
             self.store_lit(map, span, out);
         }
     }
 
-    /// The one-pass relighting of an LRGB span with 1, 4 or 6 terms, with the high-pass values
-    /// `detail` (one per pixel of the span) mixed in if given; false (nothing written) for
-    /// other maps, which take the general path.
+    /// The one-pass relighting of an LRGB span with 1, 4 or 6 terms, with `per_pixel` (values
+    /// for each pixel of the span) mixed in; false (nothing written) for other maps, which take
+    /// the general path.
     #[inline(always)]
     pub fn relight_lrgb(
         &mut self,
         map: &ReflectanceMap,
         weights: &FoldedWeights,
-        detail: Option<(&[f32], DetailMix)>,
+        per_pixel: PerPixel,
         span: Span,
         out: &mut [u8],
     ) -> bool {
@@ -492,14 +509,17 @@ impl Scratch {
         // Factors go in as slices: passing `&FoldedWeights` into the loops measured 15 % slower.
         let (factors, constant) = (weights.factors(), weights.constant);
         let lum = (planes, factors, constant);
-        let none = (&[][..], DetailMix { into_luminance: 0.0, added: 0.0 });
-        match (terms, detail) {
-            (1, None) => relight_lrgb::<1, false>(lum, none, colour, out),
-            (4, None) => relight_lrgb::<4, false>(lum, none, colour, out),
-            (_, None) => relight_lrgb::<6, false>(lum, none, colour, out),
-            (1, Some(d)) => relight_lrgb::<1, true>(lum, d, colour, out),
-            (4, Some(d)) => relight_lrgb::<4, true>(lum, d, colour, out),
-            (_, Some(d)) => relight_lrgb::<6, true>(lum, d, colour, out),
+        let no_mix = DetailMix { into_luminance: 0.0, added: 0.0 };
+        match (terms, per_pixel) {
+            (1, PerPixel::Nothing) => relight_lrgb::<1, PLAIN>(lum, (&[], no_mix), colour, out),
+            (4, PerPixel::Nothing) => relight_lrgb::<4, PLAIN>(lum, (&[], no_mix), colour, out),
+            (_, PerPixel::Nothing) => relight_lrgb::<6, PLAIN>(lum, (&[], no_mix), colour, out),
+            (1, PerPixel::Detail(d, mix)) => relight_lrgb::<1, DETAIL>(lum, (d, mix), colour, out),
+            (4, PerPixel::Detail(d, mix)) => relight_lrgb::<4, DETAIL>(lum, (d, mix), colour, out),
+            (_, PerPixel::Detail(d, mix)) => relight_lrgb::<6, DETAIL>(lum, (d, mix), colour, out),
+            (1, PerPixel::Shade(s)) => relight_lrgb::<1, SHADE>(lum, (s, no_mix), colour, out),
+            (4, PerPixel::Shade(s)) => relight_lrgb::<4, SHADE>(lum, (s, no_mix), colour, out),
+            (_, PerPixel::Shade(s)) => relight_lrgb::<6, SHADE>(lum, (s, no_mix), colour, out),
         }
         true
     }

@@ -15,8 +15,8 @@ use ptm_core::{ColorLayout, FoldedWeights, ReflectanceMap, Weights};
 
 use super::shared::light_weights;
 use crate::kernels::{
-    CHUNK, DetailMix, MAX_PAIRS, PairWeights, PairedPlanes, Scratch, Span, SpanKernel, render_spans, store_words,
-    sum_pairs, word,
+    CHUNK, DetailMix, MAX_PAIRS, PairWeights, PairedPlanes, PerPixel, Scratch, Span, SpanKernel, pixels, render_spans,
+    rgba, sum_pairs,
 };
 use crate::{EffectError, Frame, ParamDesc, Params, Prepared, blur};
 
@@ -196,7 +196,7 @@ impl SpanKernel for SharpenKernel<'_> {
                 Combine::PerChannel => DetailMix { into_luminance: g, added: 0.0 },
                 Combine::Luma => DetailMix { into_luminance: 0.0, added: g },
             };
-            if self.scratch.relight_lrgb(map, &self.weights, Some((&self.detail[0][..n], mix)), span, px) {
+            if self.scratch.relight_lrgb(map, &self.weights, PerPixel::Detail(&self.detail[0][..n], mix), span, px) {
                 return;
             }
         }
@@ -207,12 +207,10 @@ impl SpanKernel for SharpenKernel<'_> {
                 let rgb = Scratch::colour(&mut self.colour, map, span);
                 let (l, d) = (&lit[0][..n], &self.detail[0][..n]);
                 let [r, gr, b] = rgb.map(|c| &c[..n]);
-                let mut words = [0u32; CHUNK];
-                for (i, w) in words[..n].iter_mut().enumerate() {
+                for (i, p) in pixels(px).iter_mut().enumerate() {
                     let (li, di) = (l[i] * (1.0 / 255.0), g * d[i]);
-                    *w = word(f32::from(r[i]) * li + di, f32::from(gr[i]) * li + di, f32::from(b[i]) * li + di);
+                    *p = rgba(f32::from(r[i]) * li + di, f32::from(gr[i]) * li + di, f32::from(b[i]) * li + di);
                 }
-                store_words(px, &words[..n]);
                 return;
             }
             (Combine::Luma, _) => {

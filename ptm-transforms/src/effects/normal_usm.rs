@@ -8,7 +8,7 @@ use ptm_core::{FoldedWeights, NORMAL_ONE, ReflectanceMap};
 
 use super::highpass::{GAIN, RADIUS, usm_params};
 use super::shared::{ambient_param, lit_weights};
-use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, read_normals, render_spans};
+use crate::kernels::{CHUNK, PerPixel, Scratch, Span, SpanKernel, read_normals, render_spans};
 use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared, blur};
 
 const KD: &str = "kd";
@@ -134,13 +134,16 @@ impl SpanKernel for NormalUsmKernel<'_> {
         let len = span.len;
         let (kd, env, l) = (self.kd, self.env, self.light);
         let norm = 1.0 / (kd + env);
-        self.scratch.light(map, &self.weights, span);
         read_normals(self.planes, span, &mut self.gather, &mut self.n);
         let n = &self.n;
         for (i, s) in self.shade[..len].iter_mut().enumerate() {
             let d = (n[0][i] * l[0] + n[1][i] * l[1] + n[2][i] * l[2]).clamp(0.0, 1.0);
             *s = (kd * d + env) * norm;
         }
+        if self.scratch.relight_lrgb(map, &self.weights, PerPixel::Shade(&self.shade[..len]), span, px) {
+            return;
+        }
+        self.scratch.light(map, &self.weights, span);
         for ch in 0..map.layout().coefficient_channels() {
             for (v, s) in self.scratch.lit[ch][..len].iter_mut().zip(&self.shade[..len]) {
                 *v *= s;

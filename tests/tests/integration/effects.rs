@@ -330,6 +330,43 @@ fn unsharp_masking_modes_match_blurred_float_references() {
     }
 }
 
+/// The worst gap, in output levels, between `out` and `reference` over the map.
+fn worst_gap(map: &ReflectanceMap, out: &[u8], reference: impl Fn(u32, u32) -> [f32; 3]) -> f32 {
+    let mut worst = 0.0f32;
+    for y in 0..map.height() {
+        for x in 0..map.width() {
+            let i = (y * map.width() + x) as usize * 4;
+            let want = reference(x, y);
+            for c in 0..3 {
+                worst = worst.max((f32::from(out[i + c]) - clamp_byte(want[c])).abs());
+            }
+        }
+    }
+    worst
+}
+
+/// The high-pass planes are stored at 8 bits a value (a scale per row): even on random
+/// coefficient bytes, where every row holds the largest detail there is, the sharpened output
+/// stays within 1 level of the float formula (measured: 0.92 and 0.88 at worst).
+#[test]
+fn unsharp_masking_keeps_its_precision_on_maps_of_pure_detail() {
+    let light = Light::new(0.25, 0.35);
+    let map = small_map(ColorLayout::Lrgb, 5);
+    let (w, h) = (map.width() as usize, map.height() as usize);
+    let values = plane_of(&map, |x, y| lit(&map, x, y, light, 0.0)[0]);
+    for (name, radius, passes) in [("luminance-usm", 2, 5), ("coefficient-usm", 1, 2)] {
+        let params = with(&[("gain", ParamValue::Float(1.0)), ("radius", ParamValue::Int(radius))]);
+        let low = blur(&values, w, h, radius as isize, passes);
+        let out = render(name, &map, &params, light);
+        let reference = |x: u32, y: u32| {
+            let i = y as usize * w + x as usize;
+            shade_lit(&map, x, y, [values[i] + (values[i] - low[i]); 3])
+        };
+        let worst = worst_gap(&map, &out, reference);
+        assert!(worst <= 1.0, "{name}: worst gap {worst} levels");
+    }
+}
+
 /// The smooth surface, as LRGB or converted to RGB (each channel the luminance times colour).
 fn surface_map_with(layout: ColorLayout) -> Arc<ReflectanceMap> {
     let lrgb = surface_map();
