@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use criterion::Criterion;
 use ptm_core::{Basis, ColorLayout, FoldedWeights, Light, ReflectanceMap, synthetic};
 use ptm_plugin_template::expose_pixel;
-use ptm_transforms::kernels::{CHUNK, Scratch, Span, SpanKernel, render_spans};
+use ptm_transforms::kernels::{CHUNK, Scratch, Span, SpanKernel, pixels, render_spans};
 use ptm_transforms::{
     Effect, EffectError, EffectInfo, EffectRegistry, Frame, Locality, ParamDesc, Params, Prepared, Region, Renderer,
     plugin_host,
@@ -109,8 +109,8 @@ impl SpanKernel for ExposureKernel<'_> {
 /// Stores `pixel` of each relit colour of the span.
 #[inline(always)]
 fn store(out: &mut [u8], [r, g, b]: [&[f32; CHUNK]; 3], pixel: impl Fn([f32; 3]) -> [u8; 4]) {
-    for (i, px) in out.chunks_exact_mut(4).enumerate() {
-        px.copy_from_slice(&pixel([r[i], g[i], b[i]]));
+    for (i, px) in pixels(out).iter_mut().enumerate() {
+        *px = pixel([r[i], g[i], b[i]]);
     }
 }
 

@@ -63,7 +63,7 @@ pub trait SpanKernel {
 pub fn render_spans<K: SpanKernel>(map_width: u32, region: &Region, rows: Range<u32>, out: &mut [u8], kernel: K) {
     let run = Run { map_width, region, rows, out, kernel };
     #[cfg(target_arch = "x86_64")]
-    arch().dispatch(run);
+    pulp::Arch::new().dispatch(run);
     #[cfg(not(target_arch = "x86_64"))]
     run.go();
 }
@@ -74,13 +74,6 @@ pub fn render_spans<K: SpanKernel>(map_width: u32, region: &Region, rows: Range<
 fn v3() -> Option<pulp::x86::V3> {
     static V3: std::sync::OnceLock<Option<pulp::x86::V3>> = std::sync::OnceLock::new();
     *V3.get_or_init(pulp::x86::V3::try_new)
-}
-
-/// The processor's best instruction set, detected once (detection tests a dozen features).
-#[cfg(target_arch = "x86_64")]
-fn arch() -> pulp::Arch {
-    static ARCH: std::sync::OnceLock<pulp::Arch> = std::sync::OnceLock::new();
-    *ARCH.get_or_init(pulp::Arch::new)
 }
 
 struct Run<'a, K> {
@@ -231,10 +224,11 @@ pub const MAX_PAIRS: usize = MAX_TERMS / 2;
 /// and 2p + 1 of pixel i (the second is 0 when the term count is odd), and term k of a pixel
 /// in row y is q · `scale[y · terms + k]`.
 ///
-/// Why this shape: a light move reads these planes on top of the map, and at 16 bits the extra
-/// bytes alone made such a frame cost twice a directional one. At 8 bits the values have the
-/// precision of the file's own coefficients (8 bits over their range), finer in rows where the
-/// detail is small, since each row has its own scale. The pairing lets the weighted sum run as
+/// Why this shape: a light move reads these planes on top of the map; stored at 16 bits they
+/// made such a frame cost 2.0–2.2 directional frames (measured on one thread), at 8 bits it is
+/// 1.6–1.7. 8 bits is what the file's own coefficients have, and each row's own scale makes the
+/// step finer where the detail is small (tests/integration/effects.rs bounds the result against
+/// the float formula). The pairing lets the weighted sum run as
 /// 16-bit multiply-adds of adjacent lanes (`vpmaddwd`), two terms per instruction.
 pub struct PairedPlanes {
     /// ⌈terms / 2⌉ planes of pixel pairs.
@@ -469,8 +463,14 @@ impl Scratch {
     /// `self.lit[channel][..span.len]`.
     #[inline(always)]
     pub fn light(&mut self, map: &ReflectanceMap, weights: &FoldedWeights, span: Span) {
-        let [a, b, c] = &mut self.lit;
-        light_into(&mut self.gather, map, weights, span, [a, b, c]);
+        let terms = map.basis().term_count();
+        for ch in 0..map.layout().coefficient_channels() {
+            let mut planes: [&[u8]; MAX_TERMS] = [&[]; MAX_TERMS];
+            for ((p, buf), k) in planes.iter_mut().zip(self.gather.iter_mut()).zip(0..terms) {
+                *p = span.read(map.plane(ch, k), buf);
+            }
+            weighted_sum(&planes[..terms], weights.factors(), weights.constant, &mut self.lit[ch][..span.len]);
+        }
     }
 
     /// Relights the span under `weights` and writes it as colour: [`Self::light`] then
@@ -528,9 +528,24 @@ impl Scratch {
     /// colour × L / 255, RGB per channel, LUM grey.
     #[inline(always)]
     pub fn relit(&mut self, map: &ReflectanceMap, weights: &FoldedWeights, span: Span) {
-        let Self { gather, colour, lit } = self;
-        let [a, b, c] = lit;
-        relit_into(gather, colour, map, weights, span, [a, b, c]);
+        self.light(map, weights, span);
+        let n = span.len;
+        let [first, second, third] = &mut self.lit;
+        let (first, second, third) = (&mut first[..n], &mut second[..n], &mut third[..n]);
+        match map.layout() {
+            ColorLayout::Lrgb => {
+                let [r, g, b] = Self::colour(&mut self.colour, map, span);
+                for (i, ((l0, l1), l2)) in first.iter_mut().zip(second.iter_mut()).zip(third.iter_mut()).enumerate() {
+                    let l = *l0 * (1.0 / 255.0);
+                    (*l0, *l1, *l2) = (f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l);
+                }
+            }
+            ColorLayout::Rgb => {}
+            ColorLayout::Lum => {
+                second.copy_from_slice(first);
+                third.copy_from_slice(first);
+            }
+        }
     }
 
     /// The span's colour bytes of an LRGB map (R, G, B).
@@ -553,54 +568,6 @@ impl Scratch {
             }
             ColorLayout::Rgb => store_rgb(out, &self.lit[0][..n], &self.lit[1][..n], &self.lit[2][..n]),
             ColorLayout::Lum => store_rgb(out, &self.lit[0][..n], &self.lit[0][..n], &self.lit[0][..n]),
-        }
-    }
-}
-
-/// [`Scratch::light`] into `out[channel][..span.len]` (channels the layout lacks untouched).
-#[inline(always)]
-fn light_into(
-    gather: &mut [[u8; CHUNK]; MAX_TERMS],
-    map: &ReflectanceMap,
-    weights: &FoldedWeights,
-    span: Span,
-    out: [&mut [f32]; 3],
-) {
-    let terms = map.basis().term_count();
-    for (ch, out) in out.into_iter().enumerate().take(map.layout().coefficient_channels()) {
-        let mut planes: [&[u8]; MAX_TERMS] = [&[]; MAX_TERMS];
-        for ((p, buf), k) in planes.iter_mut().zip(gather.iter_mut()).zip(0..terms) {
-            *p = span.read(map.plane(ch, k), buf);
-        }
-        weighted_sum(&planes[..terms], weights.factors(), weights.constant, &mut out[..span.len]);
-    }
-}
-
-/// [`Scratch::relit`] into `out[0..3][..span.len]`.
-#[inline(always)]
-fn relit_into(
-    gather: &mut [[u8; CHUNK]; MAX_TERMS],
-    colour: &mut [[u8; CHUNK]; 3],
-    map: &ReflectanceMap,
-    weights: &FoldedWeights,
-    span: Span,
-    [first, second, third]: [&mut [f32]; 3],
-) {
-    let n = span.len;
-    let (first, second, third) = (&mut first[..n], &mut second[..n], &mut third[..n]);
-    light_into(gather, map, weights, span, [&mut *first, &mut *second, &mut *third]);
-    match map.layout() {
-        ColorLayout::Lrgb => {
-            let [r, g, b] = Scratch::colour(colour, map, span).map(|c| &c[..n]);
-            for (i, ((l0, l1), l2)) in first.iter_mut().zip(second.iter_mut()).zip(third.iter_mut()).enumerate() {
-                let l = *l0 * (1.0 / 255.0);
-                (*l0, *l1, *l2) = (f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l);
-            }
-        }
-        ColorLayout::Rgb => {}
-        ColorLayout::Lum => {
-            second.copy_from_slice(first);
-            third.copy_from_slice(first);
         }
     }
 }

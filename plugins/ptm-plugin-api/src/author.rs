@@ -485,9 +485,8 @@ impl<'a> RenderInput<'a> {
         let width = self.region.output_width() as usize;
         for (row, j) in out.chunks_exact_mut(width * 4).zip(self.rows()) {
             let y = self.region.source_row(j);
-            for (i, px) in row.chunks_exact_mut(4).enumerate() {
-                let index = self.index(self.region.source_column(i as u32), y);
-                px.copy_from_slice(&pixel(index));
+            for (i, px) in row.as_chunks_mut::<4>().0.iter_mut().enumerate() {
+                *px = pixel(self.index(self.region.source_column(i as u32), y));
             }
         }
     }
@@ -564,8 +563,9 @@ impl<F: FnMut(usize, [f32; 3]) -> [u8; 4]> crate::simd::PixelLoop for FillRelit<
                 let count = span.len() / 4;
                 input.relit_span(weights, (first, step, count), &mut gather, &mut rgb);
                 let [r, g, b] = &rgb;
-                for (i, px) in span.chunks_exact_mut(4).enumerate() {
-                    px.copy_from_slice(&pixel(first + i * step, [r[i], g[i], b[i]]));
+                // Whole `[u8; 4]` stores: they compile to vector stores, a byte copy per pixel does not.
+                for (i, px) in span.as_chunks_mut::<4>().0.iter_mut().enumerate() {
+                    *px = pixel(first + i * step, [r[i], g[i], b[i]]);
                 }
             }
         }

@@ -35,8 +35,8 @@ impl PluginEffect for Exposure {
     fn render(&self, input: &RenderInput<'_>, out: &mut [u8]) -> Result<(), String> {
         let gain = input.float("stops").exp2();
         let inverse_gamma = 1.0 / input.float("gamma");
-        // `fill_relit` relights a row span at a time in the host's vectorised loop; the closure
-        // only does this effect's own arithmetic. The gamma test is taken out of the loop: left
+        // `fill_relit` relights 256 pixels at a time in vectorised loops; the closure only does
+        // this effect's own arithmetic. The gamma test is taken out of the loop: left
         // inside, the compiler may evaluate `powf` for every pixel and select afterwards.
         if inverse_gamma == 1.0 {
             input.fill_relit(out, input.weights(), |_, rgb| expose_pixel(rgb, gain, 1.0));
