@@ -1,7 +1,7 @@
 //! # ptm-core: the data model of ptm
 //!
 //! A [`ReflectanceMap`] holds W × H per-pixel reflectance functions: coefficients of a
-//! [`Basis`] (HP's PTM biquadratic or hemispherical harmonics), in a [`ColorLayout`] (LRGB,
+//! [`Basis`] (HP's PTM biquadratic or hemispherical harmonics), in a [`Layout`] (LRGB,
 //! RGB or LUM). Coefficients stay quantised, as the bytes and per-term scale and bias that the
 //! file holds ([`Quantisation`]), one plane per coefficient with rows top-down, so that a
 //! 4096² LRGB map takes 150 MB as on disk and per-pixel loops read contiguous bytes.
@@ -15,7 +15,7 @@
 //! effects in `ptm-transforms`.
 //!
 //! ```
-//! use ptm_core::{Basis, ColorLayout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+//! use ptm_core::{Basis, Layout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 //!
 //! // A 1 × 1 LRGB map whose luminance is 200 · lu + 40 (scale 1, bias 0 on each term).
 //! let mut coefficients = vec![vec![0u8]; 6];
@@ -25,7 +25,7 @@
 //!     width: 1,
 //!     height: 1,
 //!     basis: Basis::Ptm,
-//!     layout: ColorLayout::Lrgb,
+//!     layout: Layout::Lrgb,
 //!     quantisation: Quantisation::ptm(vec![1.0; 6], vec![0.0; 6]),
 //!     coefficients,
 //!     albedo: vec![vec![255], vec![128], vec![0]],
@@ -47,7 +47,9 @@ pub mod synthetic;
 pub use basis::{Basis, HSH_GRAZING_MARGIN, MAX_TERMS, Weights};
 pub use error::ModelError;
 pub use light::Light;
-pub use map::{
-    Affine, ColorLayout, FoldedWeights, MapParts, QuantConvention, Quantisation, ReflectanceMap, SourceInfo,
-};
+pub use map::{Affine, FoldedWeights, Layout, MapParts, QuantConvention, Quantisation, ReflectanceMap, SourceInfo};
+/// A progress callback shared by every long task of the crates (reading, normals, fitting):
+/// (steps or bytes done, total). It may be called from worker threads.
+pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
+
 pub use normals::{NORMAL_ONE, NormalMap, ptm_normal, synthetic_lights};

@@ -8,7 +8,7 @@ use crate::{Basis, Light, ModelError, NormalMap, Weights};
 
 /// How the colour of a pixel is represented.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum ColorLayout {
+pub enum Layout {
     /// One luminance function per pixel plus an unscaled RGB colour: out = rgb · L / 255.
     Lrgb,
     /// One function per colour channel (R, G, B), each with its own coefficients.
@@ -17,26 +17,26 @@ pub enum ColorLayout {
     Lum,
 }
 
-impl ColorLayout {
+impl Layout {
     /// How many coefficient sets each pixel has (1 for LRGB and LUM, 3 for RGB).
     pub const fn coefficient_channels(self) -> usize {
         match self {
-            ColorLayout::Rgb => 3,
-            ColorLayout::Lrgb | ColorLayout::Lum => 1,
+            Layout::Rgb => 3,
+            Layout::Lrgb | Layout::Lum => 1,
         }
     }
 
     /// Whether the map carries per-pixel RGB colour planes besides the coefficients.
     pub const fn has_albedo(self) -> bool {
-        matches!(self, ColorLayout::Lrgb)
+        matches!(self, Layout::Lrgb)
     }
 
     /// "LRGB", "RGB" or "LUM".
     pub const fn name(self) -> &'static str {
         match self {
-            ColorLayout::Lrgb => "LRGB",
-            ColorLayout::Rgb => "RGB",
-            ColorLayout::Lum => "LUM",
+            Layout::Lrgb => "LRGB",
+            Layout::Rgb => "RGB",
+            Layout::Lum => "LUM",
         }
     }
 }
@@ -167,7 +167,7 @@ pub struct MapParts {
     /// The function family.
     pub basis: Basis,
     /// The colour representation.
-    pub layout: ColorLayout,
+    pub layout: Layout,
     /// Scale and bias, one per term.
     pub quantisation: Quantisation,
     /// `layout.coefficient_channels() × basis.term_count()` planes of width·height bytes, rows
@@ -189,7 +189,7 @@ pub struct ReflectanceMap {
     width: u32,
     height: u32,
     basis: Basis,
-    layout: ColorLayout,
+    layout: Layout,
     quantisation: Quantisation,
     coefficients: Vec<Vec<u8>>,
     albedo: Vec<Vec<u8>>,
@@ -278,7 +278,7 @@ impl ReflectanceMap {
     }
 
     /// The colour representation.
-    pub fn layout(&self) -> ColorLayout {
+    pub fn layout(&self) -> Layout {
         self.layout
     }
 
@@ -362,9 +362,9 @@ impl ReflectanceMap {
             weights.as_slice().iter().zip(&c).map(|(w, a)| w * a).sum::<f32>()
         };
         match self.layout {
-            ColorLayout::Rgb => [channel_value(0), channel_value(1), channel_value(2)],
-            ColorLayout::Lum => [channel_value(0); 3],
-            ColorLayout::Lrgb => {
+            Layout::Rgb => [channel_value(0), channel_value(1), channel_value(2)],
+            Layout::Lum => [channel_value(0); 3],
+            Layout::Lrgb => {
                 let l = channel_value(0);
                 self.albedo_at(x, y).map(|c| f32::from(c) * l / 255.0)
             }

@@ -1,6 +1,6 @@
 //! Maps generated in code, for tests, benchmarks and built-in samples (no files needed).
 
-use crate::{Basis, ColorLayout, MapParts, ModelError, Quantisation, ReflectanceMap, SourceInfo};
+use crate::{Basis, Layout, MapParts, ModelError, Quantisation, ReflectanceMap, SourceInfo};
 
 /// A small, fast, seeded pseudo-random generator (xorshift64*), so generated maps are the same
 /// on every machine.
@@ -39,13 +39,7 @@ impl SeededRng {
 
 /// A map of random bytes in any basis and layout, with scale and bias that keep values in a
 /// plausible range. For benchmarks and robustness tests, not for looking at.
-pub fn noise(
-    width: u32,
-    height: u32,
-    basis: Basis,
-    layout: ColorLayout,
-    seed: u64,
-) -> Result<ReflectanceMap, ModelError> {
+pub fn noise(width: u32, height: u32, basis: Basis, layout: Layout, seed: u64) -> Result<ReflectanceMap, ModelError> {
     let mut rng = SeededRng::new(seed);
     let n = width as usize * height as usize;
     let terms = basis.term_count();
@@ -125,7 +119,7 @@ pub fn from_normals(
         width,
         height,
         basis: Basis::Ptm,
-        layout: ColorLayout::Lrgb,
+        layout: Layout::Lrgb,
         quantisation: Quantisation::ptm(scale, bias),
         coefficients,
         albedo: colour,
@@ -139,8 +133,8 @@ mod tests {
 
     #[test]
     fn noise_is_reproducible() {
-        let a = noise(7, 3, Basis::Ptm, ColorLayout::Rgb, 42).unwrap();
-        let b = noise(7, 3, Basis::Ptm, ColorLayout::Rgb, 42).unwrap();
+        let a = noise(7, 3, Basis::Ptm, Layout::Rgb, 42).unwrap();
+        let b = noise(7, 3, Basis::Ptm, Layout::Rgb, 42).unwrap();
         assert_eq!(a.planes(), b.planes());
         assert_ne!(a.planes()[0], a.planes()[1]);
     }

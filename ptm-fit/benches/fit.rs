@@ -9,7 +9,7 @@
 
 use std::time::Instant;
 
-use ptm_core::{Basis, ColorLayout};
+use ptm_core::{Basis, Layout};
 use ptm_fit::synthetic::spread_lights;
 use ptm_fit::{Capture, FitOptions, Photo, assess, fit};
 use rayon::prelude::*;
@@ -85,7 +85,7 @@ fn main() {
         status_kib("VmRSS:").unwrap_or(0) as f64 / 1024.0
     );
     for (layout, basis) in
-        [(ColorLayout::Lrgb, Basis::Ptm), (ColorLayout::Rgb, Basis::Ptm), (ColorLayout::Rgb, Basis::Hsh { order: 3 })]
+        [(Layout::Lrgb, Basis::Ptm), (Layout::Rgb, Basis::Ptm), (Layout::Rgb, Basis::Hsh { order: 3 })]
     {
         let options = FitOptions { basis, layout, ..FitOptions::default() };
         let peak_reset = reset_peak();

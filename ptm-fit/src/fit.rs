@@ -8,7 +8,7 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use ptm_core::{Basis, ColorLayout, MAX_TERMS, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Basis, Layout, MAX_TERMS, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 use rayon::prelude::*;
 
 use crate::kernel::{BLOCK, Block, Fitter};
@@ -20,7 +20,7 @@ pub struct FitOptions {
     /// The function family: PTM biquadratic or HSH.
     pub basis: Basis,
     /// LRGB (luminance function plus colour) or RGB (one function per channel).
-    pub layout: ColorLayout,
+    pub layout: Layout,
     /// Indices of photographs left out of the fit (to measure how well they are predicted).
     pub held_out: Vec<usize>,
     /// How fitted values become bytes.
@@ -43,7 +43,7 @@ pub enum Rounding {
 impl Default for FitOptions {
     /// An LRGB PTM from every photograph, as HP's fitter makes by default.
     fn default() -> Self {
-        Self { basis: Basis::Ptm, layout: ColorLayout::Lrgb, held_out: Vec::new(), rounding: Rounding::default() }
+        Self { basis: Basis::Ptm, layout: Layout::Lrgb, held_out: Vec::new(), rounding: Rounding::default() }
     }
 }
 
@@ -63,7 +63,7 @@ pub struct Fitted {
 
 /// The design of the photographs that are not held out, and those photographs.
 pub(crate) fn prepare<'a>(capture: &'a Capture, options: &FitOptions) -> Result<(Design, Vec<&'a [u8]>), FitError> {
-    if !matches!(options.layout, ColorLayout::Lrgb | ColorLayout::Rgb) {
+    if !matches!(options.layout, Layout::Lrgb | Layout::Rgb) {
         return Err(FitError::UnsupportedLayout(options.layout.name()));
     }
     let fitted: Vec<_> =
@@ -111,7 +111,7 @@ pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_
     let pixels = capture.pixel_count();
     let terms = design.terms();
     let sets = options.layout.coefficient_channels();
-    let lrgb = options.layout == ColorLayout::Lrgb;
+    let lrgb = options.layout == Layout::Lrgb;
     let output_bytes = pixels * (sets * terms + if lrgb { 3 } else { 0 });
     let float_bytes = pixels * sets * terms * 4;
     // Headroom for the blocks, thread stacks and allocator rounding.
@@ -222,7 +222,7 @@ pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_
     }
 
     let mut warnings: Vec<String> = design.warning().into_iter().collect();
-    if options.layout == ColorLayout::Lrgb && !matches!(options.basis, Basis::Ptm) {
+    if options.layout == Layout::Lrgb && !matches!(options.basis, Basis::Ptm) {
         warnings.push("LRGB with an HSH basis has no standard file format; RGB is what .rti files hold".into());
     }
     let source = SourceInfo {

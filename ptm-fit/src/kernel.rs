@@ -11,7 +11,7 @@
 //! for that luminance, rgb_c = 255 · Σ_k o_kc L_k / Σ_k L_k². Both sums come from a_c without a
 //! second look at the photographs: Σ_k o_kc L_k = ℓᵀ(AᵀA)a_c and Σ_k L_k² = ℓᵀ(AᵀA)ℓ.
 
-use ptm_core::{ColorLayout, MAX_TERMS};
+use ptm_core::{Layout, MAX_TERMS};
 
 use crate::Design;
 
@@ -48,7 +48,7 @@ impl Block {
 /// The photographs in the fit and how to fit them.
 pub(crate) struct Fitter<'a> {
     pub design: &'a Design,
-    pub layout: ColorLayout,
+    pub layout: Layout,
     /// Interleaved RGB bytes of each fitted photograph, in the design's light order.
     pub photos: Vec<&'a [u8]>,
 }
@@ -58,7 +58,7 @@ impl Fitter<'_> {
     pub(crate) fn fit_block(&self, start: usize, len: usize, block: &mut Block) {
         debug_assert!(len <= BLOCK);
         let terms = self.design.terms();
-        let lrgb = self.layout == ColorLayout::Lrgb;
+        let lrgb = self.layout == Layout::Lrgb;
         block.len = len;
         for a in &mut block.coef[..3 * terms] {
             a.fill(0.0);
@@ -89,7 +89,7 @@ impl Fitter<'_> {
         let mut values = [[[0.0f32; BLOCK]; 3]; G];
         for (v, photo) in values.iter_mut().zip(photos) {
             widen(&photo[start * 3..(start + len) * 3], v);
-            if self.layout == ColorLayout::Lrgb {
+            if self.layout == Layout::Lrgb {
                 track_brightest(v, &mut block.brightest);
             }
         }

@@ -46,5 +46,4 @@ pub use kernel::LUMA;
 pub use lights::{LightEntry, LightFile, UNIT_TOLERANCE};
 pub use quality::{ImageQuality, QualityReport, Summary, assess, float_ceiling, psnr};
 
-/// A progress callback: (steps done, steps in all); called from worker threads.
-pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
+pub use ptm_core::Progress;

@@ -6,7 +6,7 @@
 //! [`float_ceiling`] scores the unquantised least-squares fit the same way: the best any
 //! quantisation of that model can do, so the gap to it is what the bytes cost.
 
-use ptm_core::{Basis, ColorLayout, ReflectanceMap};
+use ptm_core::{Basis, Layout, ReflectanceMap};
 use rayon::prelude::*;
 
 use crate::fit::{band_rows, for_each_block, prepare};
@@ -152,7 +152,7 @@ pub fn float_ceiling(capture: &Capture, options: &FitOptions) -> Result<QualityR
                     for x in 0..block.len {
                         let value = |s: usize| (0..terms).map(|j| block.coef[s * terms + j][x] * w[j]).sum::<f32>();
                         let predicted = match options.layout {
-                            ColorLayout::Lrgb => {
+                            Layout::Lrgb => {
                                 let l = value(0) / 255.0;
                                 [0, 1, 2].map(|c| block.colour[c][x] * l)
                             }

@@ -1,7 +1,7 @@
 //! Captures made in code: a known map rendered under chosen lights, as an 8-bit camera would
 //! record it. Tests fit them back, benchmarks time the fit, samples are built from them.
 
-use ptm_core::{ColorLayout, FoldedWeights, Light, ReflectanceMap};
+use ptm_core::{FoldedWeights, Layout, Light, ReflectanceMap};
 use rayon::prelude::*;
 
 use crate::{Capture, Photo};
@@ -28,12 +28,12 @@ pub(crate) fn predict(map: &ReflectanceMap, fold: &FoldedWeights, i: usize) -> [
     let value =
         |s: usize| fold.constant + (0..terms).map(|j| f32::from(map.plane(s, j)[i]) * fold.factors()[j]).sum::<f32>();
     match map.layout() {
-        ColorLayout::Lrgb => {
+        Layout::Lrgb => {
             let l = value(0) / 255.0;
             [0, 1, 2].map(|c| f32::from(map.albedo()[c][i]) * l)
         }
-        ColorLayout::Rgb => [value(0), value(1), value(2)],
-        ColorLayout::Lum => [value(0); 3],
+        Layout::Rgb => [value(0), value(1), value(2)],
+        Layout::Lum => [value(0); 3],
     }
 }
 

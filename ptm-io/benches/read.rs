@@ -11,7 +11,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput};
-use ptm_core::{Basis, ColorLayout, synthetic};
+use ptm_core::{Basis, Layout, synthetic};
 use ptm_io::{Registry, WriteOptions};
 
 fn main() {
@@ -20,7 +20,7 @@ fn main() {
     let dir = tempfile::tempdir().expect("temporary directory");
     let path = dir.path().join("noise.ptm");
     {
-        let map = synthetic::noise(side, side, Basis::Ptm, ColorLayout::Lrgb, 7).expect("generated map");
+        let map = synthetic::noise(side, side, Basis::Ptm, Layout::Lrgb, 7).expect("generated map");
         Registry::with_builtins().save(&map, &path, "LRGB", &WriteOptions::default()).expect("write the PTM");
     }
     let len = std::fs::metadata(&path).expect("file size").len();

@@ -24,7 +24,7 @@
 
 use std::borrow::Cow;
 
-use ptm_core::{Basis, ColorLayout, MapParts, ModelError, QuantConvention, Quantisation, ReflectanceMap};
+use ptm_core::{Basis, Layout, MapParts, ModelError, QuantConvention, Quantisation, ReflectanceMap};
 use thiserror::Error;
 
 /// Coefficients per channel of the PTM basis.
@@ -52,7 +52,7 @@ pub enum ConvertError {
 
 /// The map in `target` layout with PTM scale and bias (value = (byte − bias) · scale):
 /// borrowed when it already is, else converted as the module documentation says.
-pub fn to_ptm_layout(map: &ReflectanceMap, target: ColorLayout) -> Result<Cow<'_, ReflectanceMap>, ConvertError> {
+pub fn to_ptm_layout(map: &ReflectanceMap, target: Layout) -> Result<Cow<'_, ReflectanceMap>, ConvertError> {
     if map.basis() != Basis::Ptm {
         return Err(ConvertError::Basis(map.basis().label()));
     }
@@ -66,19 +66,19 @@ pub fn to_ptm_layout(map: &ReflectanceMap, target: ColorLayout) -> Result<Cow<'_
         map.quantisation().affine(term).apply(map.plane(channel, term)[pixel])
     };
     let (quantisation, coefficients, albedo) = match (from, target) {
-        (ColorLayout::Lum, ColorLayout::Rgb) if ptm_scale_bias => {
+        (Layout::Lum, Layout::Rgb) if ptm_scale_bias => {
             let planes = map.planes();
             (map.quantisation().clone(), [planes, planes, planes].concat(), Vec::new())
         }
-        (ColorLayout::Lum, ColorLayout::Lrgb) if ptm_scale_bias => {
+        (Layout::Lum, Layout::Lrgb) if ptm_scale_bias => {
             (map.quantisation().clone(), map.planes().to_vec(), vec![vec![255u8; n]; 3])
         }
-        (ColorLayout::Lum | ColorLayout::Rgb, ColorLayout::Rgb) => {
-            let channel_of = |c: usize| if from == ColorLayout::Lum { 0 } else { c };
+        (Layout::Lum | Layout::Rgb, Layout::Rgb) => {
+            let channel_of = |c: usize| if from == Layout::Lum { 0 } else { c };
             let (q, planes) = requantise(n, 3, |p, c| std::array::from_fn(|k| value(channel_of(c), k, p)));
             (q, planes, Vec::new())
         }
-        (ColorLayout::Lrgb, ColorLayout::Rgb) => {
+        (Layout::Lrgb, Layout::Rgb) => {
             let albedo = map.albedo();
             let (q, planes) = requantise(n, 3, |p, c| {
                 let t = f32::from(albedo[c][p]) / 255.0;
@@ -86,12 +86,12 @@ pub fn to_ptm_layout(map: &ReflectanceMap, target: ColorLayout) -> Result<Cow<'_
             });
             (q, planes, Vec::new())
         }
-        (ColorLayout::Lum | ColorLayout::Lrgb, ColorLayout::Lrgb) => {
+        (Layout::Lum | Layout::Lrgb, Layout::Lrgb) => {
             let (q, planes) = requantise(n, 1, |p, _| std::array::from_fn(|k| value(0, k, p)));
-            let albedo = if from == ColorLayout::Lrgb { map.albedo().to_vec() } else { vec![vec![255u8; n]; 3] };
+            let albedo = if from == Layout::Lrgb { map.albedo().to_vec() } else { vec![vec![255u8; n]; 3] };
             (q, planes, albedo)
         }
-        (ColorLayout::Rgb, ColorLayout::Lrgb) => {
+        (Layout::Rgb, Layout::Lrgb) => {
             let split = |p: usize| luminance_split(std::array::from_fn(|c| std::array::from_fn(|k| value(c, k, p))));
             let (q, planes) = requantise(n, 1, |p, _| split(p).1);
             let mut albedo = vec![vec![0u8; n]; 3];
@@ -103,7 +103,7 @@ pub fn to_ptm_layout(map: &ReflectanceMap, target: ColorLayout) -> Result<Cow<'_
             }
             (q, planes, albedo)
         }
-        (ColorLayout::Lum, ColorLayout::Lum) => {
+        (Layout::Lum, Layout::Lum) => {
             let (q, planes) = requantise(n, 1, |p, _| std::array::from_fn(|k| value(0, k, p)));
             (q, planes, Vec::new())
         }
@@ -207,14 +207,14 @@ mod tests {
 
     #[test]
     fn same_layout_is_borrowed() {
-        let map = synthetic::noise(4, 3, Basis::Ptm, ColorLayout::Rgb, 3).unwrap();
-        assert!(matches!(to_ptm_layout(&map, ColorLayout::Rgb).unwrap(), Cow::Borrowed(_)));
+        let map = synthetic::noise(4, 3, Basis::Ptm, Layout::Rgb, 3).unwrap();
+        assert!(matches!(to_ptm_layout(&map, Layout::Rgb).unwrap(), Cow::Borrowed(_)));
     }
 
     #[test]
     fn lum_converts_exactly() {
-        let lum = synthetic::noise(5, 4, Basis::Ptm, ColorLayout::Lum, 4).unwrap();
-        for target in [ColorLayout::Rgb, ColorLayout::Lrgb] {
+        let lum = synthetic::noise(5, 4, Basis::Ptm, Layout::Lum, 4).unwrap();
+        for target in [Layout::Rgb, Layout::Lrgb] {
             let converted = to_ptm_layout(&lum, target).unwrap();
             assert_eq!(converted.layout(), target);
             assert_eq!(max_difference(&lum, &converted), 0.0, "{target:?}");
@@ -223,8 +223,8 @@ mod tests {
 
     #[test]
     fn lrgb_to_rgb_is_within_half_a_step_per_term() {
-        let lrgb = synthetic::noise(16, 9, Basis::Ptm, ColorLayout::Lrgb, 5).unwrap();
-        let rgb = to_ptm_layout(&lrgb, ColorLayout::Rgb).unwrap();
+        let lrgb = synthetic::noise(16, 9, Basis::Ptm, Layout::Lrgb, 5).unwrap();
+        let rgb = to_ptm_layout(&lrgb, Layout::Rgb).unwrap();
         let bound = step_sum(&rgb) / 2.0 + 1e-3;
         let worst = max_difference(&lrgb, &rgb);
         assert!(worst <= bound, "worst {worst} > bound {bound}");
@@ -245,8 +245,8 @@ mod tests {
             |x, y| [255, (x * 20) as u8, (y * 30) as u8],
         )
         .unwrap();
-        let rgb = to_ptm_layout(&lrgb, ColorLayout::Rgb).unwrap();
-        let back = to_ptm_layout(&rgb, ColorLayout::Lrgb).unwrap();
+        let rgb = to_ptm_layout(&lrgb, Layout::Rgb).unwrap();
+        let back = to_ptm_layout(&rgb, Layout::Lrgb).unwrap();
         let bound = step_sum(&rgb) / 2.0 + step_sum(&back) / 2.0 + 1.0;
         let worst = max_difference(&lrgb, &back);
         assert!(worst <= bound, "worst {worst} > bound {bound}");
@@ -270,8 +270,8 @@ mod tests {
 
     #[test]
     fn hsh_is_refused() {
-        let hsh = synthetic::noise(2, 2, Basis::Hsh { order: 2 }, ColorLayout::Rgb, 1).unwrap();
-        let e = to_ptm_layout(&hsh, ColorLayout::Lrgb).unwrap_err();
+        let hsh = synthetic::noise(2, 2, Basis::Hsh { order: 2 }, Layout::Rgb, 1).unwrap();
+        let e = to_ptm_layout(&hsh, Layout::Lrgb).unwrap_err();
         assert!(e.to_string().contains("HSH order 2"), "{e}");
     }
 }

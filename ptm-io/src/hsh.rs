@@ -7,7 +7,7 @@
 
 use std::io::{BufRead, Read, Write};
 
-use ptm_core::{Basis, ColorLayout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Basis, Layout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 
 use crate::rti::{UnitRgb, note_trailer, read_exactly, read_f32s, read_interleaved, write_interleaved};
 use crate::{FormatReader, FormatWriter, ReadContext, ReadError, ReadErrorKind, WriteErrorKind, WriteOptions};
@@ -115,7 +115,7 @@ impl FormatReader for HshReader {
             width: w as u32,
             height: h as u32,
             basis: Basis::Hsh { order: order as u8 },
-            layout: ColorLayout::Rgb,
+            layout: Layout::Rgb,
             quantisation: Quantisation::unit(scale, min),
             coefficients,
             albedo: Vec::new(),
@@ -191,7 +191,7 @@ mod tests {
 
     #[test]
     fn writer_round_trips() {
-        let map = ptm_core::synthetic::noise(3, 4, Basis::Hsh { order: 3 }, ColorLayout::Rgb, 9).unwrap();
+        let map = ptm_core::synthetic::noise(3, 4, Basis::Hsh { order: 3 }, Layout::Rgb, 9).unwrap();
         let mut f = Vec::new();
         HshWriter.write(&map, &mut f, &WriteOptions::default()).unwrap();
         assert!(HshReader.probe(&f));

@@ -26,8 +26,7 @@ impl Default for Limits {
     }
 }
 
-/// A progress callback: (bytes or steps done, total).
-pub type Progress<'a> = &'a mut (dyn FnMut(u64, u64) + Send);
+pub use ptm_core::Progress;
 
 /// What a reader gets besides the bytes: the file's name for messages, the limits, a place for
 /// warnings, and an optional progress callback.
@@ -74,7 +73,7 @@ impl<'a> ReadContext<'a> {
 
     /// Reports progress.
     pub fn report(&mut self, done: u64, total: u64) {
-        if let Some(p) = self.progress.as_mut() {
+        if let Some(p) = self.progress {
             p(done, total);
         }
     }

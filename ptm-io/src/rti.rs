@@ -17,7 +17,7 @@
 use std::borrow::Cow;
 use std::io::{BufRead, Read, Write};
 
-use ptm_core::{Basis, ColorLayout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Basis, Layout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 
 use crate::header_lines::HeaderLines;
 use crate::{FormatReader, FormatWriter, ReadContext, ReadError, ReadErrorKind, WriteErrorKind, WriteOptions};
@@ -337,7 +337,7 @@ impl FormatReader for RtiReader {
             version: header.comments.first().cloned().unwrap_or_default(),
             details,
         };
-        let layout = if channels == 3 { ColorLayout::Rgb } else { ColorLayout::Lum };
+        let layout = if channels == 3 { Layout::Rgb } else { Layout::Lum };
         ReflectanceMap::new(MapParts {
             width: header.width,
             height: header.height,
@@ -387,14 +387,14 @@ impl<'m> UnitRgb<'m> {
             (a.mul, a.add / 255.0)
         };
         let mut out = match map.layout() {
-            ColorLayout::Rgb | ColorLayout::Lum => {
+            Layout::Rgb | Layout::Lum => {
                 let channels = map.layout().coefficient_channels();
                 let planes = (0..3).flat_map(|c| (0..terms).map(move |k| (c.min(channels - 1), k)));
                 let planes = planes.map(|(c, k)| Cow::Borrowed(map.plane(c, k))).collect();
                 let (scale, bias) = (0..terms).map(unit).unzip();
                 UnitRgb { terms, planes, scale, bias }
             }
-            ColorLayout::Lrgb => requantised_lrgb(map, terms),
+            Layout::Lrgb => requantised_lrgb(map, terms),
         };
         if terms == 1 {
             let n = map.pixel_count();
@@ -526,7 +526,7 @@ mod tests {
         assert!(warnings.is_empty(), "{warnings:?}");
         assert_eq!(
             (map.width(), map.height(), map.basis(), map.layout()),
-            (2, 1, Basis::Hsh { order: 2 }, ColorLayout::Rgb)
+            (2, 1, Basis::Hsh { order: 2 }, Layout::Rgb)
         );
         // Pixel 1, green, term 2 is byte 12 + 4 + 2 = 18.
         assert_eq!(map.plane(1, 2)[1], 18);
@@ -548,7 +548,7 @@ mod tests {
 
     #[test]
     fn round_trip_keeps_bytes_and_quantisation() {
-        let map = synthetic::noise(5, 3, Basis::Hsh { order: 3 }, ColorLayout::Rgb, 7).unwrap();
+        let map = synthetic::noise(5, 3, Basis::Hsh { order: 3 }, Layout::Rgb, 7).unwrap();
         let (back, _) = read(&written(&map)).unwrap();
         assert_eq!(back.planes(), map.planes());
         assert_eq!(back.quantisation(), map.quantisation());
@@ -575,7 +575,7 @@ mod tests {
 
     #[test]
     fn truncation_names_the_offset() {
-        let map = synthetic::noise(4, 4, Basis::Hsh { order: 2 }, ColorLayout::Rgb, 1).unwrap();
+        let map = synthetic::noise(4, 4, Basis::Hsh { order: 2 }, Layout::Rgb, 1).unwrap();
         let f = written(&map);
         let e = read(&f[..f.len() - 5]).unwrap_err();
         match e.kind {
@@ -589,7 +589,7 @@ mod tests {
 
     #[test]
     fn trailing_xmp_is_noted() {
-        let map = synthetic::noise(3, 2, Basis::Hsh { order: 2 }, ColorLayout::Rgb, 2).unwrap();
+        let map = synthetic::noise(3, 2, Basis::Hsh { order: 2 }, Layout::Rgb, 2).unwrap();
         let mut f = written(&map);
         f.extend(b"<?xpacket begin=''?><x:xmpmeta xmlns:x='adobe:ns:meta/'></x:xmpmeta>");
         let (back, _) = read(&f).unwrap();
@@ -606,7 +606,7 @@ mod tests {
 
     #[test]
     fn lrgb_and_order_one_are_converted_for_writing() {
-        let lrgb = synthetic::noise(4, 3, Basis::Hsh { order: 2 }, ColorLayout::Lrgb, 3).unwrap();
+        let lrgb = synthetic::noise(4, 3, Basis::Hsh { order: 2 }, Layout::Lrgb, 3).unwrap();
         let (back, _) = read(&written(&lrgb)).unwrap();
         let light = ptm_core::Light::new(0.3, 0.2);
         let weights = back.basis().weights(light);
@@ -619,7 +619,7 @@ mod tests {
                 assert!((a[c] - b[c]).abs() <= bound + 1e-3, "{a:?} {b:?} bound {bound}");
             }
         }
-        let one = synthetic::noise(2, 2, Basis::Hsh { order: 1 }, ColorLayout::Rgb, 4).unwrap();
+        let one = synthetic::noise(2, 2, Basis::Hsh { order: 1 }, Layout::Rgb, 4).unwrap();
         let (back, _) = read(&written(&one)).unwrap();
         assert_eq!(back.basis(), Basis::Hsh { order: 2 });
         let l = ptm_core::Light::new(-0.4, 0.1);
@@ -628,7 +628,7 @@ mod tests {
 
     #[test]
     fn ptm_maps_are_not_written_as_rti() {
-        let ptm = synthetic::noise(2, 2, Basis::Ptm, ColorLayout::Lrgb, 1).unwrap();
+        let ptm = synthetic::noise(2, 2, Basis::Ptm, Layout::Lrgb, 1).unwrap();
         let e = RtiWriter.write(&ptm, &mut Vec::new(), &WriteOptions::default()).unwrap_err();
         assert!(e.to_string().contains("hemispherical harmonics only"), "{e}");
     }

@@ -5,12 +5,12 @@
 use std::sync::Arc;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use ptm_core::{Basis, ColorLayout};
+use ptm_core::{Basis, Layout};
 use ptm_transforms::{EffectRegistry, Frame, LightPath, Params, Region, Renderer, baseline};
 
 fn effects(c: &mut Criterion) {
     let size = std::env::var("PTM_BENCH_SIZE").ok().and_then(|s| s.parse().ok()).unwrap_or(1024u32);
-    let map = Arc::new(ptm_core::synthetic::noise(size, size, Basis::Ptm, ColorLayout::Lrgb, 7).expect("map"));
+    let map = Arc::new(ptm_core::synthetic::noise(size, size, Basis::Ptm, Layout::Lrgb, 7).expect("map"));
     let mut out = vec![0u8; map.pixel_count() * 4];
     let mut group = c.benchmark_group(format!("lrgb-{size}"));
     group.throughput(Throughput::Elements(map.pixel_count() as u64));

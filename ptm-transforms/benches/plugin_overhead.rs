@@ -15,7 +15,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use criterion::Criterion;
-use ptm_core::{Basis, ColorLayout, FoldedWeights, Light, ReflectanceMap, synthetic};
+use ptm_core::{Basis, FoldedWeights, Layout, Light, ReflectanceMap, synthetic};
 use ptm_plugin_template::expose_pixel;
 use ptm_transforms::kernels::{CHUNK, Scratch, Span, SpanKernel, pixels, render_spans};
 use ptm_transforms::{
@@ -136,7 +136,7 @@ struct Setup {
 
 impl Setup {
     fn new() -> Self {
-        let map = Arc::new(synthetic::noise(1024, 1024, Basis::Ptm, ColorLayout::Lrgb, 7).expect("generated map"));
+        let map = Arc::new(synthetic::noise(1024, 1024, Basis::Ptm, Layout::Lrgb, 7).expect("generated map"));
         let mut registry = EffectRegistry::new();
         plugin_host::load_into(&mut registry, &template_library()).expect("load the template plugin");
         let plugin_effect = registry.lookup("exposure").expect("exposure").clone();

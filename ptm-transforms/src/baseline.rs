@@ -65,7 +65,7 @@ mod tests {
 
     #[test]
     fn every_byte_counts() {
-        let map = ptm_core::synthetic::noise(5, 3, ptm_core::Basis::Ptm, ptm_core::ColorLayout::Lrgb, 1).unwrap();
+        let map = ptm_core::synthetic::noise(5, 3, ptm_core::Basis::Ptm, ptm_core::Layout::Lrgb, 1).unwrap();
         let mut out = vec![0u8; 5 * 3 * 4];
         stream(&map, &mut out);
         assert_eq!(bytes_per_pixel(&map), 9);

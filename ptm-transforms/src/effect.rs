@@ -3,7 +3,7 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use ptm_core::{Basis, ColorLayout, Light, ReflectanceMap};
+use ptm_core::{Basis, Layout, Light, ReflectanceMap};
 
 use crate::{EffectError, ParamDesc, Params};
 
@@ -123,7 +123,7 @@ pub trait Effect: Send + Sync {
     fn info(&self) -> &EffectInfo;
 
     /// Whether the effect applies to maps of this basis and layout; the error says why not.
-    fn supports(&self, basis: Basis, layout: ColorLayout) -> Result<(), String> {
+    fn supports(&self, basis: Basis, layout: Layout) -> Result<(), String> {
         let _ = (basis, layout);
         Ok(())
     }

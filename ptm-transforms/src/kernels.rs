@@ -13,7 +13,7 @@
 
 use std::ops::Range;
 
-use ptm_core::{ColorLayout, FoldedWeights, MAX_TERMS, ReflectanceMap};
+use ptm_core::{FoldedWeights, Layout, MAX_TERMS, ReflectanceMap};
 
 use crate::Region;
 
@@ -496,7 +496,7 @@ impl Scratch {
         out: &mut [u8],
     ) -> bool {
         let terms = map.basis().term_count();
-        if map.layout() != ColorLayout::Lrgb || !matches!(terms, 1 | 4 | 6) {
+        if map.layout() != Layout::Lrgb || !matches!(terms, 1 | 4 | 6) {
             return false;
         }
         let Self { gather, colour, .. } = self;
@@ -533,15 +533,15 @@ impl Scratch {
         let [first, second, third] = &mut self.lit;
         let (first, second, third) = (&mut first[..n], &mut second[..n], &mut third[..n]);
         match map.layout() {
-            ColorLayout::Lrgb => {
+            Layout::Lrgb => {
                 let [r, g, b] = Self::colour(&mut self.colour, map, span);
                 for (i, ((l0, l1), l2)) in first.iter_mut().zip(second.iter_mut()).zip(third.iter_mut()).enumerate() {
                     let l = *l0 * (1.0 / 255.0);
                     (*l0, *l1, *l2) = (f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l);
                 }
             }
-            ColorLayout::Rgb => {}
-            ColorLayout::Lum => {
+            Layout::Rgb => {}
+            Layout::Lum => {
                 second.copy_from_slice(first);
                 third.copy_from_slice(first);
             }
@@ -562,12 +562,12 @@ impl Scratch {
     pub fn store_lit(&mut self, map: &ReflectanceMap, span: Span, out: &mut [u8]) {
         let n = span.len;
         match map.layout() {
-            ColorLayout::Lrgb => {
+            Layout::Lrgb => {
                 let colour = Self::colour(&mut self.colour, map, span);
                 store_modulated(out, &self.lit[0][..n], colour, 1.0 / 255.0);
             }
-            ColorLayout::Rgb => store_rgb(out, &self.lit[0][..n], &self.lit[1][..n], &self.lit[2][..n]),
-            ColorLayout::Lum => store_rgb(out, &self.lit[0][..n], &self.lit[0][..n], &self.lit[0][..n]),
+            Layout::Rgb => store_rgb(out, &self.lit[0][..n], &self.lit[1][..n], &self.lit[2][..n]),
+            Layout::Lum => store_rgb(out, &self.lit[0][..n], &self.lit[0][..n], &self.lit[0][..n]),
         }
     }
 }

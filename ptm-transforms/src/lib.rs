@@ -10,11 +10,11 @@
 //!
 //! ```
 //! use std::sync::Arc;
-//! use ptm_core::{Basis, ColorLayout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+//! use ptm_core::{Basis, Layout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 //! use ptm_transforms::{EffectRegistry, Frame, Params, Region, Renderer};
 //!
 //! let map = Arc::new(ReflectanceMap::new(MapParts {
-//!     width: 2, height: 1, basis: Basis::Ptm, layout: ColorLayout::Lum,
+//!     width: 2, height: 1, basis: Basis::Ptm, layout: Layout::Lum,
 //!     quantisation: Quantisation::ptm(vec![1.0; 6], vec![0.0; 6]),
 //!     coefficients: vec![vec![0, 0], vec![0, 0], vec![0, 0], vec![100, 0], vec![0, 0], vec![50, 50]],
 //!     albedo: vec![], source: SourceInfo::default(),

@@ -700,13 +700,13 @@ impl ViewerApp {
         let (send, result) = mpsc::channel();
         let (d, t, ctx, path) = (done.clone(), total.clone(), self.ctx.clone(), path.to_path_buf());
         platform::run_in_background(move || {
-            let mut progress = |now: u64, all: u64| {
+            let progress = |now: u64, all: u64| {
                 d.store(now, Ordering::Relaxed);
                 t.store(all, Ordering::Relaxed);
                 ctx.request_repaint();
             };
             let outcome = ptm_io::Registry::with_builtins()
-                .open_with_progress(&path, Some(&mut progress))
+                .open_with_progress(&path, Some(&progress))
                 .map(|loaded| {
                     let marks = bookmarks_path(&path.display().to_string());
                     (loaded, std::fs::read_to_string(marks).ok())

@@ -6,7 +6,7 @@
 use std::sync::Arc;
 
 use egui::{Rect, pos2, vec2};
-use ptm_core::{Basis, ColorLayout, Light, synthetic};
+use ptm_core::{Basis, Layout, Light, synthetic};
 use ptm_transforms::{EffectRegistry, Frame, Params};
 use web_time::Instant;
 
@@ -39,7 +39,7 @@ impl BenchCase {
 /// Light moves on a `side` × `side` LRGB map of noise in a `view` × … view, `moves` times per
 /// case.
 pub fn light_moves(side: u32, view: [f32; 2], moves: usize) -> Result<Vec<BenchCase>, String> {
-    let map = Arc::new(synthetic::noise(side, side, Basis::Ptm, ColorLayout::Lrgb, 11).map_err(|e| e.to_string())?);
+    let map = Arc::new(synthetic::noise(side, side, Basis::Ptm, Layout::Lrgb, 11).map_err(|e| e.to_string())?);
     let viewport = Rect::from_min_size(pos2(0.0, 0.0), vec2(view[0], view[1]));
     let effect = EffectRegistry::with_builtins().default_effect().ok_or("no effect")?.clone();
     let views = [

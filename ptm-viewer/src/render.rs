@@ -168,7 +168,7 @@ impl RenderService for InlineRenderer {
 
 #[cfg(test)]
 mod tests {
-    use ptm_core::{Basis, ColorLayout, Light, synthetic};
+    use ptm_core::{Basis, Layout, Light, synthetic};
     use ptm_transforms::EffectRegistry;
 
     use super::*;
@@ -187,7 +187,7 @@ mod tests {
 
     #[test]
     fn renders_the_region_at_its_step_and_matches_the_reference() {
-        let map = Arc::new(synthetic::noise(40, 30, Basis::Ptm, ColorLayout::Lrgb, 3).unwrap());
+        let map = Arc::new(synthetic::noise(40, 30, Basis::Ptm, Layout::Lrgb, 3).unwrap());
         let region = Region { x: 4, y: 2, width: 30, height: 20, step: 3 };
         let light = Light::new(0.3, -0.2);
         let out = RenderCore::default().render(&request(&map, light, region, DisplayMode::Relit)).unwrap();
@@ -212,7 +212,7 @@ mod tests {
 
     #[test]
     fn a_bad_region_is_a_failure_not_a_panic() {
-        let map = Arc::new(synthetic::noise(8, 8, Basis::Ptm, ColorLayout::Lum, 1).unwrap());
+        let map = Arc::new(synthetic::noise(8, 8, Basis::Ptm, Layout::Lum, 1).unwrap());
         let bad = Region { x: 6, y: 0, width: 8, height: 8, step: 1 };
         let err = RenderCore::default().render(&request(&map, Light::OVERHEAD, bad, DisplayMode::Relit)).unwrap_err();
         assert_eq!(err.generation, 7);

@@ -9,7 +9,7 @@
 //! pseudo-inverse applied to every pixel's N samples. The result is an RGB PTM, so highlights
 //! stay white on coloured clay.
 
-use ptm_core::{Basis, ColorLayout, Light, MapParts, ModelError, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Basis, Layout, Light, MapParts, ModelError, Quantisation, ReflectanceMap, SourceInfo};
 
 /// The side of the sample the viewer opens with no file.
 pub const DEFAULT_SAMPLE_SIZE: u32 = 256;
@@ -77,7 +77,7 @@ fn quantise(size: u32, values: &[[f32; PTM_TERMS * 3]]) -> Result<ReflectanceMap
         width: size,
         height: size,
         basis: Basis::Ptm,
-        layout: ColorLayout::Rgb,
+        layout: Layout::Rgb,
         quantisation: Quantisation::ptm(scale, bias),
         coefficients,
         albedo: Vec::new(),
@@ -306,7 +306,7 @@ mod tests {
     #[test]
     fn sample_has_shadows_and_highlights() {
         let map = generate(96).unwrap();
-        assert_eq!((map.width(), map.height(), map.layout()), (96, 96, ColorLayout::Rgb));
+        assert_eq!((map.width(), map.height(), map.layout()), (96, 96, Layout::Rgb));
         // Beside the raised block, the side away from a low light falls in shadow.
         let (bx, by) = ((0.74 * 96.0) as u32, (0.3 * 96.0) as u32);
         let beside = bx - (0.14 * 96.0) as u32;

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use ptm_core::{Basis, ColorLayout, ReflectanceMap};
+use ptm_core::{Basis, Layout, ReflectanceMap};
 use ptm_transforms::{EffectRegistry, Frame, LightPath, Params, Region, Renderer, baseline};
 
 /// Arguments of `ptm bench`.
@@ -37,7 +37,7 @@ pub fn run(args: Args) -> Result<()> {
     let pool = pool.build().context("cannot start the worker threads")?;
     let map = match &args.file {
         Some(path) => super::open_map(path)?,
-        None => ptm_core::synthetic::noise(args.size, args.size, Basis::Ptm, ColorLayout::Lrgb, 7)?,
+        None => ptm_core::synthetic::noise(args.size, args.size, Basis::Ptm, Layout::Lrgb, 7)?,
     };
     let map = Arc::new(map);
     let min_time = Duration::from_secs_f64(args.seconds.clamp(0.01, 600.0));

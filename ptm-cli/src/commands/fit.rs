@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use ptm_core::{Basis, ColorLayout};
+use ptm_core::{Basis, Layout};
 use ptm_fit::{Capture, FitOptions, QualityReport, Rounding, assess, fit, float_ceiling};
 use ptm_io::{Registry, WriteOptions};
 
@@ -64,12 +64,12 @@ fn parse_basis(text: &str) -> Result<Basis, String> {
 }
 
 /// The colour layout a format holds, and whether it fits the basis.
-fn layout_of(format: &str, basis: Basis) -> Result<ColorLayout> {
+fn layout_of(format: &str, basis: Basis) -> Result<Layout> {
     let upper = format.to_ascii_uppercase();
     match (upper.as_str(), basis) {
-        ("LRGB" | "JPEG_LRGB", Basis::Ptm) => Ok(ColorLayout::Lrgb),
-        ("RGB" | "JPEG_RGB", Basis::Ptm) => Ok(ColorLayout::Rgb),
-        ("RTI", Basis::Hsh { .. }) => Ok(ColorLayout::Rgb),
+        ("LRGB" | "JPEG_LRGB", Basis::Ptm) => Ok(Layout::Lrgb),
+        ("RGB" | "JPEG_RGB", Basis::Ptm) => Ok(Layout::Rgb),
+        ("RTI", Basis::Hsh { .. }) => Ok(Layout::Rgb),
         ("RTI", Basis::Ptm) => bail!("--format rti holds HSH maps: add --basis hsh2 or --basis hsh3"),
         ("LRGB" | "JPEG_LRGB" | "RGB" | "JPEG_RGB", Basis::Hsh { .. }) => {
             bail!("--format {format} is a PTM format; an HSH fit is written with --format rti")

@@ -18,11 +18,11 @@ use ptm_core::ReflectanceMap;
 /// Opens a map with the built-in readers, with a progress bar, and prints the reader's warnings.
 pub fn open_map(path: &Path) -> Result<ReflectanceMap> {
     let bar = progress::bytes(format!("reading {}", path.display()));
-    let mut report = |done: u64, total: u64| {
+    let report = |done: u64, total: u64| {
         bar.set_length(total);
         bar.set_position(done);
     };
-    let loaded = ptm_io::Registry::with_builtins().open_with_progress(path, Some(&mut report));
+    let loaded = ptm_io::Registry::with_builtins().open_with_progress(path, Some(&report));
     bar.finish_and_clear();
     let loaded = loaded?;
     for w in &loaded.warnings {

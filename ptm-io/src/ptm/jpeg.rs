@@ -15,7 +15,7 @@ mod write;
 
 use std::io::{BufRead, Read};
 
-use ptm_core::{Basis, ColorLayout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Basis, Layout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 use zune_core::bytestream::ZCursor;
 use zune_core::colorspace::ColorSpace;
 use zune_core::options::DecoderOptions;
@@ -95,8 +95,8 @@ impl FormatReader for JpegPtmReader {
     fn read(&self, input: &mut dyn BufRead, ctx: &mut ReadContext<'_>) -> Result<ReflectanceMap, ReadError> {
         let header = parse_header(input, ctx)?;
         let layout = match header.format.as_str() {
-            JPEG_LRGB => ColorLayout::Lrgb,
-            JPEG_RGB => ColorLayout::Rgb,
+            JPEG_LRGB => Layout::Lrgb,
+            JPEG_RGB => Layout::Rgb,
             other => {
                 return Err(ctx.error(ReadErrorKind::Unsupported {
                     format: other.to_owned(),
@@ -136,7 +136,7 @@ impl FormatReader for JpegPtmReader {
         ctx.report(3, 3);
 
         let (coefficients, albedo) = match layout {
-            ColorLayout::Lrgb => {
+            Layout::Lrgb => {
                 let albedo = planes.split_off(6);
                 (planes, albedo)
             }
@@ -163,11 +163,11 @@ impl FormatReader for JpegPtmReader {
 }
 
 /// What plane `i` holds, for messages: "a3", or "R" / "R a3".
-fn plane_label(layout: ColorLayout, i: usize) -> String {
+fn plane_label(layout: Layout, i: usize) -> String {
     const COLOURS: [&str; 3] = ["R", "G", "B"];
     match layout {
-        ColorLayout::Lrgb if i >= 6 => COLOURS[i - 6].to_owned(),
-        ColorLayout::Rgb => format!("{} a{}", COLOURS[i / 6], i % 6),
+        Layout::Lrgb if i >= 6 => COLOURS[i - 6].to_owned(),
+        Layout::Rgb => format!("{} a{}", COLOURS[i / 6], i % 6),
         _ => format!("a{i}"),
     }
 }
@@ -295,9 +295,9 @@ mod tests {
 
     #[test]
     fn plane_labels_follow_the_plane_mapping() {
-        assert_eq!(plane_label(ColorLayout::Lrgb, 3), "a3");
-        assert_eq!(plane_label(ColorLayout::Lrgb, 7), "G");
-        assert_eq!(plane_label(ColorLayout::Rgb, 13), "B a1");
+        assert_eq!(plane_label(Layout::Lrgb, 3), "a3");
+        assert_eq!(plane_label(Layout::Lrgb, 7), "G");
+        assert_eq!(plane_label(Layout::Rgb, 13), "B a1");
     }
 
     #[test]

@@ -15,7 +15,7 @@
 
 use std::io::BufRead;
 
-use ptm_core::{Basis, ColorLayout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Basis, Layout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 
 use super::header::{PtmHeader, parse_header, probe_format};
 use crate::{FormatReader, ReadContext, ReadError, ReadErrorKind};
@@ -49,11 +49,11 @@ enum Body {
 }
 
 impl Body {
-    fn layout(self) -> ColorLayout {
+    fn layout(self) -> Layout {
         match self {
-            Body::LrgbPlanar | Body::LrgbInterleaved => ColorLayout::Lrgb,
-            Body::Rgb => ColorLayout::Rgb,
-            Body::Lum => ColorLayout::Lum,
+            Body::LrgbPlanar | Body::LrgbInterleaved => Layout::Lrgb,
+            Body::Rgb => Layout::Rgb,
+            Body::Lum => Layout::Lum,
         }
     }
 
@@ -396,7 +396,7 @@ mod tests {
         let mut file = header("PTM_1.2", RGB, 1, 1);
         file.extend(0..18u8);
         let map = read(&file).unwrap().map;
-        assert_eq!(map.layout(), ColorLayout::Rgb);
+        assert_eq!(map.layout(), Layout::Rgb);
         for channel in 0..3 {
             for k in 0..6 {
                 assert_eq!(map.plane(channel, k), &[(channel * 6 + k) as u8]);
@@ -409,7 +409,7 @@ mod tests {
         let mut file = header("PTM_1.2", LUM, 2, 1);
         file.extend(0..12u8);
         let loaded = read(&file).unwrap();
-        assert_eq!(loaded.map.layout(), ColorLayout::Lum);
+        assert_eq!(loaded.map.layout(), Layout::Lum);
         assert_eq!(loaded.map.plane(0, 3), &[3, 9]);
         assert!(loaded.warnings.iter().any(|w| w.contains("experimental")));
     }
@@ -467,10 +467,10 @@ mod tests {
     fn progress_reaches_the_body_length() {
         let mut file = header("PTM_1.2", LRGB, 3, 2);
         file.extend([7u8; 54]);
-        let mut last = (0, 0);
-        let mut progress = |done, total| last = (done, total);
-        let ctx = ReadContext::new("p.ptm", Limits::default()).with_progress(&mut progress);
+        let last = std::sync::Mutex::new((0, 0));
+        let progress = |done, total| *last.lock().unwrap() = (done, total);
+        let ctx = ReadContext::new("p.ptm", Limits::default()).with_progress(&progress);
         Registry::with_builtins().read_from(&file[..], ctx).unwrap();
-        assert_eq!(last, (54, 54));
+        assert_eq!(*last.lock().unwrap(), (54, 54));
     }
 }

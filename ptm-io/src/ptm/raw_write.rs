@@ -9,7 +9,7 @@
 
 use std::io::Write;
 
-use ptm_core::{ColorLayout, ReflectanceMap};
+use ptm_core::{Layout, ReflectanceMap};
 
 use super::raw::{LRGB, RGB, VERSION_PLANAR};
 use crate::convert::to_ptm_layout;
@@ -19,17 +19,17 @@ use crate::{FormatWriter, WriteErrorKind, WriteOptions};
 /// (see [`crate::convert`]).
 #[derive(Clone, Copy, Debug)]
 pub struct RawPtmWriter {
-    layout: ColorLayout,
+    layout: Layout,
 }
 
 impl RawPtmWriter {
     /// `PTM_1.2` `PTM_FORMAT_LRGB`: w·h × 6 coefficient bytes, then w·h × 3 RGB bytes.
-    pub const LRGB: Self = Self { layout: ColorLayout::Lrgb };
+    pub const LRGB: Self = Self { layout: Layout::Lrgb };
     /// `PTM_1.2` `PTM_FORMAT_RGB`: three blocks R, G, B of w·h × 6 coefficient bytes.
-    pub const RGB: Self = Self { layout: ColorLayout::Rgb };
+    pub const RGB: Self = Self { layout: Layout::Rgb };
 
     fn format(&self) -> &'static str {
-        if self.layout == ColorLayout::Lrgb { LRGB } else { RGB }
+        if self.layout == Layout::Lrgb { LRGB } else { RGB }
     }
 }
 
@@ -39,7 +39,7 @@ impl FormatWriter for RawPtmWriter {
     }
 
     fn description(&self) -> &'static str {
-        if self.layout == ColorLayout::Lrgb {
+        if self.layout == Layout::Lrgb {
             "HP PTM 1.2, LRGB, uncompressed (9 bytes a pixel; RGB and LUM maps are converted)"
         } else {
             "HP PTM 1.2, RGB, uncompressed (18 bytes a pixel; LRGB and LUM maps are converted)"
@@ -57,7 +57,7 @@ impl FormatWriter for RawPtmWriter {
         let mut row = Vec::new();
         let planes = map.planes();
         match self.layout {
-            ColorLayout::Lrgb => {
+            Layout::Lrgb => {
                 write_block(out, &slices::<6>(&planes[..6]), width, height, &mut row)?;
                 write_block(out, &slices::<3>(map.albedo()), width, height, &mut row)?;
             }
@@ -140,7 +140,7 @@ mod tests {
 
     #[test]
     fn header_is_hp_style() {
-        let map = synthetic::noise(3, 2, Basis::Ptm, ColorLayout::Lrgb, 1).unwrap();
+        let map = synthetic::noise(3, 2, Basis::Ptm, Layout::Lrgb, 1).unwrap();
         let out = written(&map, RawPtmWriter::LRGB);
         let expected = "PTM_1.2\nPTM_FORMAT_LRGB\n3\n2\n0.500000 0.500000 0.500000 0.750000 0.750000 1.000000 \n\
                         128 128 128 128 128 0 \n";
@@ -160,7 +160,7 @@ mod tests {
 
     #[test]
     fn rows_are_written_bottom_up() {
-        let map = synthetic::noise(2, 3, Basis::Ptm, ColorLayout::Rgb, 9).unwrap();
+        let map = synthetic::noise(2, 3, Basis::Ptm, Layout::Rgb, 9).unwrap();
         let out = written(&map, RawPtmWriter::RGB);
         let body = &out[out.len() - 18 * 6..];
         // First stored pixel: bottom-left of the red block.

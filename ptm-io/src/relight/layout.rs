@@ -5,7 +5,7 @@
 //! are in the order of docs/formats.md §3.3. For `rgb`, plane 3k + c is term k of colour c; for
 //! `lrgb`, planes 0..2 are the base colour and plane 3 + k is luminance term k.
 
-use ptm_core::{Basis, ColorLayout};
+use ptm_core::{Basis, Layout};
 
 /// HP's term index of each Relight `ptm` term: 1 → a5, x → a3, y → a4, x² → a0, xy → a2, y² → a1.
 pub const HP_TERM_OF_RELIGHT: [usize; 6] = [5, 3, 4, 0, 2, 1];
@@ -25,16 +25,16 @@ pub enum PlaneRole {
 }
 
 /// The role of each Relight plane, for `relight_terms` terms per channel of `basis`.
-pub fn plane_roles(basis: Basis, layout: ColorLayout, relight_terms: usize) -> Vec<PlaneRole> {
+pub fn plane_roles(basis: Basis, layout: Layout, relight_terms: usize) -> Vec<PlaneRole> {
     let model_term = |r: usize| match basis {
         Basis::Ptm => HP_TERM_OF_RELIGHT[r],
         Basis::Hsh { .. } => r,
     };
     match layout {
-        ColorLayout::Rgb => (0..relight_terms)
+        Layout::Rgb => (0..relight_terms)
             .flat_map(|r| (0..3).map(move |c| PlaneRole::Term { channel: c, term: model_term(r) }))
             .collect(),
-        ColorLayout::Lrgb | ColorLayout::Lum => (0..3)
+        Layout::Lrgb | Layout::Lum => (0..3)
             .map(PlaneRole::Colour)
             .chain((0..relight_terms).map(|r| PlaneRole::Term { channel: 0, term: model_term(r) }))
             .collect(),
@@ -60,10 +60,10 @@ mod tests {
 
     #[test]
     fn rgb_planes_are_term_major_and_lrgb_starts_with_colour() {
-        let rgb = plane_roles(Basis::Hsh { order: 2 }, ColorLayout::Rgb, 4);
+        let rgb = plane_roles(Basis::Hsh { order: 2 }, Layout::Rgb, 4);
         assert_eq!(rgb.len(), 12);
         assert_eq!(rgb[7], PlaneRole::Term { channel: 1, term: 2 });
-        let lrgb = plane_roles(Basis::Ptm, ColorLayout::Lrgb, 6);
+        let lrgb = plane_roles(Basis::Ptm, Layout::Lrgb, 6);
         assert_eq!(lrgb[2], PlaneRole::Colour(2));
         assert_eq!(lrgb[3], PlaneRole::Term { channel: 0, term: 5 });
         assert_eq!(lrgb[8], PlaneRole::Term { channel: 0, term: 1 });

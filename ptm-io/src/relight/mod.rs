@@ -23,7 +23,7 @@ use std::borrow::Cow;
 use std::io::{BufRead, Cursor, Write};
 use std::path::Path;
 
-use ptm_core::{Affine, Basis, ColorLayout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Affine, Basis, Layout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 
 pub use info::{Material, RelightInfo};
 pub use layout::{HP_TERM_OF_RELIGHT, PlaneRole, plane_roles};
@@ -43,7 +43,7 @@ pub struct RelightWriter;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Kind {
     basis: Basis,
-    layout: ColorLayout,
+    layout: Layout,
     /// Terms per coefficient channel present in the files.
     terms: usize,
     nplanes: usize,
@@ -83,8 +83,8 @@ fn describe(info: &RelightInfo) -> Result<Kind, ReadErrorKind> {
         }
     };
     let layout = match colorspace {
-        "rgb" => ColorLayout::Rgb,
-        "lrgb" => ColorLayout::Lrgb,
+        "rgb" => Layout::Rgb,
+        "lrgb" => Layout::Lrgb,
         c @ ("ycc" | "mrgb" | "mycc") => {
             return Err(unsupported(format!(
                 "colour space \"{c}\" is not read yet; the colour spaces read are rgb and lrgb"
@@ -98,8 +98,8 @@ fn describe(info: &RelightInfo) -> Result<Kind, ReadErrorKind> {
     };
     let nplanes = info.nplanes.ok_or_else(|| corrupt("info.json has no \"nplanes\""))?;
     let terms = match layout {
-        ColorLayout::Rgb if nplanes % 3 == 0 => nplanes / 3,
-        ColorLayout::Lrgb if nplanes > 3 => nplanes - 3,
+        Layout::Rgb if nplanes % 3 == 0 => nplanes / 3,
+        Layout::Lrgb if nplanes > 3 => nplanes - 3,
         _ => {
             return Err(corrupt(format!(
                 "info.json: {nplanes} planes do not fit colour space {colorspace} (rgb needs 3 per term, lrgb 3 plus 1 per term)"
@@ -352,9 +352,9 @@ pub fn encode(map: &ReflectanceMap, options: &WriteOptions) -> Result<Vec<(Strin
         });
     }
     let n = map.pixel_count();
-    let write_layout = if map.layout() == ColorLayout::Rgb { ColorLayout::Rgb } else { ColorLayout::Lrgb };
+    let write_layout = if map.layout() == Layout::Rgb { Layout::Rgb } else { Layout::Lrgb };
     let roles = plane_roles(map.basis(), write_layout, map.basis().term_count());
-    let white = vec![255u8; if map.layout() == ColorLayout::Lum { n } else { 0 }];
+    let white = vec![255u8; if map.layout() == Layout::Lum { n } else { 0 }];
     let mut scale = Vec::with_capacity(roles.len());
     let mut bias = Vec::with_capacity(roles.len());
     let mut planes: Vec<Cow<'_, [u8]>> = Vec::with_capacity(roles.len());
@@ -411,7 +411,7 @@ pub fn encode(map: &ReflectanceMap, options: &WriteOptions) -> Result<Vec<(Strin
         height,
         format: "jpg".into(),
         kind: if map.basis() == Basis::Ptm { "ptm" } else { "hsh" }.into(),
-        colorspace: if write_layout == ColorLayout::Rgb { "rgb" } else { "lrgb" }.into(),
+        colorspace: if write_layout == Layout::Rgb { "rgb" } else { "lrgb" }.into(),
         nplanes: Some(planes.len()),
         quality: Some(u32::from(options.jpeg_quality)),
         materials: vec![Material { scale, bias }],
@@ -531,7 +531,7 @@ mod tests {
         let info = RelightInfo::parse(&files["info.json"]).unwrap();
         assert_eq!((info.kind.as_str(), info.colorspace.as_str(), info.nplanes), ("ptm", "lrgb", Some(9)));
         let back = read_files(&files).unwrap();
-        assert_eq!((back.basis(), back.layout()), (Basis::Ptm, ColorLayout::Lrgb));
+        assert_eq!((back.basis(), back.layout()), (Basis::Ptm, Layout::Lrgb));
         // The bytes were written unchanged, so scale and bias come back (biases snapped to integers).
         assert_eq!(back.quantisation(), map.quantisation());
         let worst = map

@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use ptm_core::{Basis, ColorLayout, ReflectanceMap};
+use ptm_core::{Basis, Layout, ReflectanceMap};
 
 use super::highpass::{Combine, Sharpened, usm_params};
 use super::shared::ambient_param;
@@ -37,7 +37,7 @@ impl Effect for CoefficientUsm {
         &self.info
     }
 
-    fn supports(&self, basis: Basis, _layout: ColorLayout) -> Result<(), String> {
+    fn supports(&self, basis: Basis, _layout: Layout) -> Result<(), String> {
         match basis {
             Basis::Ptm => Ok(()),
             Basis::Hsh { .. } => {

@@ -3,7 +3,7 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use ptm_core::{Affine, Basis, ColorLayout, FoldedWeights, ReflectanceMap};
+use ptm_core::{Affine, Basis, FoldedWeights, Layout, ReflectanceMap};
 
 use super::shared::{AMBIENT, ambient_param, lit_weights};
 use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, read_normals, render_spans};
@@ -54,7 +54,7 @@ impl Effect for DiffuseGain {
         &self.info
     }
 
-    fn supports(&self, basis: Basis, _layout: ColorLayout) -> Result<(), String> {
+    fn supports(&self, basis: Basis, _layout: Layout) -> Result<(), String> {
         match basis {
             Basis::Ptm => Ok(()),
             Basis::Hsh { .. } => Err(

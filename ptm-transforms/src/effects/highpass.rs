@@ -11,7 +11,7 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use ptm_core::{ColorLayout, FoldedWeights, ReflectanceMap, Weights};
+use ptm_core::{FoldedWeights, Layout, ReflectanceMap, Weights};
 
 use super::shared::light_weights;
 use crate::kernels::{
@@ -74,23 +74,21 @@ impl HighPass {
             Source::Coefficients => map.layout().coefficient_channels(),
             Source::Luma => 1,
         };
-        let luma_of_colour: Option<Vec<f32>> =
-            (source == Source::Luma && map.layout() == ColorLayout::Lrgb).then(|| {
-                let a = map.albedo();
-                (0..map.pixel_count())
-                    .map(|i| {
-                        (LUMA[0] * f32::from(a[0][i]) + LUMA[1] * f32::from(a[1][i]) + LUMA[2] * f32::from(a[2][i]))
-                            / 255.0
-                    })
-                    .collect()
-            });
+        let luma_of_colour: Option<Vec<f32>> = (source == Source::Luma && map.layout() == Layout::Lrgb).then(|| {
+            let a = map.albedo();
+            (0..map.pixel_count())
+                .map(|i| {
+                    (LUMA[0] * f32::from(a[0][i]) + LUMA[1] * f32::from(a[1][i]) + LUMA[2] * f32::from(a[2][i])) / 255.0
+                })
+                .collect()
+        });
         let mut out = Vec::with_capacity(channels);
         for ch in 0..channels {
             let mut planes = Vec::with_capacity(terms);
             for k in 0..terms {
                 let affine = map.quantisation().affine(k);
                 let mut values: Vec<f32> = match (source, map.layout()) {
-                    (Source::Luma, ColorLayout::Rgb) => (0..map.pixel_count())
+                    (Source::Luma, Layout::Rgb) => (0..map.pixel_count())
                         .map(|i| (0..3).map(|c| LUMA[c] * affine.apply(map.plane(c, k)[i])).sum())
                         .collect(),
                     _ => map.plane(ch, k).iter().map(|&b| affine.apply(b)).collect(),
@@ -203,7 +201,7 @@ impl SpanKernel for SharpenKernel<'_> {
         self.scratch.light(map, &self.weights, span);
         let lit = &mut self.scratch.lit;
         match (self.combine, map.layout()) {
-            (Combine::Luma, ColorLayout::Lrgb) => {
+            (Combine::Luma, Layout::Lrgb) => {
                 let rgb = Scratch::colour(&mut self.colour, map, span);
                 let (l, d) = (&lit[0][..n], &self.detail[0][..n]);
                 let [r, gr, b] = rgb.map(|c| &c[..n]);

@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use ptm_core::{Basis, ColorLayout, ReflectanceMap};
+use ptm_core::{Basis, Layout, ReflectanceMap};
 
 use super::highpass::{Combine, Sharpened, usm_params};
 use super::shared::ambient_param;
@@ -37,10 +37,10 @@ impl Effect for LuminanceUsm {
         &self.info
     }
 
-    fn supports(&self, _basis: Basis, layout: ColorLayout) -> Result<(), String> {
+    fn supports(&self, _basis: Basis, layout: Layout) -> Result<(), String> {
         match layout {
-            ColorLayout::Lrgb | ColorLayout::Lum => Ok(()),
-            ColorLayout::Rgb => {
+            Layout::Lrgb | Layout::Lum => Ok(()),
+            Layout::Rgb => {
                 Err("an RGB map has no separate luminance; use image-usm (luma) or coefficient-usm instead".into())
             }
         }

@@ -8,7 +8,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
-use ptm_core::{Basis, ColorLayout, Light, NORMAL_ONE, QuantConvention, ReflectanceMap};
+use ptm_core::{Basis, Layout, Light, NORMAL_ONE, QuantConvention, ReflectanceMap};
 use ptm_plugin_api::abi;
 
 use super::validate::RawEffect;
@@ -112,9 +112,9 @@ impl Effect for PluginEffect {
             },
             terms: map.basis().term_count() as u32,
             layout: match map.layout() {
-                ColorLayout::Lrgb => abi::LAYOUT_LRGB,
-                ColorLayout::Rgb => abi::LAYOUT_RGB,
-                ColorLayout::Lum => abi::LAYOUT_LUM,
+                Layout::Lrgb => abi::LAYOUT_LRGB,
+                Layout::Rgb => abi::LAYOUT_RGB,
+                Layout::Lum => abi::LAYOUT_LUM,
             },
             quantisation: match quantisation.convention {
                 QuantConvention::PtmScaleBias => abi::QUANT_PTM,

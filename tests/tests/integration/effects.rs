@@ -4,13 +4,13 @@
 
 use std::sync::Arc;
 
-use ptm_core::{Basis, ColorLayout, Light, ReflectanceMap, synthetic};
+use ptm_core::{Basis, Layout, Light, ReflectanceMap, synthetic};
 use ptm_transforms::envmap::{Pyramid, SphereMap, generated_pyramid, sphere_coordinates};
 use ptm_transforms::{EffectRegistry, Frame, ParamKind, ParamValue, Params, Region, Renderer};
 
 const LUMA: [f32; 3] = [0.299, 0.587, 0.114];
 
-fn small_map(layout: ColorLayout, seed: u64) -> Arc<ReflectanceMap> {
+fn small_map(layout: Layout, seed: u64) -> Arc<ReflectanceMap> {
     Arc::new(synthetic::noise(23, 17, Basis::Ptm, layout, seed).expect("map"))
 }
 
@@ -77,7 +77,7 @@ fn poly(map: &ReflectanceMap, ch: usize, x: u32, y: u32, lu: f32, lv: f32) -> f3
 fn lit(map: &ReflectanceMap, x: u32, y: u32, light: Light, ambient: f32) -> [f32; 3] {
     let v = |ch| poly(map, ch, x, y, light.lu(), light.lv()) + ambient * poly(map, ch, x, y, 0.0, 0.0);
     match map.layout() {
-        ColorLayout::Rgb => [v(0), v(1), v(2)],
+        Layout::Rgb => [v(0), v(1), v(2)],
         _ => [v(0); 3],
     }
 }
@@ -88,7 +88,7 @@ fn colour(map: &ReflectanceMap, x: u32, y: u32) -> [f32; 3] {
 
 fn shade_lit(map: &ReflectanceMap, x: u32, y: u32, values: [f32; 3]) -> [f32; 3] {
     match map.layout() {
-        ColorLayout::Lrgb => {
+        Layout::Lrgb => {
             let c = colour(map, x, y);
             [0, 1, 2].map(|k| c[k] * values[0] / 255.0)
         }
@@ -96,7 +96,7 @@ fn shade_lit(map: &ReflectanceMap, x: u32, y: u32, values: [f32; 3]) -> [f32; 3]
     }
 }
 
-const LAYOUTS: [ColorLayout; 2] = [ColorLayout::Lrgb, ColorLayout::Rgb];
+const LAYOUTS: [Layout; 2] = [Layout::Lrgb, Layout::Rgb];
 
 #[test]
 fn directional_with_ambient_matches_the_formula() {
@@ -129,7 +129,7 @@ fn specular_matches_eq_1_with_recovered_normals() {
             let l = lit(&map, x, y, light, 0.0);
             let mean = (l[0] + l[1] + l[2]) / 3.0;
             match layout {
-                ColorLayout::Lrgb => colour(&map, x, y).map(|c| l[0] * (kd * c / 255.0 + ks * s)),
+                Layout::Lrgb => colour(&map, x, y).map(|c| l[0] * (kd * c / 255.0 + ks * s)),
                 _ => [0, 1, 2].map(|c| kd * l[c] + ks * s * mean),
             }
         });
@@ -159,7 +159,7 @@ fn diffuse_gain_matches_the_papers_coefficient_transform() {
                 g * a[0] * u * u + g * a[1] * v * v + g * a[2] * u * v + a3 * u + a4 * v + a5
             };
             let values = match layout {
-                ColorLayout::Rgb => [channel(0), channel(1), channel(2)],
+                Layout::Rgb => [channel(0), channel(1), channel(2)],
                 _ => [channel(0); 3],
             };
             shade_lit(&map, x, y, values)
@@ -184,7 +184,7 @@ fn point_light_matches_a_per_pixel_direction() {
                 let f = if falloff { (d / len).powi(2) } else { 1.0 };
                 let v = |ch| f * poly(&map, ch, x, y, dx / len, dy / len);
                 let values = match layout {
-                    ColorLayout::Rgb => [v(0), v(1), v(2)],
+                    Layout::Rgb => [v(0), v(1), v(2)],
                     _ => [v(0); 3],
                 };
                 shade_lit(&map, x, y, values)
@@ -231,7 +231,7 @@ fn environment_mapping_multiplies_specular_lighting_by_the_reflected_environment
             let l = lit(&map, x, y, light, 0.0);
             let mean = (l[0] + l[1] + l[2]) / 3.0;
             match layout {
-                ColorLayout::Lrgb => {
+                Layout::Lrgb => {
                     let c = colour(&map, x, y);
                     [0, 1, 2].map(|k| env[k] * l[0] * (kd * c[k] / 255.0 + ks * spec))
                 }
@@ -298,7 +298,7 @@ fn unsharp_masking_modes_match_blurred_float_references() {
             let v = |ch: usize| values[ch][i] + g * (values[ch][i] - lows[ch][i]);
             shade_lit(&map, x, y, if channels == 3 { [v(0), v(1), v(2)] } else { [v(0); 3] })
         });
-        if layout == ColorLayout::Lrgb {
+        if layout == Layout::Lrgb {
             let low = blur(&values[0], w, h, 2, 5);
             let out = render("luminance-usm", &map, &params, light);
             assert_close("luminance-usm", &map, &out, |x, y| {
@@ -351,7 +351,7 @@ fn worst_gap(map: &ReflectanceMap, out: &[u8], reference: impl Fn(u32, u32) -> [
 #[test]
 fn unsharp_masking_keeps_its_precision_on_maps_of_pure_detail() {
     let light = Light::new(0.25, 0.35);
-    let map = small_map(ColorLayout::Lrgb, 5);
+    let map = small_map(Layout::Lrgb, 5);
     let (w, h) = (map.width() as usize, map.height() as usize);
     let values = plane_of(&map, |x, y| lit(&map, x, y, light, 0.0)[0]);
     for (name, radius, passes) in [("luminance-usm", 2, 5), ("coefficient-usm", 1, 2)] {
@@ -368,9 +368,9 @@ fn unsharp_masking_keeps_its_precision_on_maps_of_pure_detail() {
 }
 
 /// The smooth surface, as LRGB or converted to RGB (each channel the luminance times colour).
-fn surface_map_with(layout: ColorLayout) -> Arc<ReflectanceMap> {
+fn surface_map_with(layout: Layout) -> Arc<ReflectanceMap> {
     let lrgb = surface_map();
-    if layout == ColorLayout::Lrgb {
+    if layout == Layout::Lrgb {
         return lrgb;
     }
     let mut parts = (*lrgb).clone().into_parts();
@@ -389,7 +389,7 @@ fn surface_map_with(layout: ColorLayout) -> Arc<ReflectanceMap> {
         }
     }
     parts.coefficients = planes;
-    parts.layout = ColorLayout::Rgb;
+    parts.layout = Layout::Rgb;
     Arc::new(ReflectanceMap::new(parts).unwrap())
 }
 
@@ -484,7 +484,7 @@ fn reduced_regions_show_the_same_pixels_as_full_renders() {
 
 #[test]
 fn hsh_maps_are_lit_or_refused_with_a_reason() {
-    let map = Arc::new(synthetic::noise(9, 8, Basis::Hsh { order: 3 }, ColorLayout::Rgb, 3).unwrap());
+    let map = Arc::new(synthetic::noise(9, 8, Basis::Hsh { order: 3 }, Layout::Rgb, 3).unwrap());
     let registry = EffectRegistry::with_builtins();
     for effect in registry.iter() {
         match Renderer::new(effect.clone(), Arc::clone(&map), &Params::default()) {

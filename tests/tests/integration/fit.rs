@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use ptm_core::synthetic::{SeededRng, from_normals};
-use ptm_core::{Basis, ColorLayout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Basis, Layout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 use ptm_fit::synthetic::{render_capture, spread_lights};
 use ptm_fit::{Capture, Design, FitError, FitOptions, Photo, Rounding, assess, fit, float_ceiling};
 use ptm_tests::{fixture, run_ptm};
@@ -122,7 +122,7 @@ fn tinted_sphere(size: u32) -> (ReflectanceMap, Vec<[[f32; 6]; 3]>) {
         width: size,
         height: size,
         basis: Basis::Ptm,
-        layout: ColorLayout::Rgb,
+        layout: Layout::Rgb,
         quantisation: q.clone(),
         coefficients,
         albedo: Vec::new(),
@@ -157,7 +157,7 @@ fn synthetic_rgb_capture_fits_back_to_its_coefficients() {
     let capture = render_capture(&truth_map, &lights);
     // Nearest rounding keeps every coefficient within half a step (lattice rounding trades that
     // for smaller render errors, checked below).
-    let options = FitOptions { layout: ColorLayout::Rgb, rounding: Rounding::Nearest, ..FitOptions::default() };
+    let options = FitOptions { layout: Layout::Rgb, rounding: Rounding::Nearest, ..FitOptions::default() };
     let fitted = fit(&capture, &options, None).unwrap().map;
     let lattice = fit(&capture, &FitOptions { rounding: Rounding::Lattice, ..options.clone() }, None).unwrap().map;
     let (nearest_rmse, lattice_rmse) =
@@ -219,7 +219,7 @@ fn synthetic_hsh_capture_fits_back_to_its_coefficients() {
             width: w,
             height: h,
             basis,
-            layout: ColorLayout::Rgb,
+            layout: Layout::Rgb,
             quantisation: Quantisation::unit(scale, bias),
             coefficients,
             albedo: Vec::new(),
@@ -232,7 +232,7 @@ fn synthetic_hsh_capture_fits_back_to_its_coefficients() {
         assert_eq!(clipped, 0, "the truth must not clip, or least squares cannot recover it");
         let fitted = fit(
             &capture,
-            &FitOptions { basis, layout: ColorLayout::Rgb, rounding: Rounding::Nearest, held_out: Vec::new() },
+            &FitOptions { basis, layout: Layout::Rgb, rounding: Rounding::Nearest, held_out: Vec::new() },
             None,
         )
         .unwrap()
@@ -260,7 +260,7 @@ fn synthetic_hsh_capture_fits_back_to_its_coefficients() {
 }
 
 /// The held-out PSNR of the written map and of the float least-squares fit of the same model.
-fn held_out_gap(capture: &Capture, layout: ColorLayout, held_out: &[usize]) -> (f64, f64) {
+fn held_out_gap(capture: &Capture, layout: Layout, held_out: &[usize]) -> (f64, f64) {
     let options = FitOptions { basis: Basis::Ptm, layout, held_out: held_out.to_vec(), ..FitOptions::default() };
     let map = fit(capture, &options, None).unwrap().map;
     let ours = assess(capture, &map, held_out).held_out.unwrap().psnr;
@@ -306,7 +306,7 @@ fn held_out_photographs_are_predicted_within_the_c_fitters_gap_of_the_float_ceil
     for (name, capture, held_out) in
         [("fixture", &fixture, vec![3usize, 9]), ("synthetic", &synthetic, vec![4usize, 11, 19, 27, 35])]
     {
-        for (layout, allowed) in [(ColorLayout::Rgb, 0.06), (ColorLayout::Lrgb, 0.25)] {
+        for (layout, allowed) in [(Layout::Rgb, 0.06), (Layout::Lrgb, 0.25)] {
             let (ours, ceiling) = held_out_gap(capture, layout, &held_out);
             eprintln!(
                 "{name} {}: held-out PSNR {ours:.3} dB, float ceiling {ceiling:.3} dB, gap {:.3} dB",
@@ -449,7 +449,7 @@ fn ptm_fit_writes_a_ptm_and_reports_held_out_error() {
     assert!(stdout.contains("all held out") && stdout.contains("float least-squares ceiling, held out"), "{stdout}");
     assert_eq!(stdout.lines().filter(|l| l.contains("(held out)")).count(), 2, "{stdout}");
     let written = ptm_io::open(&out).unwrap().map;
-    assert_eq!((written.width(), written.height(), written.layout()), (8, 5, ColorLayout::Lrgb));
+    assert_eq!((written.width(), written.height(), written.layout()), (8, 5, Layout::Lrgb));
     // The file holds the same map as the library fit with the same options.
     let capture = fixture_capture();
     let library = fit(&capture, &FitOptions { held_out: vec![3, 9], ..FitOptions::default() }, None).unwrap().map;

@@ -7,7 +7,7 @@ use std::io::Cursor;
 use image::ExtendedColorType;
 use image::codecs::jpeg::JpegEncoder;
 use ptm_core::synthetic::SeededRng;
-use ptm_core::{Basis, ColorLayout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Basis, Layout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 use ptm_io::ptm::parse_header;
 use ptm_io::{Limits, ReadContext, ReadErrorKind, Registry, WriteOptions};
 use ptm_tests::{fixture, max_abs_diff};
@@ -41,10 +41,10 @@ fn raw_twin(name: &str) -> ReflectanceMap {
     let (layout, coefficients, albedo) = if header.format == "PTM_FORMAT_LRGB" {
         let coefficients = (0..6).map(|k| top_down(&|p| body[p * 6 + k])).collect();
         let albedo = (0..3).map(|c| top_down(&|p| body[6 * n + p * 3 + c])).collect();
-        (ColorLayout::Lrgb, coefficients, albedo)
+        (Layout::Lrgb, coefficients, albedo)
     } else {
         let coefficients = (0..18).map(|i| top_down(&|p| body[(i / 6) * 6 * n + p * 6 + i % 6])).collect();
-        (ColorLayout::Rgb, coefficients, Vec::new())
+        (Layout::Rgb, coefficients, Vec::new())
     };
     ReflectanceMap::new(MapParts {
         width: header.width,
@@ -106,8 +106,8 @@ fn plane_difference(a: &ReflectanceMap, b: &ReflectanceMap) -> (u8, f32) {
 #[test]
 fn fixtures_render_like_their_raw_twins() {
     for (jpeg, raw, layout) in [
-        ("encoded-8x5/JPEG_LRGB.ptm", "encoded-8x5/LRGB.ptm", ColorLayout::Lrgb),
-        ("encoded-8x5/JPEG_RGB.ptm", "encoded-8x5/RGB.ptm", ColorLayout::Rgb),
+        ("encoded-8x5/JPEG_LRGB.ptm", "encoded-8x5/LRGB.ptm", Layout::Lrgb),
+        ("encoded-8x5/JPEG_RGB.ptm", "encoded-8x5/RGB.ptm", Layout::Rgb),
     ] {
         let loaded = registry().open(fixture(jpeg)).unwrap();
         let (map, twin) = (loaded.map, raw_twin(raw));
@@ -326,7 +326,7 @@ fn smooth_rgb(width: u32, height: u32) -> ReflectanceMap {
         width,
         height,
         basis: Basis::Ptm,
-        layout: ColorLayout::Rgb,
+        layout: Layout::Rgb,
         quantisation: Quantisation::ptm(
             vec![0.207193, 0.176028, 0.129022, 0.21195, 0.152786, 0.439216],
             vec![172.0, 111.0, -55.0, -55.0, -58.0, -7.0],
@@ -412,7 +412,7 @@ fn crop_to_multiple_of_8_keeps_the_left_columns() {
     // An LRGB map written as JPEG_RGB goes through the layout conversion of ptm_io::convert.
     let mut rgb = Vec::new();
     registry.writer("JPEG_RGB").unwrap().write(&map, &mut rgb, &WriteOptions::default()).unwrap();
-    assert_eq!(read(&rgb).unwrap().map.layout(), ColorLayout::Rgb);
+    assert_eq!(read(&rgb).unwrap().map.layout(), Layout::Rgb);
 }
 
 fn error_of(bytes: &[u8]) -> String {

@@ -1,15 +1,15 @@
 //! Uncompressed PTM files: every fixture reads, LRGB and RGB round trips are byte-exact, the
 //! first stored row is the bottom row, and the header variants real writers produce.
 
-use ptm_core::ColorLayout;
+use ptm_core::Layout;
 use ptm_io::ptm::{PtmHeader, parse_header};
 use ptm_io::{Limits, ReadContext, ReadErrorKind, Registry, WriteOptions};
 
 /// The uncompressed fixtures, with their layout.
-const RAW: [(&str, ColorLayout); 3] = [
-    ("encoded-8x5/LRGB.ptm", ColorLayout::Lrgb),
-    ("encoded-8x5/RGB.ptm", ColorLayout::Rgb),
-    ("ptmfitter-8x5/reference_8x5.ptm", ColorLayout::Lrgb),
+const RAW: [(&str, Layout); 3] = [
+    ("encoded-8x5/LRGB.ptm", Layout::Lrgb),
+    ("encoded-8x5/RGB.ptm", Layout::Rgb),
+    ("ptmfitter-8x5/reference_8x5.ptm", Layout::Lrgb),
 ];
 
 fn fixture_bytes(name: &str) -> Vec<u8> {
@@ -53,7 +53,7 @@ fn lrgb_and_rgb_round_trips_are_byte_identical() {
 
         let (before, after) = (header_of(&original), header_of(&written));
         assert_eq!(values(&before), values(&after), "{name}");
-        let body_len = 40 * if layout == ColorLayout::Rgb { 18 } else { 9 };
+        let body_len = 40 * if layout == Layout::Rgb { 18 } else { 9 };
         let body = &original[before.body_offset as usize..];
         assert_eq!(body.len(), body_len, "{name}: the fixture has no trailing bytes");
         assert_eq!(&written[after.body_offset as usize..], body, "{name}");

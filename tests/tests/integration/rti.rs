@@ -7,13 +7,13 @@ use std::path::Path;
 use std::sync::Arc;
 
 use ptm_core::synthetic::{self, SeededRng};
-use ptm_core::{Basis, ColorLayout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Basis, Layout, Light, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 use ptm_io::{Limits, ReadContext, ReadErrorKind, Registry, WriteOptions};
 use ptm_tests::run_ptm;
 use ptm_transforms::{EffectRegistry, Frame, Params, Region, Renderer};
 
 fn hsh_noise(w: u32, h: u32, order: u8, seed: u64) -> ReflectanceMap {
-    synthetic::noise(w, h, Basis::Hsh { order }, ColorLayout::Rgb, seed).unwrap()
+    synthetic::noise(w, h, Basis::Hsh { order }, Layout::Rgb, seed).unwrap()
 }
 
 /// A smooth HSH map (JPEG-friendly): coefficients vary slowly across the image.
@@ -37,7 +37,7 @@ fn hsh_smooth(w: u32, h: u32, order: u8) -> ReflectanceMap {
         width: w,
         height: h,
         basis: Basis::Hsh { order },
-        layout: ColorLayout::Rgb,
+        layout: Layout::Rgb,
         quantisation: Quantisation::unit(vec![0.8; terms], vec![-0.3; terms]),
         coefficients,
         albedo: Vec::new(),
@@ -150,7 +150,7 @@ fn relight_directories_are_written_and_read_back() {
         |x, y| [90 + x as u8 * 3, 200 - y as u8 * 4, 140],
     )
     .unwrap();
-    let rgb_ptm = ptm_io::convert::to_ptm_layout(&sphere, ColorLayout::Rgb).unwrap().into_owned();
+    let rgb_ptm = ptm_io::convert::to_ptm_layout(&sphere, Layout::Rgb).unwrap().into_owned();
     let hsh = hsh_smooth(40, 24, 3);
     for (map, kind, colorspace, nplanes) in
         [(&sphere, "ptm", "lrgb", 9), (&rgb_ptm, "ptm", "rgb", 18), (&hsh, "hsh", "rgb", 27)]
@@ -453,7 +453,7 @@ fn hsh_normals_point_where_the_surface_faces() {
             width: 1,
             height: 1,
             basis: Basis::Hsh { order: 2 },
-            layout: ColorLayout::Rgb,
+            layout: Layout::Rgb,
             quantisation: Quantisation::unit(vec![scale; 4], vec![lo as f32; 4]),
             coefficients: bytes,
             albedo: Vec::new(),

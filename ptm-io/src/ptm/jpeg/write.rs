@@ -7,7 +7,7 @@ use std::io::Write;
 
 use image::ExtendedColorType;
 use image::codecs::jpeg::JpegEncoder;
-use ptm_core::{ColorLayout, ReflectanceMap};
+use ptm_core::{Layout, ReflectanceMap};
 
 use super::{JPEG_LRGB, JPEG_RGB, for_each_plane};
 use crate::{FormatWriter, WriteErrorKind, WriteOptions};
@@ -16,17 +16,17 @@ use crate::{FormatWriter, WriteErrorKind, WriteOptions};
 /// `PTM_FORMAT_JPEG_RGB` ([`JpegPtmWriter::RGB`]).
 #[derive(Clone, Copy, Debug)]
 pub struct JpegPtmWriter {
-    layout: ColorLayout,
+    layout: Layout,
 }
 
 impl JpegPtmWriter {
     /// The `JPEG_LRGB` writer: 9 planes (a0..a5, R, G, B).
-    pub const LRGB: Self = Self { layout: ColorLayout::Lrgb };
+    pub const LRGB: Self = Self { layout: Layout::Lrgb };
     /// The `JPEG_RGB` writer: 18 planes (colour i / 6, coefficient i % 6).
-    pub const RGB: Self = Self { layout: ColorLayout::Rgb };
+    pub const RGB: Self = Self { layout: Layout::Rgb };
 
     fn format(&self) -> &'static str {
-        if self.layout == ColorLayout::Lrgb { JPEG_LRGB } else { JPEG_RGB }
+        if self.layout == Layout::Lrgb { JPEG_LRGB } else { JPEG_RGB }
     }
 
     fn incompatible(&self, map: &ReflectanceMap, reason: impl Into<String>) -> WriteErrorKind {
@@ -40,11 +40,11 @@ impl JpegPtmWriter {
 
 impl FormatWriter for JpegPtmWriter {
     fn name(&self) -> &'static str {
-        if self.layout == ColorLayout::Lrgb { "JPEG_LRGB" } else { "JPEG_RGB" }
+        if self.layout == Layout::Lrgb { "JPEG_LRGB" } else { "JPEG_RGB" }
     }
 
     fn description(&self) -> &'static str {
-        if self.layout == ColorLayout::Lrgb {
+        if self.layout == Layout::Lrgb {
             "HP PTM, LRGB, each of the 9 planes a grayscale JPEG (PTM_FORMAT_JPEG_LRGB)"
         } else {
             "HP PTM, RGB, each of the 18 planes a grayscale JPEG (PTM_FORMAT_JPEG_RGB)"
