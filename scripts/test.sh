@@ -1,32 +1,54 @@
 #!/usr/bin/env bash
 # Sets up a fresh machine, builds everything once (libraries, binaries, plugins, benchmarks,
-# examples) and runs every test.
+# examples) and runs every test: the Rust suite, the real viewer under Xvfb, the Python package,
+# and the web viewer in headless Chromium. Prints the time of each stage and a summary.
+#
+# Environment: PTM_TEST_SCALE (default 1) sizes the long randomised loops of the integration
+# tests (mutations, truncations); CI runs the default. SKIP_WEB=1 / SKIP_PYTHON=1 skip those stages.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+
+started_all=$(date +%s)
+timings=()
+stage() {
+    local name=$1
+    shift
+    local t0
+    t0=$(date +%s)
+    echo "test: ── $name"
+    "$@"
+    local took=$(($(date +%s) - t0))
+    timings+=("$(printf '%-28s %5d s' "$name" "$took")")
+    echo "test: ── $name took $took s"
+}
+
+stage "setup" bash scripts/setup.sh
 
 # Software rendering for GUI tests: the same adapter on every machine, no GPU or display.
 export WGPU_BACKEND=gl
 export LIBGL_ALWAYS_SOFTWARE=1
+export PTM_TEST_SCALE=${PTM_TEST_SCALE:-1}
 
 # One build of every target, so that the plugin dynamic libraries exist before the tests load
 # them (cargo test alone does not build cdylib-only members).
-cargo build --workspace --all-targets
-export PTM_TEST_BINARY="$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/debug/ptm"
-cargo test --workspace --no-fail-fast
+stage "build (every target)" cargo build --workspace --all-targets
+target_dir=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')
+export PTM_TEST_BINARY="$target_dir/debug/ptm"
+stage "rust tests" cargo test --workspace --no-fail-fast
 
-# The real viewer in a real window under Xvfb: it opens a fixture, renders a few frames, saves a
-# screenshot of its window and exits on its own; the PNG must show a picture, not a blank.
-mkdir -p target/viewer
-timeout 300 xvfb-run -a -s "-screen 0 1280x800x24" \
-    cargo run -q -p ptm-viewer -- tests/fixtures/ptmfitter-8x5/reference_8x5.ptm --screenshot target/viewer/screenshot.png
-cargo run -q -p ptm-viewer --example png_stats -- target/viewer/screenshot.png --min-colours 64
+# The real viewer in a real window under Xvfb.
+stage "viewer under Xvfb" bash scripts/viewer-smoke.sh
+
+if [ "${SKIP_PYTHON:-0}" != 1 ] && [ -f scripts/python-test.sh ]; then
+    stage "python package" bash scripts/python-test.sh
+fi
 
 # The web viewer (docs/web.md): the wasm build, served on loopback and driven in headless
-# Chromium; screenshots go to target/web-screenshots/. It needs ptm-viewer in the workspace.
-packages=$(cargo metadata --no-deps --format-version 1)
-if grep -q '"name":"ptm-viewer"' <<<"$packages"; then
-    bash scripts/web-test.sh
-else
-    echo "test: web viewer test skipped: ptm-viewer is not a workspace member yet"
+# Chromium; screenshots go to target/web-screenshots/.
+if [ "${SKIP_WEB:-0}" != 1 ]; then
+    stage "web viewer" bash scripts/web-test.sh
 fi
+
+echo "test: stages"
+for t in "${timings[@]}"; do echo "test:   $t"; done
+echo "test: all stages took $(($(date +%s) - started_all)) s"

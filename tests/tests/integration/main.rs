@@ -1,6 +1,7 @@
 //! The integration tests, one module per area (as ripgrep groups them).
 
 mod cli_ptm;
+mod docs;
 mod effects;
 mod fit;
 mod fixtures;
