@@ -26,6 +26,13 @@ pub enum ReadErrorKind {
     /// The operating system could not read it.
     #[error("cannot read: {0}")]
     Io(#[from] std::io::Error),
+    /// The path is a FIFO, socket or device, refused before opening it: it could block or
+    /// never end.
+    #[error("is {what}, not a regular file: ptm reads files (or a Relight directory) only")]
+    NotAFile {
+        /// What it is, e.g. "a FIFO (named pipe)".
+        what: String,
+    },
     /// No reader takes this header.
     #[error("not a supported format (it starts with {found}); supported: {}", supported.join("; "))]
     UnknownFormat {

@@ -8,11 +8,25 @@
 //!
 //! Readers take any byte stream, so the same code serves files, memory (the web viewer) and
 //! tests.
+//!
+//! Each format lives in its own module (`ptm::raw`, `ptm::jpeg`, `rti`, `hsh`, `relight`) with
+//! its reader in `read.rs` and its writer in `write.rs`; what two formats share is a module
+//! named for what it is (`body`, `hsh_body`), and the built-in list is
+//! [`Registry::with_builtins`].
+//!
+//! Every file ptm writes goes through [`atomic`] ([`atomic::write_atomically`],
+//! [`atomic::replace_directory`]): a failed or interrupted write leaves the old file as it was.
+//! [`guard::refuse_overwrite`] is the check every command makes that its output is none of its
+//! inputs. docs/safety.md states these guarantees.
 
+pub mod atomic;
+mod body;
 pub mod convert;
 mod error;
+pub mod guard;
 mod header_lines;
 pub mod hsh;
+mod hsh_body;
 pub mod ptm;
 mod registry;
 pub mod relight;
@@ -22,21 +36,3 @@ pub use error::{ReadError, ReadErrorKind, WriteError, WriteErrorKind};
 pub use registry::{
     FormatReader, FormatWriter, Limits, Loaded, PROBE_LEN, Progress, ReadContext, Registry, WriteOptions, open, read,
 };
-
-/// Adds every built-in reader and writer, in the order they are asked.
-fn register_builtins(registry: &mut Registry) {
-    registry.add_reader(Box::new(ptm::raw::RawPtmReader));
-    registry.add_writer(Box::new(ptm::raw_write::RawPtmWriter::LRGB));
-    registry.add_writer(Box::new(ptm::raw_write::RawPtmWriter::RGB));
-    registry.add_reader(Box::new(ptm::jpeg::JpegPtmReader));
-    registry.add_reader(Box::new(ptm::jpeg::RefusedPtmReader));
-    registry.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::LRGB));
-    registry.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::RGB));
-    registry.add_reader(Box::new(rti::RtiReader));
-    registry.add_reader(Box::new(hsh::HshReader));
-    registry.add_reader(Box::new(relight::RelightReader));
-    registry.add_writer(Box::new(rti::RtiWriter));
-    registry.add_writer(Box::new(hsh::HshWriter));
-    registry.add_writer(Box::new(relight::RelightWriter));
-    let _ = registry;
-}

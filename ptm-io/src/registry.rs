@@ -150,12 +150,10 @@ pub trait FormatWriter: Send + Sync {
     /// Writes the map as one stream.
     fn write(&self, map: &ReflectanceMap, out: &mut dyn Write, options: &WriteOptions) -> Result<(), WriteErrorKind>;
 
-    /// Writes the map to `path`; formats made of several files override this.
+    /// Writes the map to `path` atomically (a failure leaves an existing file as it was);
+    /// formats made of several files override this with [`crate::atomic::replace_directory`].
     fn save(&self, map: &ReflectanceMap, path: &Path, options: &WriteOptions) -> Result<(), WriteErrorKind> {
-        let mut out = std::io::BufWriter::new(File::create(path)?);
-        self.write(map, &mut out, options)?;
-        out.flush()?;
-        Ok(())
+        crate::atomic::write_atomically(path, |out| self.write(map, out, options))
     }
 }
 
@@ -190,10 +188,24 @@ impl Registry {
         Self { readers: Vec::new(), writers: Vec::new(), limits: Limits::default() }
     }
 
-    /// A registry with every built-in reader and writer.
+    /// A registry with every built-in reader and writer, in the order they are asked: one line
+    /// per format direction, so that a new format is one module and two lines here.
     pub fn with_builtins() -> Self {
+        use crate::{hsh, ptm, relight, rti};
         let mut r = Self::empty();
-        crate::register_builtins(&mut r);
+        r.add_reader(Box::new(ptm::raw::RawPtmReader));
+        r.add_writer(Box::new(ptm::raw::RawPtmWriter::LRGB));
+        r.add_writer(Box::new(ptm::raw::RawPtmWriter::RGB));
+        r.add_reader(Box::new(ptm::jpeg::JpegPtmReader));
+        r.add_reader(Box::new(ptm::jpeg::RefusedPtmReader));
+        r.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::LRGB));
+        r.add_writer(Box::new(ptm::jpeg::JpegPtmWriter::RGB));
+        r.add_reader(Box::new(rti::RtiReader));
+        r.add_reader(Box::new(hsh::HshReader));
+        r.add_reader(Box::new(relight::RelightReader));
+        r.add_writer(Box::new(rti::RtiWriter));
+        r.add_writer(Box::new(hsh::HshWriter));
+        r.add_writer(Box::new(relight::RelightWriter));
         r
     }
 
@@ -256,11 +268,17 @@ impl Registry {
             let map = reader.read_directory(path, &mut ctx)?;
             return Ok(Loaded { map, warnings: ctx.warnings, reader: reader.name() });
         }
+        // Checked on the path before opening: opening a FIFO blocks until a writer appears.
+        let meta = std::fs::metadata(path).map_err(|e| ctx.error(e.into()))?;
+        refuse_special(&meta, &ctx)?;
         let file = File::open(path).map_err(|e| ctx.error(e.into()))?;
-        if let Ok(meta) = file.metadata() {
-            ctx.input_len = Some(meta.len());
-        }
-        self.read_from(BufReader::with_capacity(1 << 20, file), ctx)
+        // Checked again on what was opened, in case the path changed in between.
+        let meta = file.metadata().map_err(|e| ctx.error(e.into()))?;
+        refuse_special(&meta, &ctx)?;
+        ctx.input_len = Some(meta.len());
+        // A file that grows while it is read is read only up to the length it had at open, the
+        // length the readers checked the header against.
+        self.read_from(BufReader::with_capacity(1 << 20, file.take(meta.len())), ctx)
     }
 
     /// Reads a file from any byte stream; `name` is used in messages.
@@ -300,6 +318,31 @@ impl Registry {
         let writer = self.writer(format).map_err(|k| WriteError::new(file.clone(), k))?;
         writer.save(map, path, options).map_err(|k| WriteError::new(file, k))
     }
+}
+
+/// Refuses what is not a regular file or a directory: a FIFO or socket would block or never
+/// end, a device such as /dev/zero has no end.
+fn refuse_special(meta: &std::fs::Metadata, ctx: &ReadContext<'_>) -> Result<(), ReadError> {
+    if meta.is_file() || meta.is_dir() {
+        return Ok(());
+    }
+    let ty = meta.file_type();
+    #[cfg(unix)]
+    let what = {
+        use std::os::unix::fs::FileTypeExt;
+        if ty.is_fifo() {
+            "a FIFO (named pipe)"
+        } else if ty.is_socket() {
+            "a socket"
+        } else if ty.is_char_device() || ty.is_block_device() {
+            "a device"
+        } else {
+            "not a regular file"
+        }
+    };
+    #[cfg(not(unix))]
+    let what = if ty.is_symlink() { "a link" } else { "not a regular file" };
+    Err(ctx.error(ReadErrorKind::NotAFile { what: what.to_owned() }))
 }
 
 /// The first line of a file, quoted, or "empty file" / "binary data".

@@ -1,17 +1,5 @@
-//! JPEG-compressed PTMs: `PTM_FORMAT_JPEG_LRGB` (9 planes) and `PTM_FORMAT_JPEG_RGB` (18
-//! planes), read and written (docs/formats.md §1.2, §1.5 and §6).
-//!
-//! The body holds, for each plane in index order, its baseline grayscale JPEG stream and then
-//! its side information. Planes are rebuilt in the order the header's `order` line gives: a
-//! plane may be predicted from an already rebuilt reference plane (optionally inverted,
-//! 255 − R), its decoded residual added modulo 256, and side information then overwrites single
-//! samples. Decoded scanline 0 is the bottom image row; the model is top-down.
-//!
-//! The formats that no reader anywhere implements (JPEG-LS, the LUT formats, motion
-//! compensation) are refused with [`ReadErrorKind::Unsupported`] naming the reason.
-
-mod rebuild;
-mod write;
+//! The reader of JPEG-compressed PTMs: the body's streams and side information are read whole
+//! (bounded by the header's sizes and the file's length), decoded on all cores, then rebuilt.
 
 use std::io::{BufRead, Read};
 
@@ -20,16 +8,10 @@ use zune_core::bytestream::ZCursor;
 use zune_core::colorspace::ColorSpace;
 use zune_core::options::DecoderOptions;
 
-use rebuild::RebuildPlan;
-pub use write::JpegPtmWriter;
-
-use super::header::{CompressionHeader, PtmHeader, parse_header, probe_format};
+use super::rebuild::RebuildPlan;
+use super::{JPEG_LRGB, JPEG_RGB, for_each_plane};
+use crate::ptm::header::{CompressionHeader, PtmHeader, parse_header, probe_format};
 use crate::{FormatReader, ReadContext, ReadError, ReadErrorKind};
-
-/// The format line of JPEG-compressed LRGB PTMs.
-pub const JPEG_LRGB: &str = "PTM_FORMAT_JPEG_LRGB";
-/// The format line of JPEG-compressed RGB PTMs.
-pub const JPEG_RGB: &str = "PTM_FORMAT_JPEG_RGB";
 
 /// Formats that are known but that no reader implements, with the reason given to the user.
 const REFUSED: [(&str, &str); 4] = [
@@ -181,10 +163,15 @@ fn read_body(
     plan: &RebuildPlan,
 ) -> Result<Vec<u8>, ReadError> {
     let total = plan.body_len();
+    // Refused before reading when the file is known to be shorter than the header's sizes, so a
+    // header claiming gigabytes reads nothing; a stream is read only as far as the sizes say.
+    let present = ctx.input_len.map(|len| len.saturating_sub(header.body_offset));
     let mut body = Vec::new();
-    input.take(total as u64).read_to_end(&mut body).map_err(|e| ctx.error(e.into()))?;
+    if present.is_none_or(|p| p >= total as u64) {
+        input.take(total as u64).read_to_end(&mut body).map_err(|e| ctx.error(e.into()))?;
+    }
     if body.len() < total {
-        let found = body.len();
+        let found = present.map_or(body.len(), |p| p.min(total as u64) as usize);
         let (what, range) = plan
             .planes
             .iter()
@@ -207,23 +194,6 @@ fn read_body(
     Ok(body)
 }
 
-/// Runs `f` on every plane, on all cores when the `parallel` feature is on.
-fn for_each_plane<I, T, F>(items: &[I], f: F) -> Vec<T>
-where
-    I: Sync,
-    T: Send,
-    F: Fn(usize, &I) -> T + Sync + Send,
-{
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        items.par_iter().enumerate().map(|(i, item)| f(i, item)).collect()
-    }
-    #[cfg(not(feature = "parallel"))]
-    {
-        items.iter().enumerate().map(|(i, item)| f(i, item)).collect()
-    }
-}
 
 /// Decodes one plane: a grayscale JPEG of exactly `width` × `height`, returned in its own
 /// scanline order (for a PTM, bottom row first). The error says what is wrong with the stream.
@@ -303,9 +273,9 @@ mod tests {
     #[test]
     fn decode_plane_refuses_garbage_colour_and_wrong_size() {
         assert!(decode_plane(b"not a jpeg", 8, 5).unwrap_err().contains("not a valid JPEG"));
-        let rgb = write::encode_test_image(8, 5, image::ExtendedColorType::Rgb8);
+        let rgb = super::super::write::encode_test_image(8, 5, image::ExtendedColorType::Rgb8);
         assert!(decode_plane(&rgb, 8, 5).unwrap_err().contains("3 colour components"));
-        let grey = write::encode_test_image(8, 5, image::ExtendedColorType::L8);
+        let grey = super::super::write::encode_test_image(8, 5, image::ExtendedColorType::L8);
         assert!(decode_plane(&grey, 8, 6).unwrap_err().contains("8 × 5 pixels, but the header says 8 × 6"));
         assert_eq!(decode_plane(&grey, 8, 5).unwrap().len(), 40);
     }

@@ -11,7 +11,7 @@ use std::io::Write;
 
 use ptm_core::{Layout, ReflectanceMap};
 
-use super::raw::{LRGB, RGB, VERSION_PLANAR};
+use super::{LRGB, RGB, VERSION_PLANAR};
 use crate::convert::to_ptm_layout;
 use crate::{FormatWriter, WriteErrorKind, WriteOptions};
 

@@ -1,12 +1,4 @@
-//! Uncompressed PTM bodies: `PTM_FORMAT_LRGB`, `PTM_FORMAT_RGB` and (experimental)
-//! `PTM_FORMAT_LUM` (docs/formats.md §1.1 and §1.4).
-//!
-//! | format | version | body |
-//! |---|---|---|
-//! | LRGB | `PTM_1.2` | planar: w·h × 6 coefficient bytes (a0..a5), then w·h × 3 RGB bytes |
-//! | LRGB | `PTM_1.1`, any other | interleaved: w·h × 9 bytes (a0..a5, R, G, B) |
-//! | RGB | any | three blocks R, G, B, each w·h × 6 coefficient bytes |
-//! | LUM | any | w·h × 6 coefficient bytes (a layout chosen here; no real file is known) |
+//! The reader of uncompressed PTMs (the layouts are in the [module doc](super)).
 //!
 //! Rows are stored bottom-up and the model is top-down, so file row r lands in model row
 //! h − 1 − r. The body is streamed straight from the reader's buffer into the planes, a run of
@@ -17,20 +9,9 @@ use std::io::BufRead;
 
 use ptm_core::{Basis, Layout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 
-use super::header::{PtmHeader, parse_header, probe_format};
+use super::{LRGB, LUM, RGB, VERSION_INTERLEAVED, VERSION_PLANAR};
+use crate::ptm::header::{PtmHeader, parse_header, probe_format};
 use crate::{FormatReader, ReadContext, ReadError, ReadErrorKind};
-
-/// The format line of uncompressed LRGB PTMs.
-pub const LRGB: &str = "PTM_FORMAT_LRGB";
-/// The format line of uncompressed RGB PTMs.
-pub const RGB: &str = "PTM_FORMAT_RGB";
-/// The format line of uncompressed luminance-only PTMs.
-pub const LUM: &str = "PTM_FORMAT_LUM";
-
-/// The version whose LRGB body is planar; every other version reads as interleaved.
-pub const VERSION_PLANAR: &str = "PTM_1.2";
-/// The older version whose LRGB body is interleaved.
-pub const VERSION_INTERLEAVED: &str = "PTM_1.1";
 
 /// Coefficient bytes per pixel and colour channel.
 const TERMS: usize = 6;
@@ -99,23 +80,8 @@ impl FormatReader for RawPtmReader {
         let body_len = pixels as u64 * body.bytes_per_pixel();
         // A body that cannot be there is refused before the planes are allocated, so a short
         // file claiming a large size costs nothing.
-        if let Some(len) = ctx.input_len {
-            let present = len.saturating_sub(header.body_offset);
-            if present < body_len {
-                return Err(ctx.error(ReadErrorKind::Truncated {
-                    what: format!(
-                        "the {} body ({}×{}, {})",
-                        header.format,
-                        header.width,
-                        header.height,
-                        body.description()
-                    ),
-                    offset: header.body_offset,
-                    expected: body_len,
-                    found: present,
-                }));
-            }
-        }
+        let what = format!("the {} body ({}×{}, {})", header.format, header.width, header.height, body.description());
+        ctx.check_body(&what, header.body_offset, body_len)?;
 
         let mut body_reader = BodyReader::new(input, ctx, &header, body_len);
         let (coefficients, albedo) = match body {
