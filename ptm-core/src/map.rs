@@ -51,15 +51,20 @@ pub enum QuantConvention {
     UnitScaleBias,
 }
 
-/// Per-term scale and bias, shared by all colour channels, as the file stores them.
+/// Scale and bias of every coefficient plane, as the file stores them.
+///
+/// Most formats (HP PTM, .rti, .hsh) give one scale and bias per term that every colour channel
+/// shares; the Relight web format gives one per plane (colour channel × term). Both are kept as
+/// they are, so that reading never quantises again and writers reproduce the numbers exactly.
+/// `scale` and `bias` are channel-major: `channels() × terms()` values, with `channels() == 1`
+/// when every channel shares them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Quantisation {
     /// Which formula the numbers belong to.
     pub convention: QuantConvention,
-    /// One scale per term.
-    pub scale: Vec<f32>,
-    /// One bias per term.
-    pub bias: Vec<f32>,
+    scale: Vec<f32>,
+    bias: Vec<f32>,
+    channels: usize,
 }
 
 /// value = byte · `mul` + `add`, on the 0..255 intensity scale.
@@ -80,46 +85,107 @@ impl Affine {
 }
 
 impl Quantisation {
-    /// PTM scale and bias: value = (byte − bias) · scale.
+    /// PTM scale and bias, one per term shared by every channel: value = (byte − bias) · scale.
     pub fn ptm(scale: Vec<f32>, bias: Vec<f32>) -> Self {
-        Self { convention: QuantConvention::PtmScaleBias, scale, bias }
+        Self { convention: QuantConvention::PtmScaleBias, scale, bias, channels: 1 }
     }
 
-    /// HSH scale and bias: value = (byte / 255 · scale + bias) on the 0..1 scale.
+    /// HSH scale and bias, one per term shared by every channel: value = (byte / 255 · scale +
+    /// bias) on the 0..1 scale.
     pub fn unit(scale: Vec<f32>, bias: Vec<f32>) -> Self {
-        Self { convention: QuantConvention::UnitScaleBias, scale, bias }
+        Self { convention: QuantConvention::UnitScaleBias, scale, bias, channels: 1 }
     }
 
-    /// The number of terms described.
-    pub fn len(&self) -> usize {
-        self.scale.len()
+    /// One scale and bias per plane: `channels` runs of one value per term, channel-major.
+    /// When every channel has the same numbers the result is the shared form, so equal
+    /// quantisations compare equal however they were built. `channels` of 0 is taken as 1.
+    pub fn per_plane(convention: QuantConvention, channels: usize, scale: Vec<f32>, bias: Vec<f32>) -> Self {
+        let channels = channels.max(1);
+        let terms = scale.len() / channels;
+        let shared = scale.len() % channels == 0
+            && bias.len() == scale.len()
+            && (1..channels)
+                .all(|c| scale[c * terms..][..terms] == scale[..terms] && bias[c * terms..][..terms] == bias[..terms]);
+        if shared {
+            let (mut scale, mut bias) = (scale, bias);
+            scale.truncate(terms);
+            bias.truncate(terms);
+            Self { convention, scale, bias, channels: 1 }
+        } else {
+            Self { convention, scale, bias, channels }
+        }
     }
 
-    /// Whether there are no terms.
-    pub fn is_empty(&self) -> bool {
-        self.scale.is_empty()
+    /// The number of terms per channel.
+    pub fn terms(&self) -> usize {
+        self.scale.len() / self.channels
     }
 
-    /// The byte → value map of term `k`, on the 0..255 intensity scale.
-    pub fn affine(&self, k: usize) -> Affine {
-        let (s, b) = (self.scale[k], self.bias[k]);
+    /// How many channels have numbers of their own: 1 when every channel shares them.
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+
+    /// Whether every colour channel shares one scale and bias per term (what PTM, .rti and
+    /// .hsh files can hold).
+    pub fn is_shared(&self) -> bool {
+        self.channels == 1
+    }
+
+    /// The first plane index of `channel`'s numbers (channel 0's for a shared quantisation).
+    fn start(&self, channel: usize) -> usize {
+        if self.channels == 1 { 0 } else { channel.min(self.channels - 1) * self.terms() }
+    }
+
+    /// The scales of `channel`, one per term (the shared ones when [`Self::is_shared`]).
+    pub fn scale(&self, channel: usize) -> &[f32] {
+        &self.scale[self.start(channel)..][..self.terms()]
+    }
+
+    /// The biases of `channel`, one per term (the shared ones when [`Self::is_shared`]).
+    pub fn bias(&self, channel: usize) -> &[f32] {
+        &self.bias[self.start(channel)..][..self.terms()]
+    }
+
+    /// Every scale, channel-major (`channels() × terms()` values).
+    pub fn all_scales(&self) -> &[f32] {
+        &self.scale
+    }
+
+    /// Every bias, channel-major (`channels() × terms()` values).
+    pub fn all_biases(&self) -> &[f32] {
+        &self.bias
+    }
+
+    /// The byte → value map of term `term` of coefficient channel `channel`, on the 0..255
+    /// intensity scale.
+    pub fn affine(&self, channel: usize, term: usize) -> Affine {
+        let i = self.start(channel) + term;
+        let (s, b) = (self.scale[i], self.bias[i]);
         match self.convention {
             QuantConvention::PtmScaleBias => Affine { mul: s, add: -b * s },
             QuantConvention::UnitScaleBias => Affine { mul: s, add: b * 255.0 },
         }
     }
 
-    /// Folds the light weights into per-term byte factors and one constant:
-    /// value = Σ byte_k · factor_k + constant. This is what fast renderers use per frame.
-    pub fn fold(&self, weights: &Weights) -> FoldedWeights {
+    /// Folds the light weights into per-term byte factors and one constant for coefficient
+    /// channel `channel`: value = Σ byte_k · factor_k + constant. This is what fast renderers use
+    /// per frame, once per channel.
+    pub fn fold(&self, channel: usize, weights: &Weights) -> FoldedWeights {
         let mut factors = [0.0; crate::MAX_TERMS];
         let mut constant = 0.0;
         for (k, &w) in weights.as_slice().iter().enumerate() {
-            let a = self.affine(k);
+            let a = self.affine(channel, k);
             factors[k] = a.mul * w;
             constant += a.add * w;
         }
         FoldedWeights { factors, len: weights.as_slice().len(), constant }
+    }
+
+    /// [`Self::fold`] for the three colour channels, each with its own weights (as
+    /// [`ReflectanceMap::weights`] gives them; LRGB and LUM maps use the first only).
+    pub fn fold_channels(&self, weights: &[Weights; 3]) -> [FoldedWeights; 3] {
+        [0, 1, 2].map(|c| self.fold(c, &weights[c]))
     }
 }
 
@@ -168,7 +234,7 @@ pub struct MapParts {
     pub basis: Basis,
     /// The colour representation.
     pub layout: Layout,
-    /// Scale and bias, one per term.
+    /// Scale and bias: one per term, or one per plane (see [`Quantisation`]).
     pub quantisation: Quantisation,
     /// `layout.coefficient_channels() × basis.term_count()` planes of width·height bytes, rows
     /// top-down; plane index = channel · terms + term.
@@ -226,18 +292,22 @@ impl ReflectanceMap {
         let pixels = usize::try_from(u64::from(width) * u64::from(height))
             .map_err(|_| ModelError::TooLarge { width, height })?;
         let terms = basis.term_count();
-        if quantisation.scale.len() != terms || quantisation.bias.len() != terms {
+        let channels = layout.coefficient_channels();
+        let q = &quantisation;
+        let planes_given = if q.channels == 1 { terms } else { channels * terms };
+        if q.scale.len() != planes_given || q.bias.len() != planes_given || !(q.channels == 1 || q.channels == channels)
+        {
             return Err(ModelError::QuantisationLength {
-                expected: terms,
+                expected: planes_given,
                 scale: quantisation.scale.len(),
                 bias: quantisation.bias.len(),
             });
         }
-        if let Some(k) = (0..terms).find(|&k| {
-            let a = quantisation.affine(k);
+        if let Some(k) = (0..q.channels * terms).find(|&i| {
+            let a = quantisation.affine(i / terms, i % terms);
             !a.mul.is_finite() || !a.add.is_finite()
         }) {
-            return Err(ModelError::NonFiniteQuantisation { term: k });
+            return Err(ModelError::NonFiniteQuantisation { term: k % terms });
         }
         let expected_planes = layout.coefficient_channels() * terms;
         if coefficients.len() != expected_planes {
@@ -282,7 +352,7 @@ impl ReflectanceMap {
         self.layout
     }
 
-    /// Scale and bias, one per term.
+    /// Scale and bias of every plane (one per term when the channels share them).
     pub fn quantisation(&self) -> &Quantisation {
         &self.quantisation
     }
@@ -332,13 +402,65 @@ impl ReflectanceMap {
         }
     }
 
+    /// This map with one scale and bias per term shared by every channel, as PTM, .rti and .hsh
+    /// files need: the map itself when it already is, else a copy whose planes are quantised
+    /// again over the union of the channels' ranges (at most half a step of error per term).
+    pub fn with_shared_quantisation(&self) -> std::borrow::Cow<'_, ReflectanceMap> {
+        if self.quantisation.is_shared() {
+            return std::borrow::Cow::Borrowed(self);
+        }
+        let terms = self.basis.term_count();
+        let channels = self.layout.coefficient_channels();
+        let mut coefficients = self.coefficients.clone();
+        let mut affines = Vec::with_capacity(terms);
+        for term in 0..terms {
+            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+            for c in 0..channels {
+                let a = self.quantisation.affine(c, term);
+                let plane = &self.coefficients[c * terms + term];
+                let (bmin, bmax) = plane.iter().fold((255u8, 0u8), |(l, h), &b| (l.min(b), h.max(b)));
+                for v in [a.apply(bmin), a.apply(bmax)] {
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
+            }
+            // A constant term keeps a nonzero step so that the PTM form (bias = −add / mul) exists.
+            let target = Affine { mul: ((hi - lo) / 255.0).max(f32::MIN_POSITIVE.sqrt()), add: lo };
+            for c in 0..channels {
+                let from = self.quantisation.affine(c, term);
+                let lut: [u8; 256] = std::array::from_fn(|b| {
+                    ((from.apply(b as u8) - target.add) / target.mul).round().clamp(0.0, 255.0) as u8
+                });
+                for b in coefficients[c * terms + term].iter_mut() {
+                    *b = lut[usize::from(*b)];
+                }
+            }
+            affines.push(target);
+        }
+        let scale = affines.iter().map(|a| a.mul).collect();
+        let quantisation = match self.quantisation.convention {
+            QuantConvention::PtmScaleBias => Quantisation::ptm(scale, affines.iter().map(|a| -a.add / a.mul).collect()),
+            QuantConvention::UnitScaleBias => {
+                Quantisation::unit(scale, affines.iter().map(|a| a.add / 255.0).collect())
+            }
+        };
+        std::borrow::Cow::Owned(Self {
+            quantisation,
+            coefficients,
+            albedo: self.albedo.clone(),
+            source: self.source.clone(),
+            normals: OnceLock::new(),
+            ..*self
+        })
+    }
+
     /// The coefficient values (0..255 intensity scale) of pixel (x, y), channel `channel`.
     /// `out` must hold `basis().term_count()` values. Panics if (x, y) is outside the map.
     pub fn coefficients_at(&self, channel: usize, x: u32, y: u32, out: &mut [f32]) {
         let i = self.index(x, y);
         let terms = self.basis.term_count();
         for (k, o) in out[..terms].iter_mut().enumerate() {
-            *o = self.quantisation.affine(k).apply(self.coefficients[channel * terms + k][i]);
+            *o = self.quantisation.affine(channel, k).apply(self.coefficients[channel * terms + k][i]);
         }
     }
 
@@ -351,15 +473,22 @@ impl ReflectanceMap {
         [self.albedo[0][i], self.albedo[1][i], self.albedo[2][i]]
     }
 
+    /// The basis weights under `light` for each coefficient channel (R, G, B; LRGB and LUM maps
+    /// use the first). Renderers take the weights from here rather than from the basis alone,
+    /// so that a basis whose weights depend on data of the map works everywhere.
+    pub fn weights(&self, light: Light) -> [Weights; 3] {
+        [self.basis.weights(light); 3]
+    }
+
     /// The reference (unoptimised) relit colour of pixel (x, y) under a directional light, in
     /// 0..255 floating point, not clamped: LRGB rgb·L/255, RGB per channel, LUM grey
     /// (docs/formats.md §2.2). Renderers must agree with this.
     pub fn evaluate(&self, x: u32, y: u32, light: Light) -> [f32; 3] {
-        let weights = self.basis.weights(light);
+        let weights = self.weights(light);
         let mut c = [0.0f32; crate::MAX_TERMS];
         let mut channel_value = |ch: usize| {
             self.coefficients_at(ch, x, y, &mut c);
-            weights.as_slice().iter().zip(&c).map(|(w, a)| w * a).sum::<f32>()
+            weights[ch].as_slice().iter().zip(&c).map(|(w, a)| w * a).sum::<f32>()
         };
         match self.layout {
             Layout::Rgb => [channel_value(0), channel_value(1), channel_value(2)],
@@ -386,5 +515,79 @@ impl ReflectanceMap {
     pub fn index(&self, x: u32, y: u32) -> usize {
         assert!(x < self.width && y < self.height, "pixel ({x}, {y}) outside {}×{}", self.width, self.height);
         y as usize * self.width as usize + x as usize
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 2 × 1 RGB map of one PTM term (the constant a5 only matters overhead) whose channels
+    /// have their own scale and bias.
+    fn per_plane_map() -> ReflectanceMap {
+        let terms = 6;
+        let scale: Vec<f32> = (0..3 * terms).map(|i| 0.5 + i as f32 * 0.1).collect();
+        let bias: Vec<f32> = (0..3 * terms).map(|i| i as f32 * 3.0).collect();
+        ReflectanceMap::new(MapParts {
+            width: 2,
+            height: 1,
+            basis: Basis::Ptm,
+            layout: Layout::Rgb,
+            quantisation: Quantisation::per_plane(QuantConvention::PtmScaleBias, 3, scale, bias),
+            coefficients: (0..3 * terms).map(|i| vec![(i * 13) as u8, 200 - i as u8]).collect(),
+            albedo: Vec::new(),
+            source: SourceInfo::default(),
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn equal_channels_collapse_to_the_shared_form() {
+        let q = Quantisation::per_plane(QuantConvention::UnitScaleBias, 3, [1.0, 2.0].repeat(3), [0.5, 0.0].repeat(3));
+        assert_eq!(q, Quantisation::unit(vec![1.0, 2.0], vec![0.5, 0.0]));
+        assert!(q.is_shared() && q.terms() == 2);
+    }
+
+    #[test]
+    fn each_channel_folds_with_its_own_numbers() {
+        let map = per_plane_map();
+        let q = map.quantisation();
+        assert!(!q.is_shared() && q.channels() == 3 && q.terms() == 6);
+        let weights = Basis::Ptm.weights(Light::new(0.3, -0.4));
+        for c in 0..3 {
+            let fold = q.fold(c, &weights);
+            for x in 0..2 {
+                let i = x as usize;
+                // The PTM formula written out: (byte − bias) · scale, per plane.
+                let want: f32 = (0..6)
+                    .map(|k| {
+                        let p = c * 6 + k;
+                        (f32::from(map.plane(c, k)[i]) - q.all_biases()[p]) * q.all_scales()[p] * weights.as_slice()[k]
+                    })
+                    .sum();
+                let got = fold.evaluate((0..6).map(|k| map.plane(c, k)[i]));
+                assert!((got - want).abs() < 1e-2, "channel {c}: {got} vs {want}");
+                assert!((map.evaluate(x, 0, Light::new(0.3, -0.4))[c] - want).abs() < 1e-2);
+            }
+        }
+    }
+
+    #[test]
+    fn shared_copy_is_within_half_a_step() {
+        let map = per_plane_map();
+        let shared = map.with_shared_quantisation();
+        assert!(shared.quantisation().is_shared());
+        let mut a = [0.0; crate::MAX_TERMS];
+        let mut b = [0.0; crate::MAX_TERMS];
+        for c in 0..3 {
+            for x in 0..2 {
+                map.coefficients_at(c, x, 0, &mut a);
+                shared.coefficients_at(c, x, 0, &mut b);
+                for k in 0..6 {
+                    let step = shared.quantisation().affine(0, k).mul;
+                    assert!((a[k] - b[k]).abs() <= step / 2.0 + 1e-3, "channel {c} term {k}: {} vs {}", a[k], b[k]);
+                }
+            }
+        }
     }
 }

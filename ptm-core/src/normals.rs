@@ -116,6 +116,7 @@ fn quantise(v: [f64; 3]) -> [i16; 3] {
 /// Per-pixel normal solver for one map, with the per-term byte → value maps hoisted.
 struct PixelNormals<'a> {
     map: &'a ReflectanceMap,
+    /// One byte → value map per plane (channel · terms + term).
     affine: Vec<crate::Affine>,
     /// For HSH: the inverse of the matrix of the three synthetic light directions, and the
     /// basis weights of those lights.
@@ -125,7 +126,8 @@ struct PixelNormals<'a> {
 impl<'a> PixelNormals<'a> {
     fn new(map: &'a ReflectanceMap) -> Self {
         let terms = map.basis().term_count();
-        let affine = (0..terms).map(|k| map.quantisation().affine(k)).collect();
+        let channels = map.layout().coefficient_channels();
+        let affine = (0..channels * terms).map(|i| map.quantisation().affine(i / terms, i % terms)).collect();
         let photometric = match map.basis() {
             Basis::Ptm => None,
             Basis::Hsh { .. } => {
@@ -138,7 +140,8 @@ impl<'a> PixelNormals<'a> {
     }
 
     fn channel_coefficients(&self, channel: usize, i: usize, out: &mut [f64; MAX_TERMS]) {
-        for (k, a) in self.affine.iter().enumerate() {
+        let terms = self.map.basis().term_count();
+        for (k, a) in self.affine[channel * terms..][..terms].iter().enumerate() {
             out[k] = f64::from(a.apply(self.map.plane(channel, k)[i]));
         }
     }

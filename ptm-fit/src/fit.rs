@@ -263,7 +263,8 @@ impl Quantiser {
         let mut mul = [1.0; MAX_TERMS];
         let mut add = [0.0; MAX_TERMS];
         for k in 0..terms {
-            let a = quantisation.affine(k);
+            // The fit quantises every channel alike (one scale and bias per term).
+            let a = quantisation.affine(0, k);
             (mul[k], add[k]) = (a.mul, a.add);
         }
         let factor = (rounding == Rounding::Lattice).then(|| {
@@ -360,7 +361,7 @@ mod tests {
         for (lo, hi) in [(-83.5f32, 0.0f32), (0.0, 83.5), (-30.0, 200.0), (-1.0, 1000.0), (-0.001, 0.002), (5.0, 5.0)] {
             let (s, b) = ptm_scale_bias(lo, hi);
             assert_eq!(b, b.round());
-            let q = Quantisation::ptm(vec![s], vec![b]).affine(0);
+            let q = Quantisation::ptm(vec![s], vec![b]).affine(0, 0);
             assert!(q.apply(0) <= lo + 1e-4 && q.apply(255) >= hi - 1e-4, "{lo}..{hi}: {s} {b}");
             // Within one step of the finest possible.
             assert!(s <= (hi - lo) / 254.0 + 1e-6 || lo * hi >= 0.0, "{lo}..{hi}: step {s}");
@@ -371,7 +372,7 @@ mod tests {
     #[test]
     fn hsh_scale_and_bias_map_bytes_onto_the_range() {
         let q = choose_quantisation(Basis::Hsh { order: 2 }, &[(-40.0, 300.0); 4]);
-        let a = q.affine(3);
+        let a = q.affine(0, 3);
         assert!((a.apply(0) + 40.0).abs() < 1e-3 && (a.apply(255) - 300.0).abs() < 1e-3);
     }
 }

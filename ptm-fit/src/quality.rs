@@ -107,7 +107,7 @@ pub fn assess(capture: &Capture, map: &ReflectanceMap, held_out: &[usize]) -> Qu
     let pixels = capture.pixel_count();
     let band = band_rows(capture.width()) * capture.width() as usize;
     let folded: Vec<_> =
-        capture.photos().iter().map(|p| map.quantisation().fold(&map.basis().weights(p.light))).collect();
+        capture.photos().iter().map(|p| map.quantisation().fold_channels(&map.weights(p.light))).collect();
     let squared = (0..pixels.div_ceil(band))
         .into_par_iter()
         .map(|b| {

@@ -21,12 +21,13 @@ pub fn spread_lights(n: usize, min_elevation: f32) -> Vec<Light> {
 }
 
 /// The value of pixel `i` of `map` under the light folded into `fold` (one fold per coefficient
-/// set is the same fold: the sets share scale and bias), unclamped, on the 0..255 scale.
+/// channel), unclamped, on the 0..255 scale.
 #[inline]
-pub(crate) fn predict(map: &ReflectanceMap, fold: &FoldedWeights, i: usize) -> [f32; 3] {
+pub(crate) fn predict(map: &ReflectanceMap, fold: &[FoldedWeights; 3], i: usize) -> [f32; 3] {
     let terms = map.basis().term_count();
-    let value =
-        |s: usize| fold.constant + (0..terms).map(|j| f32::from(map.plane(s, j)[i]) * fold.factors()[j]).sum::<f32>();
+    let value = |s: usize| {
+        fold[s].constant + (0..terms).map(|j| f32::from(map.plane(s, j)[i]) * fold[s].factors()[j]).sum::<f32>()
+    };
     match map.layout() {
         Layout::Lrgb => {
             let l = value(0) / 255.0;
@@ -44,7 +45,7 @@ pub fn render_capture(map: &ReflectanceMap, lights: &[Light]) -> Capture {
         .iter()
         .enumerate()
         .map(|(k, &light)| {
-            let fold = map.quantisation().fold(&map.basis().weights(light));
+            let fold = map.quantisation().fold_channels(&map.weights(light));
             let mut pixels = vec![0u8; map.pixel_count() * 3];
             pixels.par_chunks_mut(3 * 4096).enumerate().for_each(|(chunk, out)| {
                 for (n, px) in out.chunks_exact_mut(3).enumerate() {

@@ -57,13 +57,15 @@ pub fn to_ptm_layout(map: &ReflectanceMap, target: Layout) -> Result<Cow<'_, Ref
         return Err(ConvertError::Basis(map.basis().label()));
     }
     let from = map.layout();
-    let ptm_scale_bias = map.quantisation().convention == QuantConvention::PtmScaleBias;
+    // Per-plane scale and bias (a Relight map) take the requantising path: PTMs share one per term.
+    let ptm_scale_bias =
+        map.quantisation().convention == QuantConvention::PtmScaleBias && map.quantisation().is_shared();
     if from == target && ptm_scale_bias {
         return Ok(Cow::Borrowed(map));
     }
     let n = map.pixel_count();
     let value = |channel: usize, term: usize, pixel: usize| {
-        map.quantisation().affine(term).apply(map.plane(channel, term)[pixel])
+        map.quantisation().affine(channel, term).apply(map.plane(channel, term)[pixel])
     };
     let (quantisation, coefficients, albedo) = match (from, target) {
         (Layout::Lum, Layout::Rgb) if ptm_scale_bias => {
@@ -187,7 +189,7 @@ mod tests {
 
     /// The largest per-term quantisation step of a map (the error bound of one requantisation).
     fn step_sum(map: &ReflectanceMap) -> f32 {
-        map.quantisation().scale.iter().sum()
+        map.quantisation().scale(0).iter().sum()
     }
 
     fn max_difference(a: &ReflectanceMap, b: &ReflectanceMap) -> f32 {
@@ -228,7 +230,7 @@ mod tests {
         let bound = step_sum(&rgb) / 2.0 + 1e-3;
         let worst = max_difference(&lrgb, &rgb);
         assert!(worst <= bound, "worst {worst} > bound {bound}");
-        assert!(rgb.quantisation().bias.iter().all(|b| b.fract() == 0.0 && (0.0..=254.0).contains(b)));
+        assert!(rgb.quantisation().bias(0).iter().all(|b| b.fract() == 0.0 && (0.0..=254.0).contains(b)));
     }
 
     #[test]

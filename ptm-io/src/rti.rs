@@ -381,17 +381,24 @@ impl<'m> UnitRgb<'m> {
             });
         };
         let terms = usize::from(order) * usize::from(order);
-        let q = map.quantisation();
-        let unit = |k: usize| {
-            let a = q.affine(k);
+        let unit = |q: &ptm_core::Quantisation, k: usize| {
+            let a = q.affine(0, k);
             (a.mul, a.add / 255.0)
         };
         let mut out = match map.layout() {
+            // .rti and .hsh hold one scale and bias per term for every channel: a map with its
+            // own per channel (a Relight map) is quantised again to the shared form.
+            Layout::Rgb if !map.quantisation().is_shared() => {
+                let shared = map.with_shared_quantisation().into_owned();
+                let (scale, bias) = (0..terms).map(|k| unit(shared.quantisation(), k)).unzip();
+                let planes = shared.into_parts().coefficients.into_iter().map(Cow::Owned).collect();
+                UnitRgb { terms, planes, scale, bias }
+            }
             Layout::Rgb | Layout::Lum => {
                 let channels = map.layout().coefficient_channels();
                 let planes = (0..3).flat_map(|c| (0..terms).map(move |k| (c.min(channels - 1), k)));
                 let planes = planes.map(|(c, k)| Cow::Borrowed(map.plane(c, k))).collect();
-                let (scale, bias) = (0..terms).map(unit).unzip();
+                let (scale, bias) = (0..terms).map(|k| unit(map.quantisation(), k)).unzip();
                 UnitRgb { terms, planes, scale, bias }
             }
             Layout::Lrgb => requantised_lrgb(map, terms),
@@ -421,7 +428,7 @@ fn requantised_lrgb(map: &ReflectanceMap, terms: usize) -> UnitRgb<'static> {
     let mut scale = vec![0.0; terms];
     let mut bias = vec![0.0; terms];
     for k in 0..terms {
-        let a = map.quantisation().affine(k);
+        let a = map.quantisation().affine(0, k);
         let lum = map.plane(0, k);
         let value = |c: usize, i: usize| f32::from(albedo[c][i]) / 255.0 * a.apply(lum[i]) / 255.0;
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
@@ -612,7 +619,7 @@ mod tests {
         let weights = back.basis().weights(light);
         // Each byte is off by at most half a step, so each value by half its scale (0..255 scale).
         let bound: f32 =
-            weights.as_slice().iter().zip(&back.quantisation().scale).map(|(w, s)| 0.5 * (w * s).abs()).sum();
+            weights.as_slice().iter().zip(back.quantisation().scale(0)).map(|(w, s)| 0.5 * (w * s).abs()).sum();
         for (x, y) in [(0, 0), (3, 2), (1, 1)] {
             let (a, b) = (lrgb.evaluate(x, y, light), back.evaluate(x, y, light));
             for c in 0..3 {

@@ -68,7 +68,7 @@ struct PreparedExposure {
 impl Prepared for PreparedExposure {
     fn render(&self, frame: &Frame, rows: Range<u32>, out: &mut [u8]) -> Result<(), EffectError> {
         let map = &*self.map;
-        let weights = map.quantisation().fold(&map.basis().weights(frame.light));
+        let weights = map.quantisation().fold_channels(&map.weights(frame.light));
         let kernel = ExposureKernel {
             map,
             weights,
@@ -85,7 +85,7 @@ impl Prepared for PreparedExposure {
 /// arithmetic per pixel.
 struct ExposureKernel<'a> {
     map: &'a ReflectanceMap,
-    weights: FoldedWeights,
+    weights: [FoldedWeights; 3],
     gain: f32,
     inverse_gamma: f32,
     scratch: Scratch,

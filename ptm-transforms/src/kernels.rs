@@ -462,21 +462,22 @@ impl Scratch {
     /// Evaluates every coefficient channel of `map` under `weights` over the span into
     /// `self.lit[channel][..span.len]`.
     #[inline(always)]
-    pub fn light(&mut self, map: &ReflectanceMap, weights: &FoldedWeights, span: Span) {
+    pub fn light(&mut self, map: &ReflectanceMap, weights: &[FoldedWeights; 3], span: Span) {
         let terms = map.basis().term_count();
         for ch in 0..map.layout().coefficient_channels() {
             let mut planes: [&[u8]; MAX_TERMS] = [&[]; MAX_TERMS];
             for ((p, buf), k) in planes.iter_mut().zip(self.gather.iter_mut()).zip(0..terms) {
                 *p = span.read(map.plane(ch, k), buf);
             }
-            weighted_sum(&planes[..terms], weights.factors(), weights.constant, &mut self.lit[ch][..span.len]);
+            let w = &weights[ch];
+            weighted_sum(&planes[..terms], w.factors(), w.constant, &mut self.lit[ch][..span.len]);
         }
     }
 
     /// Relights the span under `weights` and writes it as colour: [`Self::light`] then
     /// [`Self::store_lit`], in one pass where the layout allows (LRGB with 1, 4 or 6 terms).
     #[inline(always)]
-    pub fn relight(&mut self, map: &ReflectanceMap, weights: &FoldedWeights, span: Span, out: &mut [u8]) {
+    pub fn relight(&mut self, map: &ReflectanceMap, weights: &[FoldedWeights; 3], span: Span, out: &mut [u8]) {
         if !self.relight_lrgb(map, weights, PerPixel::Nothing, span, out) {
             self.light(map, weights, span);
             self.store_lit(map, span, out);
@@ -490,7 +491,7 @@ impl Scratch {
     pub fn relight_lrgb(
         &mut self,
         map: &ReflectanceMap,
-        weights: &FoldedWeights,
+        weights: &[FoldedWeights; 3],
         per_pixel: PerPixel,
         span: Span,
         out: &mut [u8],
@@ -507,7 +508,7 @@ impl Scratch {
         let colour = Self::colour(colour, map, span);
         let planes = &planes[..terms];
         // Factors go in as slices: passing `&FoldedWeights` into the loops measured 15 % slower.
-        let (factors, constant) = (weights.factors(), weights.constant);
+        let (factors, constant) = (weights[0].factors(), weights[0].constant);
         let lum = (planes, factors, constant);
         let no_mix = DetailMix { into_luminance: 0.0, added: 0.0 };
         match (terms, per_pixel) {
@@ -527,7 +528,7 @@ impl Scratch {
     /// Evaluates the span's relit colour (0..255, not clamped) into `self.lit[0..3]`: LRGB
     /// colour × L / 255, RGB per channel, LUM grey.
     #[inline(always)]
-    pub fn relit(&mut self, map: &ReflectanceMap, weights: &FoldedWeights, span: Span) {
+    pub fn relit(&mut self, map: &ReflectanceMap, weights: &[FoldedWeights; 3], span: Span) {
         self.light(map, weights, span);
         let n = span.len;
         let [first, second, third] = &mut self.lit;

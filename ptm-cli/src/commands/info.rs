@@ -28,8 +28,15 @@ pub fn run(args: Args) -> Result<()> {
         QuantConvention::PtmScaleBias => "value = (byte − bias) · scale",
         QuantConvention::UnitScaleBias => "value = byte / 255 · scale + bias",
     };
-    println!("scale:     {}", list(&q.scale));
-    println!("bias:      {}", list(&q.bias));
+    if q.is_shared() {
+        println!("scale:     {}", list(q.scale(0)));
+        println!("bias:      {}", list(q.bias(0)));
+    } else {
+        for c in 0..q.channels() {
+            println!("scale {c}:   {}", list(q.scale(c)));
+            println!("bias {c}:    {}", list(q.bias(c)));
+        }
+    }
     println!("quantised: {convention}");
     for (label, value) in &src.details {
         println!("{:<10} {value}", format!("{label}:"));

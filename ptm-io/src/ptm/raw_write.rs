@@ -80,12 +80,12 @@ fn slices<const N: usize>(planes: &[Vec<u8>]) -> [&[u8]; N] {
 fn write_header(out: &mut dyn Write, format: &str, map: &ReflectanceMap) -> std::io::Result<()> {
     let q = map.quantisation();
     let mut text = format!("{VERSION_PLANAR}\n{format}\n{}\n{}\n", map.width(), map.height());
-    for &s in &q.scale {
+    for &s in q.scale(0) {
         text.push_str(&scale_text(s));
         text.push(' ');
     }
     text.push('\n');
-    for &b in &q.bias {
+    for &b in q.bias(0) {
         text.push_str(&bias_text(b));
         text.push(' ');
     }

@@ -84,7 +84,7 @@ impl Prepared for PreparedGain {
             g1: self.params.float(GAIN) - 1.0,
             ambient: self.params.float(AMBIENT),
             light: (frame.light.lu(), frame.light.lv()),
-            affine: [0, 1, 2].map(|k| map.quantisation().affine(k)),
+            affine: [0, 1, 2].map(|c| [0, 1, 2].map(|k| map.quantisation().affine(c, k))),
             normal_planes: map.normals().planes(),
             scratch: Scratch::default(),
             gather: [[0; CHUNK]; 3],
@@ -98,11 +98,12 @@ impl Prepared for PreparedGain {
 
 struct GainKernel<'a> {
     map: &'a ReflectanceMap,
-    weights: FoldedWeights,
+    weights: [FoldedWeights; 3],
     g1: f32,
     ambient: f32,
     light: (f32, f32),
-    affine: [Affine; 3],
+    /// Per coefficient channel, the byte → value maps of terms 0..2.
+    affine: [[Affine; 3]; 3],
     normal_planes: [&'a [i16]; 3],
     scratch: Scratch,
     gather: [[i16; CHUNK]; 3],
@@ -125,7 +126,8 @@ impl SpanKernel for GainKernel<'_> {
             let a1 = span.read(map.plane(ch, 1), b1);
             let a2 = span.read(map.plane(ch, 2), b2);
             for (i, l) in self.scratch.lit[ch][..n].iter_mut().enumerate() {
-                let (c0, c1, c2) = (affine[0].apply(a0[i]), affine[1].apply(a1[i]), affine[2].apply(a2[i]));
+                let [f0, f1, f2] = affine[ch];
+                let (c0, c1, c2) = (f0.apply(a0[i]), f1.apply(a1[i]), f2.apply(a2[i]));
                 let q = |du: f32, dv: f32| c0 * du * du + c1 * dv * dv + c2 * du * dv;
                 *l += g1 * (q(lu - nx[i], lv - ny[i]) + ambient * q(nx[i], ny[i]));
             }

@@ -59,7 +59,7 @@ impl Prepared for PreparedDirectional {
 
 struct DirectionalKernel<'a> {
     map: &'a ReflectanceMap,
-    weights: FoldedWeights,
+    weights: [FoldedWeights; 3],
     scratch: Scratch,
 }
 

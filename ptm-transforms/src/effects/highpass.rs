@@ -86,10 +86,11 @@ impl HighPass {
         for ch in 0..channels {
             let mut planes = Vec::with_capacity(terms);
             for k in 0..terms {
-                let affine = map.quantisation().affine(k);
+                let q = map.quantisation();
+                let affine = q.affine(ch, k);
                 let mut values: Vec<f32> = match (source, map.layout()) {
                     (Source::Luma, Layout::Rgb) => (0..map.pixel_count())
-                        .map(|i| (0..3).map(|c| LUMA[c] * affine.apply(map.plane(c, k)[i])).sum())
+                        .map(|i| (0..3).map(|c| LUMA[c] * q.affine(c, k).apply(map.plane(c, k)[i])).sum())
                         .collect(),
                     _ => map.plane(ch, k).iter().map(|&b| affine.apply(b)).collect(),
                 };
@@ -150,7 +151,7 @@ impl Prepared for Sharpened {
             highpass: &self.highpass,
             combine: self.combine,
             gain: self.gain,
-            weights: map.quantisation().fold(&weights),
+            weights: map.quantisation().fold_channels(&weights),
             light_weights: weights,
             row_weights: [None; 3],
             scratch: Scratch::default(),
@@ -168,9 +169,9 @@ struct SharpenKernel<'a> {
     highpass: &'a HighPass,
     combine: Combine,
     gain: f32,
-    weights: FoldedWeights,
-    /// The basis weights (with ambient), for the high-pass planes.
-    light_weights: Weights,
+    weights: [FoldedWeights; 3],
+    /// The basis weights (with ambient) per channel, for the high-pass planes.
+    light_weights: [Weights; 3],
     /// Per channel, the high-pass planes' integer weights of the last row.
     row_weights: [Option<(u32, PairWeights)>; 3],
     scratch: Scratch,
@@ -186,8 +187,8 @@ impl SpanKernel for SharpenKernel<'_> {
         let n = span.len;
         let g = self.gain;
         let channels = self.highpass.channels.iter().zip(&mut self.detail).zip(&mut self.row_weights);
-        for ((planes, detail), row) in channels {
-            sum_pairs(span, (planes, self.light_weights.as_slice()), row, &mut self.gather, detail);
+        for (ch, ((planes, detail), row)) in channels.enumerate() {
+            sum_pairs(span, (planes, self.light_weights[ch].as_slice()), row, &mut self.gather, detail);
         }
         if self.highpass.channels.len() == 1 {
             let mix = match self.combine {

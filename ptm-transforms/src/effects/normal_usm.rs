@@ -116,7 +116,7 @@ impl Prepared for PreparedNormalUsm {
 
 struct NormalUsmKernel<'a> {
     map: &'a ReflectanceMap,
-    weights: FoldedWeights,
+    weights: [FoldedWeights; 3],
     kd: f32,
     env: f32,
     light: [f32; 3],

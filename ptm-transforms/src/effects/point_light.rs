@@ -73,7 +73,7 @@ impl Prepared for PreparedPoint {
             light: light_position(map, frame.light, self.params.float(HEIGHT)),
             falloff: self.params.bool(FALLOFF),
             ambient: self.params.float(AMBIENT),
-            affine: std::array::from_fn(|k| map.quantisation().affine(k)),
+            affine: [0, 1, 2].map(|c| std::array::from_fn(|k| map.quantisation().affine(c, k))),
             step: frame.region.step as f32,
             scratch: Scratch::default(),
             bytes: [[0; CHUNK]; 6],
@@ -89,7 +89,8 @@ struct PointKernel<'a> {
     light: [f32; 3],
     falloff: bool,
     ambient: f32,
-    affine: [Affine; 6],
+    /// Per coefficient channel, the byte → value map of each term.
+    affine: [[Affine; 6]; 3],
     step: f32,
     scratch: Scratch,
     bytes: [[u8; CHUNK]; 6],
@@ -125,7 +126,7 @@ impl SpanKernel for PointKernel<'_> {
             let a: [&[u8]; 6] = a.map(|p| &p[..n]);
             let (u, v, f) = (&self.dir[0][..n], &self.dir[1][..n], &self.dir[2][..n]);
             for (i, l) in self.scratch.lit[ch][..n].iter_mut().enumerate() {
-                let c: [f32; 6] = std::array::from_fn(|k| affine[k].apply(a[k][i]));
+                let c: [f32; 6] = std::array::from_fn(|k| affine[ch][k].apply(a[k][i]));
                 let (u, v) = (u[i], v[i]);
                 let lit = c[0] * u * u + c[1] * v * v + c[2] * u * v + c[3] * u + c[4] * v + c[5];
                 *l = f[i] * lit + ambient * c[5];
@@ -150,7 +151,7 @@ impl PointKernel<'_> {
             let index = span.start + i * span.step;
             for ch in 0..map.layout().coefficient_channels() {
                 let value: f32 = (0..terms)
-                    .map(|k| quantisation.affine(k).apply(map.plane(ch, k)[index]) * weights.as_slice()[k])
+                    .map(|k| quantisation.affine(ch, k).apply(map.plane(ch, k)[index]) * weights.as_slice()[k])
                     .sum();
                 self.scratch.lit[ch][i] = f * value;
             }

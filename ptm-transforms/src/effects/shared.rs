@@ -21,19 +21,24 @@ pub fn ambient_param() -> ParamDesc {
     )
 }
 
-/// The basis weights for a light plus ambient: the ambient term is the surface's response to an
+/// The basis weights (per coefficient channel) for a light plus ambient: the ambient term is the surface's response to an
 /// overhead light times `ambient`. Both are linear in the coefficients, so the sum costs
 /// nothing per pixel.
-pub fn light_weights(map: &ReflectanceMap, light: Light, params: &Params) -> Weights {
-    let basis = map.basis();
-    let w = basis.weights(light);
+pub fn light_weights(map: &ReflectanceMap, light: Light, params: &Params) -> [Weights; 3] {
+    let w = map.weights(light);
     let ambient = params.float(AMBIENT);
-    if ambient > 0.0 { w.add_scaled(&basis.weights(Light::OVERHEAD), ambient) } else { w }
+    if ambient > 0.0 {
+        let overhead = map.weights(Light::OVERHEAD);
+        [0, 1, 2].map(|c| w[c].add_scaled(&overhead[c], ambient))
+    } else {
+        w
+    }
 }
 
-/// [`light_weights`] with the map's scale and bias folded in, for the per-pixel loops.
-pub fn lit_weights(map: &ReflectanceMap, light: Light, params: &Params) -> FoldedWeights {
-    map.quantisation().fold(&light_weights(map, light, params))
+/// [`light_weights`] with the map's scale and bias folded in, one set per coefficient channel
+/// (a Relight map has its own scale and bias per channel), for the per-pixel loops.
+pub fn lit_weights(map: &ReflectanceMap, light: Light, params: &Params) -> [FoldedWeights; 3] {
+    map.quantisation().fold_channels(&light_weights(map, light, params))
 }
 
 pub use crate::kernels::to_byte;

@@ -85,7 +85,7 @@ struct PhongKernel<'a> {
     map: &'a ReflectanceMap,
     phong: &'a Phong,
     env: Option<&'a [Vec<u8>; 3]>,
-    weights: FoldedWeights,
+    weights: [FoldedWeights; 3],
     h: [f32; 3],
     normal_planes: [&'a [i16]; 3],
     scratch: Scratch,

@@ -84,6 +84,15 @@ impl Effect for PluginEffect {
     }
 
     fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
+        // The ABI gives one scale and bias per term: a map with its own per colour channel (a
+        // Relight map) is handed over as a copy quantised to that shared form.
+        let shared;
+        let map = if map.quantisation().is_shared() {
+            map
+        } else {
+            shared = Arc::new(map.with_shared_quantisation().into_owned());
+            &shared
+        };
         let values = self
             .info
             .params
@@ -100,8 +109,8 @@ impl Effect for PluginEffect {
         let quantisation = map.quantisation();
         let mut scale = [0.0; abi::MAX_TERMS];
         let mut bias = [0.0; abi::MAX_TERMS];
-        scale[..quantisation.len()].copy_from_slice(&quantisation.scale);
-        bias[..quantisation.len()].copy_from_slice(&quantisation.bias);
+        scale[..quantisation.terms()].copy_from_slice(quantisation.scale(0));
+        bias[..quantisation.terms()].copy_from_slice(quantisation.bias(0));
         let model = abi::ModelView {
             struct_size: size_of::<abi::ModelView>(),
             width: map.width(),
@@ -173,7 +182,8 @@ unsafe impl Send for PreparedPlugin {}
 unsafe impl Sync for PreparedPlugin {}
 
 fn folded(map: &ReflectanceMap, light: Light) -> abi::FoldedWeights {
-    let weights = map.quantisation().fold(&map.basis().weights(light));
+    // The map of a prepared plugin always shares its scale and bias across channels (`prepare`).
+    let weights = map.quantisation().fold(0, &map.basis().weights(light));
     let mut out =
         abi::FoldedWeights { constant: weights.constant, terms: weights.factors().len() as u32, ..Default::default() };
     out.factors[..weights.factors().len()].copy_from_slice(weights.factors());

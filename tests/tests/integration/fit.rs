@@ -114,7 +114,7 @@ fn tinted_sphere(size: u32) -> (ReflectanceMap, Vec<[[f32; 6]; 3]>) {
         .iter()
         .enumerate()
         .map(|(p, plane)| {
-            let a = q.affine(p % terms);
+            let a = q.affine(0, p % terms);
             plane.iter().map(|v| ((v - a.add) / a.mul).round().clamp(0.0, 255.0) as u8).collect()
         })
         .collect();
@@ -172,7 +172,7 @@ fn synthetic_rgb_capture_fits_back_to_its_coefficients() {
             let mut got = [0f32; 6];
             fitted.coefficients_at(c, x, y, &mut got);
             for j in 0..6 {
-                let step = fitted.quantisation().affine(j).mul;
+                let step = fitted.quantisation().affine(0, j).mul;
                 let bound = step / 2.0 + rounding_bound(&design, j) + 1e-3;
                 let error = (got[j] - tc[j]).abs();
                 worst_ratio = worst_ratio.max(error / bound);
@@ -245,7 +245,7 @@ fn synthetic_hsh_capture_fits_back_to_its_coefficients() {
                     fitted.coefficients_at(c, x, y, &mut got);
                     truth.coefficients_at(c, x, y, &mut want);
                     for j in 0..terms {
-                        let bound = fitted.quantisation().affine(j).mul / 2.0 + rounding_bound(&design, j) + 1e-3;
+                        let bound = fitted.quantisation().affine(0, j).mul / 2.0 + rounding_bound(&design, j) + 1e-3;
                         assert!(
                             (got[j] - want[j]).abs() <= bound,
                             "HSH {order} ({x},{y}) c{c} term {j}: {} vs {} (bound {bound})",

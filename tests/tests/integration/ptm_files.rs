@@ -116,10 +116,10 @@ fn crlf_shared_lines_and_float_biases_read_the_same_body() {
     let map = registry.read_bytes(&file, "crlf.ptm").unwrap().map;
     assert_eq!(map.planes(), reference.planes());
     assert_eq!(map.albedo(), reference.albedo());
-    assert_eq!(map.quantisation().scale, reference.quantisation().scale);
-    assert_eq!(map.quantisation().bias, vec![218.5, 114.0, -3044.0, -8127.0, -5508.0, -370.0]);
+    assert_eq!(map.quantisation().scale(0), reference.quantisation().scale(0));
+    assert_eq!(map.quantisation().bias(0), [218.5, 114.0, -3044.0, -8127.0, -5508.0, -370.0]);
     // The fixture's own negative biases.
-    assert_eq!(reference.quantisation().bias, vec![218.0, 114.0, -3044.0, -8127.0, -5508.0, -370.0]);
+    assert_eq!(reference.quantisation().bias(0), [218.0, 114.0, -3044.0, -8127.0, -5508.0, -370.0]);
 }
 
 #[test]

@@ -83,7 +83,7 @@ fn expected_hsh(map: &ReflectanceMap, c: usize, i: usize, weights: &[f64]) -> f6
         .enumerate()
         .map(|(k, w)| {
             let byte = f64::from(map.plane(c, k)[i]);
-            (byte / 255.0 * f64::from(q.scale[k]) + f64::from(q.bias[k])) * w
+            (byte / 255.0 * f64::from(q.scale(c)[k]) + f64::from(q.bias(c)[k])) * w
         })
         .sum();
     (255.0 * v).clamp(0.0, 255.0)
@@ -133,7 +133,7 @@ fn rti_header_is_the_one_rtiviewer_reads() {
     assert!(bytes.starts_with(header));
     assert_eq!(bytes.len(), header.len() + 72 + 300 * 2 * 27);
     let scale0 = f32::from_le_bytes(bytes[header.len()..header.len() + 4].try_into().unwrap());
-    assert_eq!(scale0, map.quantisation().scale[0]);
+    assert_eq!(scale0, map.quantisation().scale(0)[0]);
 }
 
 #[test]

@@ -91,8 +91,8 @@ impl FormatWriter for JpegPtmWriter {
         // Width and height on lines of their own, single spaces and no trailing space: RTIViewer
         // needs exactly that (docs/formats.md §1.2).
         let _ = writeln!(header, "PTM_1.2\n{}\n{out_width}\n{height}", self.format());
-        let _ = writeln!(header, "{}", join(&mut q.scale.iter().map(f32::to_string)));
-        let _ = writeln!(header, "{}", join(&mut q.bias.iter().map(f32::to_string)));
+        let _ = writeln!(header, "{}", join(&mut q.scale(0).iter().map(f32::to_string)));
+        let _ = writeln!(header, "{}", join(&mut q.bias(0).iter().map(f32::to_string)));
         let _ = writeln!(header, "{quality}");
         for _ in 0..3 {
             let _ = writeln!(header, "{}", repeat("0")); // transforms, motion x, motion y

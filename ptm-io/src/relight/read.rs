@@ -1,0 +1,483 @@
+//! Reading Relight directories: `info.json` checked against the types this crate reads, then
+//! the plane images decoded and placed into the model without quantising again.
+
+use std::io::{BufRead, Cursor, Read};
+use std::path::Path;
+
+use ptm_core::{Affine, Basis, Layout, MapParts, QuantConvention, Quantisation, ReflectanceMap, SourceInfo};
+
+use super::{FORMAT, Kind, PlaneRole, RelightInfo, plane_affine, plane_roles};
+use crate::{FormatReader, ReadContext, ReadError, ReadErrorKind};
+
+/// Reads Relight web-format directories.
+pub struct RelightReader;
+
+fn unsupported(reason: impl Into<String>) -> ReadErrorKind {
+    ReadErrorKind::Unsupported { format: FORMAT.into(), reason: reason.into() }
+}
+
+fn corrupt(problem: impl Into<String>) -> ReadErrorKind {
+    ReadErrorKind::Corrupt { offset: None, problem: problem.into() }
+}
+
+/// Checks the type, colour space, plane count and materials of `info.json`.
+pub(super) fn describe(info: &RelightInfo) -> Result<Kind, ReadErrorKind> {
+    let colorspace = match (info.kind.as_str(), info.colorspace.as_str()) {
+        ("lptm", "") => "lrgb",
+        (_, c) => c,
+    };
+    let basis = match info.kind.as_str() {
+        "ptm" | "lptm" => Basis::Ptm,
+        "hsh" => Basis::Hsh { order: 0 },
+        "sh" => {
+            return Err(unsupported(
+                "type \"sh\" (spherical harmonics) is not read yet: Relight and OpenLIME disagree on its term order and signs",
+            ));
+        }
+        t @ ("rbf" | "bilinear" | "dmd" | "h") => {
+            return Err(unsupported(format!(
+                "type \"{t}\" is not read yet; the types read are \"ptm\" (rgb, lrgb) and \"hsh\""
+            )));
+        }
+        t => {
+            return Err(corrupt(format!(
+                "info.json: unknown type \"{t}\" (Relight's types are ptm, hsh, sh, rbf, bilinear, dmd)"
+            )));
+        }
+    };
+    let layout = match colorspace {
+        "rgb" => Layout::Rgb,
+        "lrgb" => Layout::Lrgb,
+        c @ ("ycc" | "mrgb" | "mycc") => {
+            return Err(unsupported(format!(
+                "colour space \"{c}\" is not read yet; the colour spaces read are rgb and lrgb"
+            )));
+        }
+        c => {
+            return Err(corrupt(format!(
+                "info.json: unknown colorspace \"{c}\" (Relight's are rgb, lrgb, ycc, mrgb, mycc)"
+            )));
+        }
+    };
+    if info.format.is_empty() || info.format.len() > 8 || !info.format.chars().all(|c| c.is_ascii_alphanumeric()) {
+        // The suffix becomes part of the plane files' names: no path may hide in it.
+        return Err(corrupt(format!("info.json: format \"{}\" is not a file suffix such as \"jpg\"", info.format)));
+    }
+    let nplanes = info.nplanes.ok_or_else(|| corrupt("info.json has no \"nplanes\""))?;
+    let terms = match layout {
+        Layout::Rgb if nplanes % 3 == 0 => nplanes / 3,
+        Layout::Lrgb if nplanes > 3 => nplanes - 3,
+        _ => {
+            return Err(corrupt(format!(
+                "info.json: {nplanes} planes do not fit colour space {colorspace} (rgb needs 3 per term, lrgb 3 plus 1 per term)"
+            )));
+        }
+    };
+    let basis = match basis {
+        Basis::Ptm if (1..=6).contains(&terms) => Basis::Ptm,
+        Basis::Hsh { .. } if crate::rti::hsh_order(terms).is_some() => {
+            Basis::Hsh { order: crate::rti::hsh_order(terms).unwrap_or(0) }
+        }
+        b => {
+            let allowed = if b == Basis::Ptm { "1 to 6" } else { "1, 4, 9 or 16" };
+            return Err(corrupt(format!("info.json: {terms} terms per channel; type {} takes {allowed}", info.kind)));
+        }
+    };
+    match info.materials.len() {
+        1 => {}
+        0 => return Err(corrupt("info.json has no \"materials\" (the per-plane scale and bias)")),
+        n => return Err(unsupported(format!("{n} materials (segmented maps with segments.png) are not read yet"))),
+    }
+    let m = &info.materials[0];
+    if m.scale.len() < nplanes || m.bias.len() < nplanes {
+        return Err(corrupt(format!(
+            "info.json: {nplanes} planes but {} scales and {} biases",
+            m.scale.len(),
+            m.bias.len()
+        )));
+    }
+    if let Some(p) = (0..nplanes).find(|&p| !m.scale[p].is_finite() || !m.bias[p].is_finite()) {
+        return Err(corrupt(format!("info.json: the scale or bias of plane {p} is not a finite number")));
+    }
+    Ok(Kind { basis, layout, terms, nplanes })
+}
+
+/// Decodes one plane image, refusing any size but the map's before allocating.
+fn decode_image(name: &str, bytes: &[u8], width: u32, height: u32) -> Result<image::RgbImage, String> {
+    let mut reader = image::ImageReader::new(Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| format!("{name}: cannot read: {e}"))?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(width);
+    limits.max_image_height = Some(height);
+    limits.max_alloc = Some(u64::from(width) * u64::from(height) * 8 + (64 << 20));
+    reader.limits(limits);
+    let decoded = reader.decode().map_err(|e| format!("{name}: cannot decode as a {width} × {height} image: {e}"))?;
+    if (decoded.width(), decoded.height()) != (width, height) {
+        return Err(format!(
+            "{name} is {} × {} pixels, but info.json says {width} × {height}",
+            decoded.width(),
+            decoded.height()
+        ));
+    }
+    Ok(decoded.into_rgb8())
+}
+
+/// Reads a Relight map from the bytes of its `info.json` and a function that returns the bytes
+/// of a named file of the directory (`plane_0.jpg`, …). Errors about a plane name that file.
+pub fn read_with(
+    info_json: &[u8],
+    load: &mut dyn FnMut(&str) -> std::io::Result<Vec<u8>>,
+    ctx: &mut ReadContext<'_>,
+) -> Result<ReflectanceMap, ReadError> {
+    let info = RelightInfo::parse(info_json).map_err(|p| ctx.error(corrupt(p)))?;
+    let kind = describe(&info).map_err(|k| ctx.error(k))?;
+    let pixels = ctx.check_size(u64::from(info.width), u64::from(info.height))?;
+    let names = info.plane_files();
+    let in_dir = |name: &str| format!("{}/{name}", ctx.file.trim_end_matches('/'));
+    let mut files = Vec::with_capacity(names.len());
+    for name in &names {
+        files.push(load(name).map_err(|e| ReadError::new(in_dir(name), e.into()))?);
+    }
+    let decode = |(name, bytes): (&String, &Vec<u8>)| decode_image(name, bytes, info.width, info.height);
+    #[cfg(feature = "parallel")]
+    let images: Vec<Result<image::RgbImage, String>> = {
+        use rayon::prelude::*;
+        names.par_iter().zip(files.par_iter()).map(decode).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let images: Vec<Result<image::RgbImage, String>> = names.iter().zip(files.iter()).map(decode).collect();
+    drop(files);
+    let mut planes: Vec<Vec<u8>> = Vec::with_capacity(kind.nplanes);
+    for (j, image) in images.into_iter().enumerate() {
+        let image = image.map_err(|p| ctx.error(corrupt(p)))?;
+        let raw = image.as_raw();
+        for c in 0..3 {
+            if planes.len() < kind.nplanes {
+                planes.push(raw.iter().skip(c).step_by(3).copied().collect());
+            }
+        }
+        ctx.report(j as u64 + 1, names.len() as u64);
+    }
+    debug_assert!(planes.iter().all(|p| p.len() == pixels));
+    let mut map = assemble(&info, kind, planes, pixels).map_err(|e| ctx.error(e.into()))?;
+    let mut source = map.source().clone();
+    source.details.push(("plane images".into(), names.join(", ")));
+    map.set_source(source);
+    Ok(map)
+}
+
+/// Builds the model from Relight planes (in Relight order). Every plane keeps its bytes and its
+/// own scale and bias: nothing is quantised again.
+pub(super) fn assemble(
+    info: &RelightInfo,
+    kind: Kind,
+    planes: Vec<Vec<u8>>,
+    pixels: usize,
+) -> Result<ReflectanceMap, ptm_core::ModelError> {
+    let material = &info.materials[0];
+    let roles = plane_roles(kind.basis, kind.layout, kind.terms);
+    let terms = kind.basis.term_count();
+    let channels = kind.layout.coefficient_channels();
+    // Terms the file does not have (a first-degree PTM) stay zero: bytes 0 with scale 0.
+    let mut coefficients: Vec<Vec<u8>> = vec![Vec::new(); channels * terms];
+    let mut affines = vec![Affine { mul: 0.0, add: 0.0 }; channels * terms];
+    let mut albedo: Vec<Vec<u8>> = if kind.layout.has_albedo() { vec![Vec::new(); 3] } else { Vec::new() };
+    for (p, (role, bytes)) in roles.iter().zip(planes).enumerate() {
+        match *role {
+            // The base colour of lrgb is used as raw bytes, as Relight's renderer does
+            // (docs/rti-formats.md: OpenLIME dequantises it instead).
+            PlaneRole::Colour(c) => albedo[c] = bytes,
+            PlaneRole::Term { channel, term } => {
+                coefficients[channel * terms + term] = bytes;
+                affines[channel * terms + term] = plane_affine(material, p);
+            }
+        }
+    }
+    for plane in coefficients.iter_mut().filter(|p| p.is_empty()) {
+        *plane = vec![0; pixels];
+    }
+    let scale = affines.iter().map(|a| a.mul).collect();
+    let quantisation = match kind.basis {
+        // HP's convention, value = (byte − bias) · scale, so PTM writers take the numbers as they are.
+        Basis::Ptm => {
+            let bias = affines.iter().map(|a| if a.mul != 0.0 { snap(-a.add / a.mul) } else { 0.0 }).collect();
+            Quantisation::per_plane(QuantConvention::PtmScaleBias, channels, scale, bias)
+        }
+        Basis::Hsh { .. } => Quantisation::per_plane(
+            QuantConvention::UnitScaleBias,
+            channels,
+            scale,
+            affines.iter().map(|a| a.add / 255.0).collect(),
+        ),
+    };
+    let mut details = vec![
+        ("type".to_owned(), info.kind.clone()),
+        ("colorspace".to_owned(), info.colorspace.clone()),
+        ("planes".to_owned(), format!("{} in {} images", kind.nplanes, info.image_count())),
+        ("rows".to_owned(), "top-down".to_owned()),
+    ];
+    if let Some(q) = info.quality {
+        details.push(("quality".into(), q.to_string()));
+    }
+    ReflectanceMap::new(MapParts {
+        width: info.width,
+        height: info.height,
+        basis: kind.basis,
+        layout: kind.layout,
+        quantisation,
+        coefficients,
+        albedo,
+        source: SourceInfo {
+            format: format!("{FORMAT} ({}, {})", info.kind, info.colorspace),
+            version: String::new(),
+            details,
+        },
+    })
+}
+
+/// A PTM bias that is an integer up to float noise is made exact, as the PTM spec wants integers.
+fn snap(bias: f32) -> f32 {
+    let r = bias.round();
+    if (bias - r).abs() < 1e-3 { r } else { bias }
+}
+
+impl FormatReader for RelightReader {
+    fn name(&self) -> &'static str {
+        FORMAT
+    }
+
+    fn signatures(&self) -> Vec<String> {
+        vec!["a Relight directory: info.json (type ptm or hsh) with plane_N.jpg".into()]
+    }
+
+    /// Takes an `info.json` opened as a file, so that its directory is read instead.
+    fn probe(&self, head: &[u8]) -> bool {
+        let text = String::from_utf8_lossy(head);
+        text.trim_start().starts_with('{') && text.contains("\"nplanes\"") && text.contains("\"type\"")
+    }
+
+    fn read(&self, _input: &mut dyn BufRead, ctx: &mut ReadContext<'_>) -> Result<ReflectanceMap, ReadError> {
+        let dir = Path::new(&ctx.file).parent().map(Path::to_path_buf).filter(|d| self.probe_directory(d));
+        match dir {
+            Some(dir) => {
+                let mut dir_ctx = ReadContext::new(dir.display().to_string(), ctx.limits);
+                let map = self.read_directory(&dir, &mut dir_ctx)?;
+                ctx.warnings.append(&mut dir_ctx.warnings);
+                Ok(map)
+            }
+            None => Err(ctx.error(unsupported(
+                "this is the info.json of a Relight directory; open the directory (or use relight::read_with with its plane images)",
+            ))),
+        }
+    }
+
+    fn probe_directory(&self, dir: &Path) -> bool {
+        dir.join("info.json").is_file()
+    }
+
+    fn read_directory(&self, dir: &Path, ctx: &mut ReadContext<'_>) -> Result<ReflectanceMap, ReadError> {
+        let info_path = dir.join("info.json");
+        let info = read_regular(&info_path, INFO_JSON_CAP)
+            .map_err(|e| ReadError::new(info_path.display().to_string(), e.into()))?;
+        let cap = RelightInfo::parse(&info).map_or(0, |i| plane_file_cap(i.width, i.height));
+        read_with(&info, &mut |name| read_regular(&dir.join(name), cap), ctx)
+    }
+}
+
+/// The largest `info.json` read: the biggest real ones (rbf with its lights and basis) are tens
+/// of KiB.
+const INFO_JSON_CAP: u64 = 8 << 20;
+
+/// The most bytes a plane image of `width` × `height` pixels can take: a baseline JPEG's
+/// Huffman-coded blocks stay under 4 bytes a sample even for noise at quality 100, plus room for
+/// headers and metadata.
+fn plane_file_cap(width: u32, height: u32) -> u64 {
+    (u64::from(width) * u64::from(height)).saturating_mul(3 * 4).saturating_add(1 << 20)
+}
+
+/// Reads a regular file of at most `cap` bytes. Anything else (a FIFO, a device such as
+/// /dev/zero behind a link, a directory) is refused before it is opened for reading, so reading
+/// never blocks or grows without bound.
+fn read_regular(path: &Path, cap: u64) -> std::io::Result<Vec<u8>> {
+    let not_regular = || {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file (a device, FIFO, socket or directory); only plain files are read",
+        )
+    };
+    // `metadata` follows links: a link to a device is judged by what it points to.
+    if !std::fs::metadata(path)?.is_file() {
+        return Err(not_regular());
+    }
+    let file = std::fs::File::open(path)?;
+    // Checked again on the opened file, in case the name was swapped in between.
+    let length = file.metadata()?.len();
+    if !file.metadata()?.is_file() {
+        return Err(not_regular());
+    }
+    if length > cap {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("{length} bytes is more than a file of this map can hold (at most {cap})"),
+        ));
+    }
+    let mut bytes = Vec::with_capacity(length as usize);
+    file.take(cap + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > cap {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("grew past {cap} bytes while being read"),
+        ));
+    }
+    Ok(bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::WriteOptions;
+    use crate::relight::encode;
+    use crate::relight::tests::{read_files, smooth_ptm};
+    use std::collections::HashMap;
+
+    #[test]
+    fn relight_ptm_order_is_reordered_to_hp() {
+        // One pixel per plane value: a 1 × 1 lrgb ptm whose relight planes 3..8 are 10, 20, … 60.
+        let info = r#"{"width": 1, "height": 1, "format": "jpg", "type": "ptm", "colorspace": "lrgb", "nplanes": 9,
+            "materials": [{"scale": [1,1,1,1,1,1,1,1,1], "bias": [0,0,0,0,0,0,0,0,0]}]}"#;
+        let info = RelightInfo::parse(info.as_bytes()).unwrap();
+        let kind = describe(&info).unwrap();
+        let planes: Vec<Vec<u8>> = [200, 100, 50, 10, 20, 30, 40, 50, 60].iter().map(|&b| vec![b]).collect();
+        let map = assemble(&info, kind, planes, 1).unwrap();
+        // HP a0 = x² = relight term 3 (plane 6), a5 = 1 = relight term 0 (plane 3).
+        let bytes: Vec<u8> = map.planes().iter().map(|p| p[0]).collect();
+        assert_eq!(bytes, [40, 60, 50, 20, 30, 10]);
+        assert_eq!(map.albedo_at(0, 0), [200, 100, 50]);
+    }
+
+    #[test]
+    fn each_plane_keeps_its_own_scale_and_bias() {
+        let info = r#"{"width": 2, "height": 1, "type": "hsh", "colorspace": "rgb", "nplanes": 3,
+            "materials": [{"scale": [1, 2, 0.5], "bias": [0, 0.5, 0.25]}]}"#;
+        let info = RelightInfo::parse(info.as_bytes()).unwrap();
+        let kind = describe(&info).unwrap();
+        let planes = vec![vec![0, 255], vec![10, 250], vec![128, 3]];
+        let map = assemble(&info, kind, planes.clone(), 2).unwrap();
+        assert_eq!(map.basis(), Basis::Hsh { order: 1 });
+        assert!(!map.quantisation().is_shared());
+        for (c, plane) in planes.iter().enumerate() {
+            // The bytes are the file's, and each channel's value is the file's formula exactly.
+            assert_eq!(map.plane(c, 0), &plane[..]);
+            let (s, b) = (info.materials[0].scale[c], info.materials[0].bias[c]);
+            for (i, &byte) in plane.iter().enumerate() {
+                let want = 255.0 * (f32::from(byte) / 255.0 - b) * s;
+                let got = map.quantisation().affine(c, 0).apply(map.plane(c, 0)[i]);
+                assert!((got - want).abs() < 1e-3, "channel {c} pixel {i}: {got} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn refused_types_say_why() {
+        for (kind, cs, needle) in [
+            ("rbf", "mrgb", "type \"rbf\" is not read yet"),
+            ("bilinear", "mrgb", "type \"bilinear\""),
+            ("sh", "rgb", "spherical harmonics"),
+            ("ptm", "ycc", "colour space \"ycc\""),
+            ("zzz", "rgb", "unknown type"),
+        ] {
+            let json = format!(
+                r#"{{"width": 1, "height": 1, "type": "{kind}", "colorspace": "{cs}", "nplanes": 9, "materials": [{{"scale": [], "bias": []}}]}}"#
+            );
+            let files = HashMap::from([("info.json".to_owned(), json.into_bytes())]);
+            let e = read_files(&files).unwrap_err().to_string();
+            assert!(e.contains(needle), "{kind}/{cs}: {e}");
+        }
+    }
+
+    #[test]
+    fn bad_info_and_planes_give_clean_errors() {
+        let files = HashMap::from([("info.json".to_owned(), b"{\"width\": 2,\n \"height\": }".to_vec())]);
+        assert!(read_files(&files).unwrap_err().to_string().contains("info.json line 2"));
+        let mut files: HashMap<String, Vec<u8>> =
+            encode(&smooth_ptm(), &WriteOptions::default()).unwrap().into_iter().collect();
+        files.remove("plane_2.jpg");
+        let e = read_files(&files).unwrap_err();
+        assert_eq!(e.file, "mem/plane_2.jpg");
+        files.insert("plane_2.jpg".into(), files["plane_0.jpg"][..100].to_vec());
+        assert!(read_files(&files).unwrap_err().to_string().contains("plane_2.jpg: cannot decode"));
+        let mut info = RelightInfo::parse(&files["info.json"]).unwrap();
+        info.width = 100_000;
+        info.height = 100_000;
+        files.insert("info.json".into(), info.to_json().into_bytes());
+        assert!(matches!(read_files(&files).unwrap_err().kind, ReadErrorKind::TooLarge { .. }));
+    }
+
+    #[test]
+    fn lrgb_base_colour_is_raw_bytes_as_relight_renders_it() {
+        // Relight's `Rti::render` multiplies L / 255 by the raw colour bytes and ignores the
+        // colour planes' scale and bias; OpenLIME would use (byte/255 − 0.1) · 2 instead.
+        let info = r#"{"width": 1, "height": 1, "type": "ptm", "colorspace": "lrgb", "nplanes": 9,
+            "materials": [{"scale": [2,2,2,1,1,1,1,1,1], "bias": [0.1,0.1,0.1,0,0,0,0,0,0]}]}"#;
+        let info = RelightInfo::parse(info.as_bytes()).unwrap();
+        let kind = describe(&info).unwrap();
+        let planes: Vec<Vec<u8>> = [200, 100, 50, 128, 0, 0, 0, 0, 0].iter().map(|&b| vec![b]).collect();
+        let map = assemble(&info, kind, planes, 1).unwrap();
+        assert_eq!(map.albedo_at(0, 0), [200, 100, 50]);
+        // Overhead only the constant term (relight term 0, byte 128, scale 1) lights: L = 128.
+        let [r, g, b] = map.evaluate(0, 0, ptm_core::Light::OVERHEAD);
+        for (got, colour) in [(r, 200.0), (g, 100.0), (b, 50.0)] {
+            assert!((got - 128.0 * colour / 255.0).abs() < 1e-3, "{got}");
+        }
+    }
+
+    /// A directory written by our writer, in a fresh temporary place.
+    fn written_directory(tag: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("ptm-relight-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        crate::FormatWriter::save(&crate::relight::RelightWriter, &smooth_ptm(), &dir, &WriteOptions::default())
+            .unwrap();
+        dir
+    }
+
+    fn read_dir(dir: &Path) -> Result<ReflectanceMap, ReadError> {
+        RelightReader.read_directory(dir, &mut ReadContext::new(dir.display().to_string(), crate::Limits::default()))
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_plane_linked_to_a_device_or_fifo_fails_fast() {
+        let dir = written_directory("device");
+        std::fs::remove_file(dir.join("plane_1.jpg")).unwrap();
+        std::os::unix::fs::symlink("/dev/zero", dir.join("plane_1.jpg")).unwrap();
+        let started = std::time::Instant::now();
+        let e = read_dir(&dir).unwrap_err();
+        assert!(started.elapsed() < std::time::Duration::from_secs(5));
+        assert!(e.file.ends_with("plane_1.jpg"), "{e}");
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+        // A FIFO would block an ordinary open until a writer comes: it must be refused unopened.
+        std::fs::remove_file(dir.join("plane_1.jpg")).unwrap();
+        let fifo = std::process::Command::new("mkfifo").arg(dir.join("plane_1.jpg")).status();
+        if fifo.is_ok_and(|s| s.success()) {
+            assert!(read_dir(&dir).unwrap_err().to_string().contains("not a regular file"));
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn oversized_files_and_path_suffixes_are_refused() {
+        let dir = written_directory("oversized");
+        // 24 × 16 pixels can never need a 2 MiB JPEG.
+        std::fs::write(dir.join("plane_2.jpg"), vec![0u8; 2 << 20]).unwrap();
+        let e = read_dir(&dir).unwrap_err();
+        assert!(e.file.ends_with("plane_2.jpg") && e.to_string().contains("more than a file of this map"), "{e}");
+        let mut info = RelightInfo::parse(&std::fs::read(dir.join("info.json")).unwrap()).unwrap();
+        info.format = "jpg/../../secret".into();
+        std::fs::write(dir.join("info.json"), info.to_json()).unwrap();
+        assert!(read_dir(&dir).unwrap_err().to_string().contains("is not a file suffix"));
+        std::fs::write(dir.join("info.json"), vec![b' '; (INFO_JSON_CAP + 1) as usize]).unwrap();
+        assert!(read_dir(&dir).unwrap_err().to_string().contains("more than a file of this map"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

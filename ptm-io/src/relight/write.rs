@@ -1,0 +1,216 @@
+//! Writing Relight directories: the map's bytes into plane JPEGs, its scale and bias into
+//! `info.json`.
+
+use std::borrow::Cow;
+use std::io::Write;
+use std::path::Path;
+
+use ptm_core::{Basis, Layout, ReflectanceMap};
+
+use super::{Material, PlaneRole, RelightInfo, plane_roles};
+use crate::{FormatWriter, WriteErrorKind, WriteOptions};
+
+/// Writes maps as Relight web-format directories that OpenLIME can show.
+pub struct RelightWriter;
+
+/// The files of a Relight directory for `map`: `plane_j.jpg` images, then `info.json`.
+pub fn encode(map: &ReflectanceMap, options: &WriteOptions) -> Result<Vec<(String, Vec<u8>)>, WriteErrorKind> {
+    let (width, height) = (map.width(), map.height());
+    if width > u32::from(u16::MAX) || height > u32::from(u16::MAX) {
+        return Err(WriteErrorKind::Incompatible {
+            what: format!("{width} × {height}"),
+            format: "relight".into(),
+            reason: "JPEG images are at most 65535 pixels on a side".into(),
+        });
+    }
+    let n = map.pixel_count();
+    let write_layout = if map.layout() == Layout::Rgb { Layout::Rgb } else { Layout::Lrgb };
+    let roles = plane_roles(map.basis(), write_layout, map.basis().term_count());
+    let white = vec![255u8; if map.layout() == Layout::Lum { n } else { 0 }];
+    let mut scale = Vec::with_capacity(roles.len());
+    let mut bias = Vec::with_capacity(roles.len());
+    let mut planes: Vec<Cow<'_, [u8]>> = Vec::with_capacity(roles.len());
+    for role in &roles {
+        match *role {
+            PlaneRole::Colour(c) => {
+                planes.push(Cow::Borrowed(map.albedo().get(c).map_or(&white[..], |p| &p[..])));
+                scale.push(1.0);
+                bias.push(0.0);
+            }
+            PlaneRole::Term { channel, term } => {
+                let a = map.quantisation().affine(channel, term);
+                let bytes = map.plane(channel, term);
+                if a.mul != 0.0 {
+                    planes.push(Cow::Borrowed(bytes));
+                    scale.push(a.mul);
+                    bias.push(-a.add / (255.0 * a.mul));
+                } else {
+                    // Only the constant part carries information: 255 · (1 − 0) · add / 255 = add.
+                    planes.push(Cow::Owned(vec![255; n]));
+                    scale.push(a.add / 255.0);
+                    bias.push(0.0);
+                }
+            }
+        }
+    }
+    let images: Vec<Vec<u8>> = (0..planes.len().div_ceil(3))
+        .map(|j| {
+            let mut rgb = vec![0u8; n * 3];
+            for (c, plane) in planes.iter().skip(3 * j).take(3).enumerate() {
+                for (d, s) in rgb.iter_mut().skip(c).step_by(3).zip(plane.iter()) {
+                    *d = *s;
+                }
+            }
+            rgb
+        })
+        .collect();
+    let encode_one = |rgb: &Vec<u8>| -> Result<Vec<u8>, WriteErrorKind> {
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, options.jpeg_quality)
+            .encode(rgb, width, height, image::ExtendedColorType::Rgb8)
+            .map_err(|e| WriteErrorKind::Encode(e.to_string()))?;
+        Ok(jpeg)
+    };
+    #[cfg(feature = "parallel")]
+    let jpegs: Vec<_> = {
+        use rayon::prelude::*;
+        images.par_iter().map(encode_one).collect()
+    };
+    #[cfg(not(feature = "parallel"))]
+    let jpegs: Vec<_> = images.iter().map(encode_one).collect();
+    let info = RelightInfo {
+        width,
+        height,
+        format: "jpg".into(),
+        kind: if map.basis() == Basis::Ptm { "ptm" } else { "hsh" }.into(),
+        colorspace: if write_layout == Layout::Rgb { "rgb" } else { "lrgb" }.into(),
+        nplanes: Some(planes.len()),
+        quality: Some(u32::from(options.jpeg_quality)),
+        materials: vec![Material { scale, bias }],
+        pixel_size_in_mm: None,
+    };
+    let mut files = Vec::with_capacity(jpegs.len() + 1);
+    for (name, jpeg) in info.plane_files().into_iter().zip(jpegs) {
+        files.push((name, jpeg?));
+    }
+    files.push(("info.json".to_owned(), info.to_json().into_bytes()));
+    Ok(files)
+}
+
+impl FormatWriter for RelightWriter {
+    fn name(&self) -> &'static str {
+        "relight"
+    }
+
+    fn description(&self) -> &'static str {
+        "Relight web format for OpenLIME: a directory of info.json and plane JPEGs (PTM as ptm/lrgb or rgb, HSH as hsh)"
+    }
+
+    fn write(&self, map: &ReflectanceMap, _out: &mut dyn Write, _options: &WriteOptions) -> Result<(), WriteErrorKind> {
+        Err(WriteErrorKind::Incompatible {
+            what: map.basis().label(),
+            format: "relight".into(),
+            reason: "the Relight web format is a directory of files, not one stream; give a directory path".into(),
+        })
+    }
+
+    fn save(&self, map: &ReflectanceMap, path: &Path, options: &WriteOptions) -> Result<(), WriteErrorKind> {
+        let files = encode(map, options)?;
+        replace_directory(path, &files)
+    }
+}
+
+/// Writes `files` into a new directory beside `path` and swaps it in whole: a failure at any
+/// point leaves whatever was at `path` as it was, and readers never see a mix of old and new
+/// planes. (ptm-io's shared atomic-write helpers can take this over; it is one function so the
+/// swap is easy to replace.)
+pub(crate) fn replace_directory(path: &Path, files: &[(String, Vec<u8>)]) -> Result<(), WriteErrorKind> {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "relight".into());
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent)?;
+    let pid = std::process::id();
+    let fresh = parent.join(format!(".{name}.new-{pid}"));
+    let old = parent.join(format!(".{name}.old-{pid}"));
+    let built = (|| -> std::io::Result<()> {
+        if fresh.exists() {
+            std::fs::remove_dir_all(&fresh)?;
+        }
+        std::fs::create_dir(&fresh)?;
+        for (file, bytes) in files {
+            let mut out = std::fs::File::create(fresh.join(file))?;
+            out.write_all(bytes)?;
+            out.sync_all()?;
+        }
+        Ok(())
+    })();
+    if let Err(e) = built {
+        let _ = std::fs::remove_dir_all(&fresh);
+        return Err(e.into());
+    }
+    match std::fs::symlink_metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&fresh);
+            return Err(e.into());
+        }
+        Ok(meta) if !meta.is_dir() => {
+            let _ = std::fs::remove_dir_all(&fresh);
+            return Err(WriteErrorKind::Incompatible {
+                what: path.display().to_string(),
+                format: "relight".into(),
+                reason: "exists and is not a directory; the Relight format is a directory, so nothing was replaced"
+                    .into(),
+            });
+        }
+        Ok(_) => {
+            if let Err(e) = std::fs::rename(path, &old) {
+                let _ = std::fs::remove_dir_all(&fresh);
+                return Err(e.into());
+            }
+        }
+    }
+    if let Err(e) = std::fs::rename(&fresh, path) {
+        // Put the old directory back before reporting.
+        let _ = std::fs::rename(&old, path);
+        let _ = std::fs::remove_dir_all(&fresh);
+        return Err(e.into());
+    }
+    // The old directory is out of the way; failing to delete it loses nothing.
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_directory_is_replaced_whole_or_not_at_all() {
+        let dir = std::env::temp_dir().join(format!("ptm-relight-swap-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let first = [("a.txt".to_owned(), b"old".to_vec()), ("b.txt".to_owned(), b"old".to_vec())];
+        replace_directory(&dir, &first).unwrap();
+        // A file name that cannot be created makes the build fail: the old directory stays.
+        let bad = [("c.txt".to_owned(), b"new".to_vec()), ("no/such/dir.txt".to_owned(), b"new".to_vec())];
+        assert!(replace_directory(&dir, &bad).is_err());
+        assert_eq!(std::fs::read(dir.join("a.txt")).unwrap(), b"old");
+        assert!(!dir.join("c.txt").exists());
+        let second = [("a.txt".to_owned(), b"new".to_vec())];
+        replace_directory(&dir, &second).unwrap();
+        assert_eq!(std::fs::read(dir.join("a.txt")).unwrap(), b"new");
+        assert!(!dir.join("b.txt").exists(), "no file of the old directory is left mixed in");
+        let parent = dir.parent().unwrap();
+        let leftovers = std::fs::read_dir(parent)
+            .unwrap()
+            .filter_map(Result::ok)
+            .filter(|e| {
+                e.file_name().to_string_lossy().starts_with(&format!(".ptm-relight-swap-{}", std::process::id()))
+            })
+            .count();
+        assert_eq!(leftovers, 0, "no temporary directory is left behind");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
