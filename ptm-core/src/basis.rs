@@ -8,8 +8,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::Light;
 
-/// The most terms any basis has (HSH order 4).
-pub const MAX_TERMS: usize = 16;
+/// The most terms any basis has: a Relight PCA map with up to 31 planes plus its mean (HSH order
+/// 4 has 16).
+pub const MAX_TERMS: usize = 32;
 
 /// θ is clamped to π/2 − this in the HSH basis, as RTIViewer does (docs/formats.md §3.2), because
 /// the basis is ill-conditioned at grazing light.
@@ -25,6 +26,20 @@ pub enum Basis {
         /// The order; the number of terms is its square.
         order: u8,
     },
+    /// Real spherical harmonics of order 1..=3 (1, 4 or 9 terms) in OpenLIME's term order and
+    /// signs (docs/rti-formats.md), Relight's type `sh`.
+    Sh {
+        /// The order; the number of terms is its square.
+        order: u8,
+    },
+    /// A basis sampled at light directions (Relight's `rbf` and `bilinear` PCA maps): term 0 is
+    /// the mean, terms 1.. the principal components. Its weights under a light are interpolated
+    /// from data that the map holds ([`crate::SampledBasis`], [`crate::ReflectanceMap::weights`]);
+    /// [`Basis::weights`] alone cannot give them and returns zeros.
+    Sampled {
+        /// Terms per channel: the mean plus the planes.
+        terms: u8,
+    },
 }
 
 impl Basis {
@@ -32,7 +47,8 @@ impl Basis {
     pub const fn term_count(self) -> usize {
         match self {
             Basis::Ptm => 6,
-            Basis::Hsh { order } => (order as usize) * (order as usize),
+            Basis::Hsh { order } | Basis::Sh { order } => (order as usize) * (order as usize),
+            Basis::Sampled { terms } => terms as usize,
         }
     }
 
@@ -41,6 +57,8 @@ impl Basis {
         match self {
             Basis::Ptm => true,
             Basis::Hsh { order } => order >= 1 && order <= 4,
+            Basis::Sh { order } => order >= 1 && order <= 3,
+            Basis::Sampled { terms } => terms >= 1 && terms as usize <= MAX_TERMS,
         }
     }
 
@@ -49,10 +67,19 @@ impl Basis {
         match self {
             Basis::Ptm => "PTM biquadratic".to_owned(),
             Basis::Hsh { order } => format!("HSH order {order}"),
+            Basis::Sh { order } => format!("SH order {order}"),
+            Basis::Sampled { terms } => format!("sampled PCA ({} planes + mean)", terms.saturating_sub(1)),
         }
     }
 
-    /// The weights of each term for a light: value = Σ coefficient_k · weight_k.
+    /// Whether the weights follow from the light alone (false for [`Basis::Sampled`], whose
+    /// weights come from the map).
+    pub const fn is_formula(self) -> bool {
+        !matches!(self, Basis::Sampled { .. })
+    }
+
+    /// The weights of each term for a light: value = Σ coefficient_k · weight_k. Zero for
+    /// [`Basis::Sampled`]: use [`crate::ReflectanceMap::weights`], which works for every basis.
     pub fn weights(self, light: Light) -> Weights {
         let mut w = Weights { values: [0.0; MAX_TERMS], len: self.term_count() };
         match self {
@@ -61,6 +88,8 @@ impl Basis {
                 w.values[..6].copy_from_slice(&[u * u, v * v, u * v, u, v, 1.0]);
             }
             Basis::Hsh { .. } => hsh_weights(light, &mut w.values[..w.len]),
+            Basis::Sh { .. } => sh_weights(light, &mut w.values[..w.len]),
+            Basis::Sampled { .. } => {}
         }
         w
     }
@@ -74,6 +103,18 @@ pub struct Weights {
 }
 
 impl Weights {
+    /// `len` zero weights.
+    pub(crate) fn zero(len: usize) -> Weights {
+        Weights { values: [0.0; MAX_TERMS], len: len.min(MAX_TERMS) }
+    }
+
+    /// Adds `factor · row` (one value per term).
+    pub(crate) fn accumulate(&mut self, row: &[f32], factor: f32) {
+        for (w, r) in self.values[..self.len].iter_mut().zip(row) {
+            *w += r * factor;
+        }
+    }
+
     /// These weights plus `factor` times `other` (same basis): the weights of two lights added.
     pub fn add_scaled(mut self, other: &Weights, factor: f32) -> Weights {
         for (w, o) in self.values[..self.len].iter_mut().zip(other.as_slice()) {
@@ -85,6 +126,30 @@ impl Weights {
     /// The weights, one per term.
     pub fn as_slice(&self) -> &[f32] {
         &self.values[..self.len]
+    }
+}
+
+/// Fills `out` (1, 4 or 9 entries) with real spherical harmonics of the light direction in
+/// OpenLIME's order (`SH.lightWeights`): 1/(2√π); A·x, A·z, A·y; B·xy, B·xz, √(5/π)/2 ·
+/// (3z² − 1), B·yz, B/2 · (y² − x²), with A = √(3/π)/2 and B = √(15/π)/2.
+fn sh_weights(light: Light, out: &mut [f32]) {
+    use std::f64::consts::PI;
+    let [x, y, z] = light.direction().map(f64::from);
+    let a = 0.5 * (3.0 / PI).sqrt();
+    let b = 0.5 * (15.0 / PI).sqrt();
+    let all = [
+        0.5 / PI.sqrt(),
+        a * x,
+        a * z,
+        a * y,
+        b * x * y,
+        b * x * z,
+        0.5 * (5.0 / PI).sqrt() * (3.0 * z * z - 1.0),
+        b * y * z,
+        0.5 * b * (y * y - x * x),
+    ];
+    for (o, v) in out.iter_mut().zip(all) {
+        *o = v as f32;
     }
 }
 

@@ -53,6 +53,9 @@ pub enum ModelError {
         /// Planes given.
         found: usize,
     },
+    /// The light weights of a sampled basis do not fit the map or are not numbers.
+    #[error("sampled basis: {0}")]
+    Sampled(String),
     /// A plane of the wrong length.
     #[error("plane {index} holds {found} bytes, expected {expected} (one per pixel)")]
     PlaneSize {

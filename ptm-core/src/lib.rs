@@ -42,6 +42,7 @@ mod error;
 mod light;
 mod map;
 mod normals;
+mod sampled;
 pub mod synthetic;
 
 pub use basis::{Basis, HSH_GRAZING_MARGIN, MAX_TERMS, Weights};
@@ -53,3 +54,4 @@ pub use map::{Affine, FoldedWeights, Layout, MapParts, QuantConvention, Quantisa
 pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
 
 pub use normals::{NORMAL_ONE, NormalMap, ptm_normal, synthetic_lights};
+pub use sampled::{Interpolation, SampledBasis};

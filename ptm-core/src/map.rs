@@ -1,10 +1,10 @@
 //! The reflectance map: quantised, planar coefficient data for W × H pixels.
 
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Basis, Light, ModelError, NormalMap, Weights};
+use crate::{Basis, Light, ModelError, NormalMap, SampledBasis, Weights};
 
 /// How the colour of a pixel is represented.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -260,6 +260,8 @@ pub struct ReflectanceMap {
     coefficients: Vec<Vec<u8>>,
     albedo: Vec<Vec<u8>>,
     source: SourceInfo,
+    /// The light weights of a [`Basis::Sampled`] map.
+    sampled: Option<Arc<SampledBasis>>,
     normals: OnceLock<NormalMap>,
 }
 
@@ -274,14 +276,44 @@ impl Clone for ReflectanceMap {
             coefficients: self.coefficients.clone(),
             albedo: self.albedo.clone(),
             source: self.source.clone(),
+            sampled: self.sampled.clone(),
             normals: self.normals.get().cloned().map(OnceLock::from).unwrap_or_default(),
         }
     }
 }
 
 impl ReflectanceMap {
-    /// Checks the parts and builds the map.
+    /// Checks the parts and builds the map. A [`Basis::Sampled`] map needs its light weights:
+    /// build it with [`Self::new_sampled`].
     pub fn new(parts: MapParts) -> Result<Self, ModelError> {
+        if let Basis::Sampled { .. } = parts.basis {
+            return Err(ModelError::Sampled(
+                "a sampled basis needs its light weights (ReflectanceMap::new_sampled)".into(),
+            ));
+        }
+        Self::checked(parts, None)
+    }
+
+    /// Builds a map of a [`Basis::Sampled`] basis with its light weights. The layout is RGB; the
+    /// coefficient planes may be one set shared by the three channels (`terms` planes: the PCA
+    /// planes of Relight's `mrgb`, whose channels differ only in their weights) or one set per
+    /// channel.
+    pub fn new_sampled(parts: MapParts, sampled: SampledBasis) -> Result<Self, ModelError> {
+        let Basis::Sampled { terms } = parts.basis else {
+            return Err(ModelError::Sampled(format!("{} is not a sampled basis", parts.basis.label())));
+        };
+        if usize::from(terms) != sampled.terms() || parts.layout != Layout::Rgb {
+            return Err(ModelError::Sampled(format!(
+                "{} terms in the map, {} in its light weights; layout {} (RGB needed)",
+                terms,
+                sampled.terms(),
+                parts.layout.name()
+            )));
+        }
+        Self::checked(parts, Some(Arc::new(sampled)))
+    }
+
+    fn checked(parts: MapParts, sampled: Option<Arc<SampledBasis>>) -> Result<Self, ModelError> {
         let MapParts { width, height, basis, layout, quantisation, coefficients, albedo, source } = parts;
         if width == 0 || height == 0 {
             return Err(ModelError::EmptySize { width, height });
@@ -310,7 +342,8 @@ impl ReflectanceMap {
             return Err(ModelError::NonFiniteQuantisation { term: k % terms });
         }
         let expected_planes = layout.coefficient_channels() * terms;
-        if coefficients.len() != expected_planes {
+        let shared_planes = sampled.is_some() && coefficients.len() == terms;
+        if coefficients.len() != expected_planes && !shared_planes {
             return Err(ModelError::PlaneCount {
                 what: "coefficient",
                 expected: expected_planes,
@@ -324,7 +357,18 @@ impl ReflectanceMap {
         if let Some((index, p)) = coefficients.iter().chain(&albedo).enumerate().find(|(_, p)| p.len() != pixels) {
             return Err(ModelError::PlaneSize { index, expected: pixels, found: p.len() });
         }
-        Ok(Self { width, height, basis, layout, quantisation, coefficients, albedo, source, normals: OnceLock::new() })
+        Ok(Self {
+            width,
+            height,
+            basis,
+            layout,
+            quantisation,
+            coefficients,
+            albedo,
+            source,
+            sampled,
+            normals: OnceLock::new(),
+        })
     }
 
     /// Pixels per row.
@@ -368,11 +412,28 @@ impl ReflectanceMap {
     }
 
     /// The plane of term `term` of coefficient channel `channel`: width·height bytes, top-down.
+    /// (The channels of a sampled map may share one set of planes.)
     pub fn plane(&self, channel: usize, term: usize) -> &[u8] {
-        &self.coefficients[channel * self.basis.term_count() + term]
+        let terms = self.basis.term_count();
+        let channel = if self.coefficients.len() == terms { 0 } else { channel };
+        &self.coefficients[channel * terms + term]
     }
 
-    /// All coefficient planes, channel-major (index = channel · terms + term).
+    /// The light weights of a [`Basis::Sampled`] map.
+    pub fn sampled(&self) -> Option<&SampledBasis> {
+        self.sampled.as_deref()
+    }
+
+    /// Replaces how a sampled map blends its sample lights (Relight's Gaussian or OpenLIME's
+    /// adaptive RBF); other maps are unchanged.
+    pub fn set_interpolation(&mut self, interpolation: crate::Interpolation) {
+        if let Some(s) = &self.sampled {
+            self.sampled = Some(Arc::new((**s).clone().with_interpolation(interpolation)));
+        }
+    }
+
+    /// All coefficient planes, channel-major (index = channel · terms + term; a sampled map
+    /// whose channels share their planes has `terms` of them).
     pub fn planes(&self) -> &[Vec<u8>] {
         &self.coefficients
     }
@@ -388,7 +449,8 @@ impl ReflectanceMap {
         planes + self.normals.get().map_or(0, NormalMap::bytes_in_memory)
     }
 
-    /// Decomposes the map into its parts (for writers and converters).
+    /// Decomposes the map into its parts (for writers and converters). The light weights of a
+    /// sampled map are not among them: take [`Self::sampled`] first.
     pub fn into_parts(self) -> MapParts {
         MapParts {
             width: self.width,
@@ -449,6 +511,7 @@ impl ReflectanceMap {
             coefficients,
             albedo: self.albedo.clone(),
             source: self.source.clone(),
+            sampled: self.sampled.clone(),
             normals: OnceLock::new(),
             ..*self
         })
@@ -477,7 +540,10 @@ impl ReflectanceMap {
     /// use the first). Renderers take the weights from here rather than from the basis alone,
     /// so that a basis whose weights depend on data of the map works everywhere.
     pub fn weights(&self, light: Light) -> [Weights; 3] {
-        [self.basis.weights(light); 3]
+        match &self.sampled {
+            Some(s) => s.weights(light),
+            None => [self.basis.weights(light); 3],
+        }
     }
 
     /// The reference (unoptimised) relit colour of pixel (x, y) under a directional light, in

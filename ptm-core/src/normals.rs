@@ -120,7 +120,7 @@ struct PixelNormals<'a> {
     affine: Vec<crate::Affine>,
     /// For HSH: the inverse of the matrix of the three synthetic light directions, and the
     /// basis weights of those lights.
-    photometric: Option<([[f64; 3]; 3], [crate::Weights; 3])>,
+    photometric: Option<([[f64; 3]; 3], [[crate::Weights; 3]; 3])>,
 }
 
 impl<'a> PixelNormals<'a> {
@@ -130,10 +130,11 @@ impl<'a> PixelNormals<'a> {
         let affine = (0..channels * terms).map(|i| map.quantisation().affine(i / terms, i % terms)).collect();
         let photometric = match map.basis() {
             Basis::Ptm => None,
-            Basis::Hsh { .. } => {
+            // HSH, SH and sampled bases: photometric stereo from three synthetic lights.
+            _ => {
                 let lights = synthetic_lights();
                 let dirs = lights.map(|l| l.direction().map(f64::from));
-                Some((invert3(dirs), lights.map(|l| map.basis().weights(l))))
+                Some((invert3(dirs), lights.map(|l| map.weights(l))))
             }
         };
         Self { map, affine, photometric }
@@ -166,7 +167,7 @@ impl<'a> PixelNormals<'a> {
                 for ch in 0..channels {
                     self.channel_coefficients(ch, i, &mut c);
                     for (fj, w) in f.iter_mut().zip(weights) {
-                        *fj += w.as_slice().iter().zip(&c).map(|(w, a)| f64::from(*w) * a).sum::<f64>();
+                        *fj += w[ch].as_slice().iter().zip(&c).map(|(w, a)| f64::from(*w) * a).sum::<f64>();
                     }
                 }
                 let n = mat_vec(inverse, f);

@@ -54,7 +54,7 @@ pub fn noise(width: u32, height: u32, basis: Basis, layout: Layout, seed: u64) -
         Basis::Ptm => {
             Quantisation::ptm(vec![0.5, 0.5, 0.5, 0.75, 0.75, 1.0], vec![128.0, 128.0, 128.0, 128.0, 128.0, 0.0])
         }
-        Basis::Hsh { .. } => Quantisation::unit(vec![0.5; terms], vec![-0.1; terms]),
+        _ => Quantisation::unit(vec![0.5; terms], vec![-0.1; terms]),
     };
     ReflectanceMap::new(MapParts {
         width,

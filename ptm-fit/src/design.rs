@@ -53,7 +53,7 @@ impl Design {
         if condition > MAX_CONDITION || condition.is_nan() {
             let hint = match basis {
                 Basis::Ptm => "the lights may be repeated, or lie on one line or circle of the (lu, lv) plane",
-                Basis::Hsh { .. } => "the lights may be repeated or too few azimuths and elevations are covered",
+                _ => "the lights may be repeated or too few azimuths and elevations are covered",
             };
             return Err(FitError::Degenerate {
                 basis: basis.label(),

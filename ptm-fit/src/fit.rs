@@ -321,7 +321,7 @@ pub fn choose_quantisation(basis: Basis, ranges: &[(f32, f32)]) -> Quantisation 
             let (scale, bias) = ranges.iter().map(finite).map(|(lo, hi)| ptm_scale_bias(lo, hi)).unzip();
             Quantisation::ptm(scale, bias)
         }
-        Basis::Hsh { .. } => {
+        _ => {
             // value = byte · scale + 255 · bias on the 0..255 scale (docs/formats.md §3.2).
             let (scale, bias) =
                 ranges.iter().map(finite).map(|(lo, hi)| (((hi - lo) / 255.0).max(1e-6), lo / 255.0)).unzip();

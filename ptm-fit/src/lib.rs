@@ -8,7 +8,8 @@
 //! stay as decoded bytes, and the result is quantised to bytes with per-term scale and bias taken
 //! from the range of all colour channels. [`assess`] reports how well the map predicts the
 //! photographs, including ones left out of the fit; [`float_ceiling`] gives the best that the
-//! unquantised fit can do.
+//! unquantised fit can do. [`fit_pca`] fits Relight's PCA bases (`rbf`, `bilinear`,
+//! [`PcaOptions`]) instead.
 //!
 //! ```
 //! use ptm_core::{Light, synthetic::SeededRng};
@@ -35,6 +36,7 @@ mod error;
 mod fit;
 mod kernel;
 mod lights;
+mod pca;
 mod quality;
 pub mod synthetic;
 
@@ -44,6 +46,7 @@ pub use error::FitError;
 pub use fit::{FitOptions, Fitted, Rounding, choose_quantisation, fit};
 pub use kernel::LUMA;
 pub use lights::{LightEntry, LightFile, UNIT_TOLERANCE};
+pub use pca::{PcaKind, PcaOptions, fit_pca, octahedral_grid};
 pub use quality::{ImageQuality, QualityReport, Summary, assess, float_ceiling, psnr};
 
 pub use ptm_core::Progress;

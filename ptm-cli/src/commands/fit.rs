@@ -1,4 +1,4 @@
-//! `ptm fit LIGHTS.lp -o OUT [--format F] [--basis ptm|hsh2|hsh3] [--threads T] [--leave-out IMG,…]`:
+//! `ptm fit LIGHTS.lp -o OUT [--format F] [--basis ptm|hsh2|hsh3|rbf|bilinear] [--threads T] [--leave-out IMG,…]`:
 //! builds a PTM (or an HSH `.rti`) from photographs and their light directions, then reports how
 //! well it predicts them (docs/fitting.md).
 
@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use ptm_core::{Basis, Layout};
-use ptm_fit::{Capture, FitOptions, QualityReport, Rounding, assess, fit, float_ceiling};
+use ptm_fit::{Capture, FitOptions, PcaKind, PcaOptions, QualityReport, Rounding, assess, fit, fit_pca, float_ceiling};
 use ptm_io::{Registry, WriteOptions};
 
 /// Arguments of `ptm fit`.
@@ -24,9 +24,19 @@ pub struct Args {
     /// Default: LRGB for the PTM basis, rti for HSH.
     #[arg(long)]
     format: Option<String>,
-    /// The basis: ptm (HP's biquadratic, 6 terms), hsh2 (4 terms) or hsh3 (9 terms).
-    #[arg(long, default_value = "ptm", value_parser = parse_basis)]
-    basis: Basis,
+    /// The basis: ptm (HP's biquadratic, 6 terms), hsh2 (4 terms), hsh3 (9 terms), or Relight's
+    /// PCA bases rbf and bilinear (written with --format relight).
+    #[arg(long, default_value = "ptm")]
+    basis: String,
+    /// For rbf and bilinear: the principal components kept, one plane each.
+    #[arg(long, default_value_t = 9)]
+    planes: usize,
+    /// For rbf: the width of the Gaussian that blends the capture's lights.
+    #[arg(long, default_value_t = 0.125)]
+    sigma: f32,
+    /// For bilinear: the side of the octahedral grid of sample lights.
+    #[arg(long, default_value_t = 8)]
+    resolution: u32,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -102,8 +112,17 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn fit_and_write(args: &Args) -> Result<()> {
-    let format = args.format.clone().unwrap_or_else(|| if args.basis == Basis::Ptm { "LRGB" } else { "rti" }.into());
-    let layout = layout_of(&format, args.basis)?;
+    let pca = match args.basis.to_ascii_lowercase().as_str() {
+        "rbf" => Some(PcaKind::Rbf { sigma: args.sigma }),
+        "bilinear" => Some(PcaKind::Bilinear { resolution: args.resolution }),
+        _ => None,
+    };
+    if let Some(kind) = pca {
+        return fit_pca_and_write(args, kind);
+    }
+    let basis = parse_basis(&args.basis).map_err(anyhow::Error::msg)?;
+    let format = args.format.clone().unwrap_or_else(|| if basis == Basis::Ptm { "LRGB" } else { "rti" }.into());
+    let layout = layout_of(&format, basis)?;
     let registry = Registry::with_builtins();
     // A missing writer is an error before the photographs are read, not after the fit.
     registry.writer(&format).map_err(|k| ptm_io::WriteError::new(args.output.display().to_string(), k))?;
@@ -120,7 +139,7 @@ fn fit_and_write(args: &Args) -> Result<()> {
     }
     let held_out = capture.indices_of(&args.leave_out)?;
     let rounding = if args.nearest_rounding { Rounding::Nearest } else { Rounding::Lattice };
-    let options = FitOptions { basis: args.basis, layout, held_out, rounding };
+    let options = FitOptions { basis, layout, held_out, rounding };
 
     let started = Instant::now();
     let fitting = bar(0, "fitting");
@@ -139,7 +158,7 @@ fn fit_and_write(args: &Args) -> Result<()> {
         "fitted {used} photographs of {} × {} ({}, {}) in {seconds:.2} s: {:.0} Mpixel·images/s; condition number {:.1}",
         capture.width(),
         capture.height(),
-        args.basis.label(),
+        basis.label(),
         layout.name(),
         (capture.pixel_count() * used) as f64 / seconds / 1e6,
         fitted.condition
@@ -155,6 +174,37 @@ fn fit_and_write(args: &Args) -> Result<()> {
             let ceiling = float_ceiling(&capture, &options)?;
             print_gap(&report, &ceiling);
         }
+    }
+    Ok(())
+}
+
+/// `--basis rbf|bilinear`: the PCA fit of ptm_fit::pca, written as a Relight directory.
+fn fit_pca_and_write(args: &Args, kind: PcaKind) -> Result<()> {
+    let format = args.format.clone().unwrap_or_else(|| "relight".into());
+    if format != "relight" {
+        bail!("--basis {} maps are written with --format relight (Relight's web format)", args.basis);
+    }
+    let capture = Capture::load(&args.lights, None)?;
+    for w in capture.warnings() {
+        eprintln!("ptm: warning: {w}");
+    }
+    let held_out = capture.indices_of(&args.leave_out)?;
+    let options = PcaOptions { kind, planes: args.planes, held_out };
+    let started = Instant::now();
+    let fitted = fit_pca(&capture, &options)?;
+    eprintln!(
+        "fitted {} photographs of {} × {} ({}) in {:.2} s",
+        capture.photos().len() - options.held_out.len(),
+        capture.width(),
+        capture.height(),
+        fitted.map.basis().label(),
+        started.elapsed().as_secs_f64()
+    );
+    let registry = Registry::with_builtins();
+    let write_options = WriteOptions { jpeg_quality: args.quality, ..WriteOptions::default() };
+    registry.save(&fitted.map, &args.output, &format, &write_options)?;
+    if !args.no_report {
+        print!("{}", assess(&capture, &fitted.map, &options.held_out).to_text());
     }
     Ok(())
 }

@@ -3,8 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The parsed `info.json`. Only the keys this project reads or writes are kept; the others
-/// (lights, sigma, basis, …) belong to types that are refused.
+/// The parsed `info.json`. Only the keys this project reads or writes are kept.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RelightInfo {
     /// Pixels per row.
@@ -23,6 +22,24 @@ pub struct RelightInfo {
     /// Coefficient planes (three per image).
     #[serde(default)]
     pub nplanes: Option<usize>,
+    /// For `mycc`: the planes of Y, and of the two chroma channels (the first `yccplanes[1]`
+    /// groups of three planes are Y, Co, Cg; the rest are Y only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yccplanes: Option<[usize; 3]>,
+    /// For `rbf`: the capture's light directions, x, y, z each.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lights: Option<Vec<f32>>,
+    /// For `rbf`: the width of Relight's Gaussian interpolation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<f32>,
+    /// For `bilinear`: the side of the octahedral grid of sample lights.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resolution: Option<u32>,
+    /// For `rbf` and `bilinear`: the PCA basis, one byte per plane (mean first), sample light
+    /// and colour channel: index (p · samples + light) · 3 + channel. Older directories keep it
+    /// in `materials.bin` instead.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub basis: Option<Vec<u8>>,
     /// The JPEG quality the planes were written with.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quality: Option<u32>,
@@ -37,6 +54,9 @@ pub struct RelightInfo {
 /// Per-plane dequantisation: coefficient = (byte / 255 − bias) · scale.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Material {
+    /// For `rbf` and `bilinear`: how PCA basis bytes map to weights, (byte − 127) / range.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range: Option<Vec<f32>>,
     /// One scale per plane.
     pub scale: Vec<f32>,
     /// One bias per plane.
@@ -59,9 +79,17 @@ impl RelightInfo {
         serde_json::to_string_pretty(self).unwrap_or_default() + "\n"
     }
 
-    /// How many plane images there are: ⌈nplanes / 3⌉.
+    /// The coefficient planes: `nplanes`, or the sum of `yccplanes` for `mycc`.
+    pub fn plane_count(&self) -> Option<usize> {
+        match (self.colorspace.as_str(), self.yccplanes) {
+            ("mycc", Some([y, a, b])) => y.checked_add(a)?.checked_add(b),
+            _ => self.nplanes,
+        }
+    }
+
+    /// How many plane images there are: ⌈planes / 3⌉.
     pub fn image_count(&self) -> usize {
-        self.nplanes.unwrap_or(0).div_ceil(3)
+        self.plane_count().unwrap_or(0).div_ceil(3)
     }
 
     /// The plane images' file names, in order: `plane_0.jpg`, `plane_1.jpg`, …

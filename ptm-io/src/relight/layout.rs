@@ -28,7 +28,7 @@ pub enum PlaneRole {
 pub fn plane_roles(basis: Basis, layout: Layout, relight_terms: usize) -> Vec<PlaneRole> {
     let model_term = |r: usize| match basis {
         Basis::Ptm => HP_TERM_OF_RELIGHT[r],
-        Basis::Hsh { .. } => r,
+        _ => r,
     };
     match layout {
         Layout::Rgb => (0..relight_terms)

@@ -33,12 +33,30 @@ pub use write::{RelightWriter, encode};
 /// The format's name in messages.
 const FORMAT: &str = "Relight web format";
 
+/// The colour space of a Relight map, as it bears on reading it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Space {
+    /// Each term has planes for R, G, B.
+    Rgb,
+    /// Three base-colour planes, then one luminance plane per term.
+    Lrgb,
+    /// PCA planes shared by R, G, B, with weights per channel.
+    Mrgb,
+    /// PCA planes in Y, Co, Cg: the first `interleaved` groups of three are (Y, Co, Cg), the
+    /// rest are Y.
+    Mycc {
+        /// Groups of three interleaved planes.
+        interleaved: usize,
+    },
+}
+
 /// What an `info.json` describes, in model terms.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct Kind {
     pub(crate) basis: Basis,
     pub(crate) layout: Layout,
-    /// Terms per coefficient channel present in the files.
+    pub(crate) space: Space,
+    /// Terms per coefficient channel present in the files (for PCA maps: the planes + 1).
     pub(crate) terms: usize,
     pub(crate) nplanes: usize,
 }

@@ -4,9 +4,11 @@
 use std::io::{BufRead, Cursor, Read};
 use std::path::Path;
 
-use ptm_core::{Affine, Basis, Layout, MapParts, QuantConvention, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{
+    Affine, Basis, Layout, MapParts, QuantConvention, Quantisation, ReflectanceMap, SampledBasis, SourceInfo,
+};
 
-use super::{FORMAT, Kind, PlaneRole, RelightInfo, plane_affine, plane_roles};
+use super::{FORMAT, Kind, PlaneRole, RelightInfo, Space, plane_affine, plane_roles};
 use crate::{FormatReader, ReadContext, ReadError, ReadErrorKind};
 
 /// Reads Relight web-format directories.
@@ -26,17 +28,23 @@ pub(super) fn describe(info: &RelightInfo) -> Result<Kind, ReadErrorKind> {
         ("lptm", "") => "lrgb",
         (_, c) => c,
     };
-    let basis = match info.kind.as_str() {
+    // `terms` stands for the order's square until the plane count is known.
+    let family = match info.kind.as_str() {
         "ptm" | "lptm" => Basis::Ptm,
         "hsh" => Basis::Hsh { order: 0 },
-        "sh" => {
+        "sh" => Basis::Sh { order: 0 },
+        "rbf" | "bilinear" => Basis::Sampled { terms: 0 },
+        "dmd" => {
             return Err(unsupported(
-                "type \"sh\" (spherical harmonics) is not read yet: Relight and OpenLIME disagree on its term order and signs",
+                "type \"dmd\" (discrete modal decomposition) is not read: Relight's own renderer leaves it \
+                 unimplemented (its light weights are all zero) and OpenLIME has no shader for it, so there is no \
+                 reference to render it against",
             ));
         }
-        t @ ("rbf" | "bilinear" | "dmd" | "h") => {
+        t @ ("neural" | "h") => {
             return Err(unsupported(format!(
-                "type \"{t}\" is not read yet; the types read are \"ptm\" (rgb, lrgb) and \"hsh\""
+                "type \"{t}\" is not read: its relighting is not a weighted sum of planes (a network or a \
+                 format no released Relight writes); the types read are ptm, hsh, sh, rbf and bilinear"
             )));
         }
         t => {
@@ -45,15 +53,35 @@ pub(super) fn describe(info: &RelightInfo) -> Result<Kind, ReadErrorKind> {
             )));
         }
     };
-    let layout = match colorspace {
-        "rgb" => Layout::Rgb,
-        "lrgb" => Layout::Lrgb,
-        c @ ("ycc" | "mrgb" | "mycc") => {
+    let pca = matches!(family, Basis::Sampled { .. });
+    let space = match (colorspace, pca) {
+        ("rgb", false) => Space::Rgb,
+        ("lrgb", false) => Space::Lrgb,
+        ("mrgb", true) => Space::Mrgb,
+        ("mycc", true) => {
+            let [_, chroma, other] = info.yccplanes.ok_or_else(|| corrupt("info.json: mycc without \"yccplanes\""))?;
+            if chroma != other {
+                return Err(unsupported(format!(
+                    "mycc with {chroma} and {other} chroma planes (Relight writes the two chroma counts equal)"
+                )));
+            }
+            Space::Mycc { interleaved: chroma }
+        }
+        ("ycc", _) => {
+            return Err(unsupported(
+                "colour space \"ycc\" is not read: Relight's renderer takes its chroma from planes 1 and 2 as \
+                 constants and OpenLIME has no shader for it, and no released Relight writes it; mycc (its PCA \
+                 form) is read",
+            ));
+        }
+        (c @ ("rgb" | "lrgb"), true) | (c @ ("mrgb" | "mycc"), false) => {
             return Err(unsupported(format!(
-                "colour space \"{c}\" is not read yet; the colour spaces read are rgb and lrgb"
+                "type \"{}\" with colour space \"{c}\": Relight pairs rbf and bilinear with mrgb or mycc, and the \
+                 other types with rgb or lrgb",
+                info.kind
             )));
         }
-        c => {
+        (c, _) => {
             return Err(corrupt(format!(
                 "info.json: unknown colorspace \"{c}\" (Relight's are rgb, lrgb, ycc, mrgb, mycc)"
             )));
@@ -63,23 +91,37 @@ pub(super) fn describe(info: &RelightInfo) -> Result<Kind, ReadErrorKind> {
         // The suffix becomes part of the plane files' names: no path may hide in it.
         return Err(corrupt(format!("info.json: format \"{}\" is not a file suffix such as \"jpg\"", info.format)));
     }
-    let nplanes = info.nplanes.ok_or_else(|| corrupt("info.json has no \"nplanes\""))?;
-    let terms = match layout {
-        Layout::Rgb if nplanes % 3 == 0 => nplanes / 3,
-        Layout::Lrgb if nplanes > 3 => nplanes - 3,
+    let nplanes = info.plane_count().ok_or_else(|| corrupt("info.json has no \"nplanes\""))?;
+    let (layout, terms) = match space {
+        Space::Rgb if nplanes % 3 == 0 && nplanes > 0 => (Layout::Rgb, nplanes / 3),
+        Space::Lrgb if nplanes > 3 => (Layout::Lrgb, nplanes - 3),
+        Space::Mrgb | Space::Mycc { .. } if nplanes >= 1 => (Layout::Rgb, nplanes + 1),
         _ => {
             return Err(corrupt(format!(
                 "info.json: {nplanes} planes do not fit colour space {colorspace} (rgb needs 3 per term, lrgb 3 plus 1 per term)"
             )));
         }
     };
-    let basis = match basis {
+    if let Space::Mycc { interleaved } = space
+        && 3 * interleaved > nplanes
+    {
+        return Err(corrupt(format!("info.json: yccplanes {:?} do not add up", info.yccplanes)));
+    }
+    let order = |terms: usize| crate::rti::hsh_order(terms);
+    let basis = match family {
         Basis::Ptm if (1..=6).contains(&terms) => Basis::Ptm,
-        Basis::Hsh { .. } if crate::rti::hsh_order(terms).is_some() => {
-            Basis::Hsh { order: crate::rti::hsh_order(terms).unwrap_or(0) }
+        Basis::Hsh { .. } if order(terms).is_some() => Basis::Hsh { order: order(terms).unwrap_or(0) },
+        Basis::Sh { .. } if order(terms).is_some_and(|o| o <= 3) => Basis::Sh { order: order(terms).unwrap_or(0) },
+        Basis::Sampled { .. } if terms <= ptm_core::MAX_TERMS => Basis::Sampled { terms: terms as u8 },
+        Basis::Sampled { .. } => {
+            return Err(unsupported(format!("{nplanes} PCA planes; at most {} are read", ptm_core::MAX_TERMS - 1)));
         }
         b => {
-            let allowed = if b == Basis::Ptm { "1 to 6" } else { "1, 4, 9 or 16" };
+            let allowed = match b {
+                Basis::Ptm => "1 to 6",
+                Basis::Sh { .. } => "1, 4 or 9",
+                _ => "1, 4, 9 or 16",
+            };
             return Err(corrupt(format!("info.json: {terms} terms per channel; type {} takes {allowed}", info.kind)));
         }
     };
@@ -99,7 +141,99 @@ pub(super) fn describe(info: &RelightInfo) -> Result<Kind, ReadErrorKind> {
     if let Some(p) = (0..nplanes).find(|&p| !m.scale[p].is_finite() || !m.bias[p].is_finite()) {
         return Err(corrupt(format!("info.json: the scale or bias of plane {p} is not a finite number")));
     }
-    Ok(Kind { basis, layout, terms, nplanes })
+    if pca {
+        let range = m.range.as_deref().unwrap_or_default();
+        if range.len() < nplanes || range[..nplanes].iter().any(|r| !r.is_finite() || *r == 0.0) {
+            return Err(corrupt(format!(
+                "info.json: an {} map needs a nonzero \"range\" for each of its {nplanes} planes",
+                info.kind
+            )));
+        }
+    }
+    Ok(Kind { basis, layout, space, terms, nplanes })
+}
+
+/// How many sample lights a PCA map's basis has: the capture's lights (`rbf`) or the grid's.
+fn sample_count(info: &RelightInfo) -> Result<usize, ReadErrorKind> {
+    match info.kind.as_str() {
+        "rbf" => {
+            let lights = info.lights.as_deref().unwrap_or_default();
+            if lights.is_empty() || lights.len() % 3 != 0 {
+                return Err(corrupt(format!(
+                    "info.json: an rbf map needs \"lights\" as x, y, z triples; found {} numbers",
+                    lights.len()
+                )));
+            }
+            Ok(lights.len() / 3)
+        }
+        _ => match info.resolution {
+            Some(r @ 2..=1024) => Ok(r as usize * r as usize),
+            r => Err(corrupt(format!("info.json: a bilinear map needs a \"resolution\" of 2 to 1024, not {r:?}"))),
+        },
+    }
+}
+
+/// The light weights of a PCA map from its basis bytes (`(p · samples + light) · 3 + channel`,
+/// p = 0 the mean): the mean as the raw byte (Relight's renderer; OpenLIME's byte / 255 is the
+/// same on its 0..1 scale), the planes as (byte − 127) / range. For mycc the Y, Co, Cg weights are
+/// turned into R, G, B ones (R = Y + Co/2 − Cg/2, G = Y + Cg/2, B = Y − Co/2 − Cg/2, OpenLIME's
+/// `toRgb`), which is linear, so every channel stays a weighted sum of the same planes.
+pub(super) fn sampled_basis(info: &RelightInfo, kind: &Kind, bytes: &[u8]) -> Result<SampledBasis, ReadErrorKind> {
+    let samples = sample_count(info)?;
+    let (np, terms) = (kind.nplanes, kind.terms);
+    let expected = (np + 1) * samples * 3;
+    if bytes.len() != expected {
+        return Err(corrupt(format!(
+            "the PCA basis has {} bytes; {} planes + mean × {samples} lights × 3 channels need {expected}",
+            bytes.len(),
+            np
+        )));
+    }
+    let range = info.materials[0].range.as_deref().unwrap_or_default();
+    let weight = |p: usize, light: usize, c: usize| {
+        let b = f32::from(bytes[(p * samples + light) * 3 + c]);
+        if p == 0 { b } else { (b - 127.0) / range[p - 1] }
+    };
+    let mut table = vec![0.0f32; samples * 3 * terms];
+    for light in 0..samples {
+        // Per channel of the file's colour space, the weight of each term.
+        let mut own = [[0.0f32; ptm_core::MAX_TERMS]; 3];
+        for (c, row) in own.iter_mut().enumerate() {
+            row[0] = weight(0, light, c);
+        }
+        for p in 0..np {
+            match kind.space {
+                Space::Mycc { interleaved } if p < 3 * interleaved => own[p % 3][p + 1] = weight(p + 1, light, p % 3),
+                Space::Mycc { .. } => own[0][p + 1] = weight(p + 1, light, 0),
+                _ => {
+                    for (c, row) in own.iter_mut().enumerate() {
+                        row[p + 1] = weight(p + 1, light, c);
+                    }
+                }
+            }
+        }
+        if let Space::Mycc { .. } = kind.space {
+            let [y, co, cg] = own;
+            own = [
+                std::array::from_fn(|t| y[t] + 0.5 * co[t] - 0.5 * cg[t]),
+                std::array::from_fn(|t| y[t] + 0.5 * cg[t]),
+                std::array::from_fn(|t| y[t] - 0.5 * co[t] - 0.5 * cg[t]),
+            ];
+        }
+        for (c, row) in own.iter().enumerate() {
+            table[(light * 3 + c) * terms..][..terms].copy_from_slice(&row[..terms]);
+        }
+    }
+    let sampled = match info.kind.as_str() {
+        "rbf" => {
+            let lights =
+                info.lights.as_deref().unwrap_or_default().chunks_exact(3).map(|l| [l[0], l[1], l[2]]).collect();
+            let sigma = info.sigma.ok_or_else(|| corrupt("info.json: an rbf map needs \"sigma\""))?;
+            SampledBasis::rbf(lights, sigma, terms, table)
+        }
+        _ => SampledBasis::bilinear(info.resolution.unwrap_or(0), terms, table),
+    };
+    sampled.map_err(|e| corrupt(format!("info.json: {e}")))
 }
 
 /// Decodes one plane image, refusing any size but the map's before allocating.
@@ -123,6 +257,9 @@ fn decode_image(name: &str, bytes: &[u8], width: u32, height: u32) -> Result<ima
     Ok(decoded.into_rgb8())
 }
 
+/// The file that holds the PCA basis of older rbf and bilinear directories.
+const MATERIALS_BIN: &str = "materials.bin";
+
 /// Reads a Relight map from the bytes of its `info.json` and a function that returns the bytes
 /// of a named file of the directory (`plane_0.jpg`, …). Errors about a plane name that file.
 pub fn read_with(
@@ -133,6 +270,19 @@ pub fn read_with(
     let info = RelightInfo::parse(info_json).map_err(|p| ctx.error(corrupt(p)))?;
     let kind = describe(&info).map_err(|k| ctx.error(k))?;
     let pixels = ctx.check_size(u64::from(info.width), u64::from(info.height))?;
+    let sampled = match kind.basis {
+        Basis::Sampled { .. } => {
+            // Newer directories carry the basis in info.json, older ones in materials.bin.
+            let bytes = match &info.basis {
+                Some(b) => b.clone(),
+                None => load(MATERIALS_BIN).map_err(|e| {
+                    ReadError::new(format!("{}/{MATERIALS_BIN}", ctx.file.trim_end_matches('/')), e.into())
+                })?,
+            };
+            Some(sampled_basis(&info, &kind, &bytes).map_err(|k| ctx.error(k))?)
+        }
+        _ => None,
+    };
     let names = info.plane_files();
     let in_dir = |name: &str| format!("{}/{name}", ctx.file.trim_end_matches('/'));
     let mut files = Vec::with_capacity(names.len());
@@ -160,7 +310,7 @@ pub fn read_with(
         ctx.report(j as u64 + 1, names.len() as u64);
     }
     debug_assert!(planes.iter().all(|p| p.len() == pixels));
-    let mut map = assemble(&info, kind, planes, pixels).map_err(|e| ctx.error(e.into()))?;
+    let mut map = assemble(&info, kind, planes, pixels, sampled).map_err(|e| ctx.error(e.into()))?;
     let mut source = map.source().clone();
     source.details.push(("plane images".into(), names.join(", ")));
     map.set_source(source);
@@ -174,8 +324,12 @@ pub(super) fn assemble(
     kind: Kind,
     planes: Vec<Vec<u8>>,
     pixels: usize,
+    sampled: Option<SampledBasis>,
 ) -> Result<ReflectanceMap, ptm_core::ModelError> {
     let material = &info.materials[0];
+    if let Some(sampled) = sampled {
+        return assemble_pca(info, kind, planes, pixels, sampled);
+    }
     let roles = plane_roles(kind.basis, kind.layout, kind.terms);
     let terms = kind.basis.term_count();
     let channels = kind.layout.coefficient_channels();
@@ -204,22 +358,14 @@ pub(super) fn assemble(
             let bias = affines.iter().map(|a| if a.mul != 0.0 { snap(-a.add / a.mul) } else { 0.0 }).collect();
             Quantisation::per_plane(QuantConvention::PtmScaleBias, channels, scale, bias)
         }
-        Basis::Hsh { .. } => Quantisation::per_plane(
+        _ => Quantisation::per_plane(
             QuantConvention::UnitScaleBias,
             channels,
             scale,
             affines.iter().map(|a| a.add / 255.0).collect(),
         ),
     };
-    let mut details = vec![
-        ("type".to_owned(), info.kind.clone()),
-        ("colorspace".to_owned(), info.colorspace.clone()),
-        ("planes".to_owned(), format!("{} in {} images", kind.nplanes, info.image_count())),
-        ("rows".to_owned(), "top-down".to_owned()),
-    ];
-    if let Some(q) = info.quality {
-        details.push(("quality".into(), q.to_string()));
-    }
+    let details = source_details(info, &kind);
     ReflectanceMap::new(MapParts {
         width: info.width,
         height: info.height,
@@ -234,6 +380,60 @@ pub(super) fn assemble(
             details,
         },
     })
+}
+
+/// A PCA map: term 0 (the mean) is a constant 1 (bytes 0, scale 0, bias 1/255 in the unit
+/// convention), terms 1.. are the file's planes with their own scale and bias, shared by the
+/// three channels, whose weights differ.
+fn assemble_pca(
+    info: &RelightInfo,
+    kind: Kind,
+    planes: Vec<Vec<u8>>,
+    pixels: usize,
+    sampled: SampledBasis,
+) -> Result<ReflectanceMap, ptm_core::ModelError> {
+    let material = &info.materials[0];
+    let mut scale = vec![0.0];
+    let mut bias = vec![1.0 / 255.0];
+    for p in 0..kind.nplanes {
+        let a = plane_affine(material, p);
+        scale.push(a.mul);
+        bias.push(a.add / 255.0);
+    }
+    let coefficients = std::iter::once(vec![0; pixels]).chain(planes.into_iter().take(kind.nplanes)).collect();
+    let mut details = source_details(info, &kind);
+    details.push(("sample lights".into(), format!("{} ({:?})", sampled.samples(), sampled.interpolation())));
+    ReflectanceMap::new_sampled(
+        MapParts {
+            width: info.width,
+            height: info.height,
+            basis: kind.basis,
+            layout: Layout::Rgb,
+            quantisation: Quantisation::per_plane(QuantConvention::UnitScaleBias, 1, scale, bias),
+            coefficients,
+            albedo: Vec::new(),
+            source: SourceInfo {
+                format: format!("{FORMAT} ({}, {})", info.kind, info.colorspace),
+                version: String::new(),
+                details,
+            },
+        },
+        sampled,
+    )
+}
+
+/// The header facts `ptm info` shows.
+fn source_details(info: &RelightInfo, kind: &Kind) -> Vec<(String, String)> {
+    let mut details = vec![
+        ("type".to_owned(), info.kind.clone()),
+        ("colorspace".to_owned(), info.colorspace.clone()),
+        ("planes".to_owned(), format!("{} in {} images", kind.nplanes, info.image_count())),
+        ("rows".to_owned(), "top-down".to_owned()),
+    ];
+    if let Some(q) = info.quality {
+        details.push(("quality".into(), q.to_string()));
+    }
+    details
 }
 
 /// A PTM bias that is an integer up to float noise is made exact, as the PTM spec wants integers.
@@ -349,7 +549,7 @@ mod tests {
         let info = RelightInfo::parse(info.as_bytes()).unwrap();
         let kind = describe(&info).unwrap();
         let planes: Vec<Vec<u8>> = [200, 100, 50, 10, 20, 30, 40, 50, 60].iter().map(|&b| vec![b]).collect();
-        let map = assemble(&info, kind, planes, 1).unwrap();
+        let map = assemble(&info, kind, planes, 1, None).unwrap();
         // HP a0 = x² = relight term 3 (plane 6), a5 = 1 = relight term 0 (plane 3).
         let bytes: Vec<u8> = map.planes().iter().map(|p| p[0]).collect();
         assert_eq!(bytes, [40, 60, 50, 20, 30, 10]);
@@ -363,7 +563,7 @@ mod tests {
         let info = RelightInfo::parse(info.as_bytes()).unwrap();
         let kind = describe(&info).unwrap();
         let planes = vec![vec![0, 255], vec![10, 250], vec![128, 3]];
-        let map = assemble(&info, kind, planes.clone(), 2).unwrap();
+        let map = assemble(&info, kind, planes.clone(), 2, None).unwrap();
         assert_eq!(map.basis(), Basis::Hsh { order: 1 });
         assert!(!map.quantisation().is_shared());
         for (c, plane) in planes.iter().enumerate() {
@@ -381,11 +581,13 @@ mod tests {
     #[test]
     fn refused_types_say_why() {
         for (kind, cs, needle) in [
-            ("rbf", "mrgb", "type \"rbf\" is not read yet"),
-            ("bilinear", "mrgb", "type \"bilinear\""),
-            ("sh", "rgb", "spherical harmonics"),
-            ("ptm", "ycc", "colour space \"ycc\""),
+            ("dmd", "rgb", "leaves it unimplemented"),
+            ("neural", "rgb", "not a weighted sum of planes"),
+            ("ptm", "ycc", "colour space \"ycc\" is not read"),
+            ("rbf", "rgb", "Relight pairs rbf and bilinear with mrgb or mycc"),
             ("zzz", "rgb", "unknown type"),
+            // A PCA map without its per-plane ranges is refused before any plane is read.
+            ("rbf", "mrgb", "9 planes but 0 scales"),
         ] {
             let json = format!(
                 r#"{{"width": 1, "height": 1, "type": "{kind}", "colorspace": "{cs}", "nplanes": 9, "materials": [{{"scale": [], "bias": []}}]}}"#
@@ -423,7 +625,7 @@ mod tests {
         let info = RelightInfo::parse(info.as_bytes()).unwrap();
         let kind = describe(&info).unwrap();
         let planes: Vec<Vec<u8>> = [200, 100, 50, 128, 0, 0, 0, 0, 0].iter().map(|&b| vec![b]).collect();
-        let map = assemble(&info, kind, planes, 1).unwrap();
+        let map = assemble(&info, kind, planes, 1, None).unwrap();
         assert_eq!(map.albedo_at(0, 0), [200, 100, 50]);
         // Overhead only the constant term (relight term 0, byte 128, scale 1) lights: L = 128.
         let [r, g, b] = map.evaluate(0, 0, ptm_core::Light::OVERHEAD);

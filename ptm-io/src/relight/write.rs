@@ -5,7 +5,7 @@ use std::borrow::Cow;
 use std::io::Write;
 use std::path::Path;
 
-use ptm_core::{Basis, Layout, ReflectanceMap};
+use ptm_core::{Basis, Interpolation, Layout, ReflectanceMap, SampledBasis};
 
 use super::{Material, PlaneRole, RelightInfo, plane_roles};
 use crate::{FormatWriter, WriteErrorKind, WriteOptions};
@@ -24,6 +24,9 @@ pub fn encode(map: &ReflectanceMap, options: &WriteOptions) -> Result<Vec<(Strin
         });
     }
     let n = map.pixel_count();
+    if let Some(sampled) = map.sampled() {
+        return encode_pca(map, sampled, options);
+    }
     let write_layout = if map.layout() == Layout::Rgb { Layout::Rgb } else { Layout::Lrgb };
     let roles = plane_roles(map.basis(), write_layout, map.basis().term_count());
     let white = vec![255u8; if map.layout() == Layout::Lum { n } else { 0 }];
@@ -53,6 +56,38 @@ pub fn encode(map: &ReflectanceMap, options: &WriteOptions) -> Result<Vec<(Strin
             }
         }
     }
+    let kind = match map.basis() {
+        Basis::Ptm => "ptm",
+        Basis::Sh { .. } => "sh",
+        _ => "hsh",
+    };
+    let info = RelightInfo {
+        width,
+        height,
+        format: "jpg".into(),
+        kind: kind.into(),
+        colorspace: if write_layout == Layout::Rgb { "rgb" } else { "lrgb" }.into(),
+        nplanes: Some(planes.len()),
+        yccplanes: None,
+        lights: None,
+        sigma: None,
+        resolution: None,
+        basis: None,
+        quality: Some(u32::from(options.jpeg_quality)),
+        materials: vec![Material { range: None, scale, bias }],
+        pixel_size_in_mm: None,
+    };
+    finish(info, &planes, n, options)
+}
+
+/// The plane JPEGs (three planes each) and `info.json`, as the files of the directory.
+fn finish(
+    info: RelightInfo,
+    planes: &[Cow<'_, [u8]>],
+    n: usize,
+    options: &WriteOptions,
+) -> Result<Vec<(String, Vec<u8>)>, WriteErrorKind> {
+    let (width, height) = (info.width, info.height);
     let images: Vec<Vec<u8>> = (0..planes.len().div_ceil(3))
         .map(|j| {
             let mut rgb = vec![0u8; n * 3];
@@ -78,22 +113,87 @@ pub fn encode(map: &ReflectanceMap, options: &WriteOptions) -> Result<Vec<(Strin
     };
     #[cfg(not(feature = "parallel"))]
     let jpegs: Vec<_> = images.iter().map(encode_one).collect();
-    let info = RelightInfo {
-        width,
-        height,
-        format: "jpg".into(),
-        kind: if map.basis() == Basis::Ptm { "ptm" } else { "hsh" }.into(),
-        colorspace: if write_layout == Layout::Rgb { "rgb" } else { "lrgb" }.into(),
-        nplanes: Some(planes.len()),
-        quality: Some(u32::from(options.jpeg_quality)),
-        materials: vec![Material { scale, bias }],
-        pixel_size_in_mm: None,
-    };
     let mut files = Vec::with_capacity(jpegs.len() + 1);
     for (name, jpeg) in info.plane_files().into_iter().zip(jpegs) {
         files.push((name, jpeg?));
     }
     files.push(("info.json".to_owned(), info.to_json().into_bytes()));
+    Ok(files)
+}
+
+/// A sampled (PCA) map as Relight's `rbf` or `bilinear` with colour space `mrgb`: its planes
+/// 1.. (shared by the channels), and the basis bytes computed back from the light weights (the
+/// mean as a byte, each plane's weights as 127 + weight · range with the range chosen so that the
+/// largest weight takes 127). The basis goes both into `info.json` (what OpenLIME reads) and into
+/// `materials.bin` (what Relight's own loader reads).
+fn encode_pca(
+    map: &ReflectanceMap,
+    sampled: &SampledBasis,
+    options: &WriteOptions,
+) -> Result<Vec<(String, Vec<u8>)>, WriteErrorKind> {
+    let incompatible = |reason: &str| WriteErrorKind::Incompatible {
+        what: map.basis().label(),
+        format: "relight".into(),
+        reason: reason.into(),
+    };
+    let terms = map.basis().term_count();
+    let q = map.quantisation();
+    let mean = q.affine(0, 0);
+    if !q.is_shared() || map.planes().len() != terms || mean.mul != 0.0 || (mean.add - 1.0).abs() > 1e-6 {
+        return Err(incompatible(
+            "mrgb needs one set of PCA planes shared by the colours with a constant first term (as read or fitted)",
+        ));
+    }
+    let samples = sampled.samples();
+    let table = sampled.table();
+    let at = |light: usize, c: usize, t: usize| table[(light * 3 + c) * terms + t];
+    let mut range = Vec::with_capacity(terms - 1);
+    for t in 1..terms {
+        let largest =
+            (0..samples).flat_map(|l| (0..3).map(move |c| (l, c))).fold(0f32, |m, (l, c)| m.max(at(l, c, t).abs()));
+        range.push(if largest > 0.0 { 127.0 / largest } else { 1.0 });
+    }
+    let mut basis = Vec::with_capacity(terms * samples * 3);
+    for t in 0..terms {
+        for light in 0..samples {
+            for c in 0..3 {
+                let w = at(light, c, t);
+                let byte = if t == 0 { w } else { 127.0 + w * range[t - 1] };
+                basis.push(byte.round().clamp(0.0, 255.0) as u8);
+            }
+        }
+    }
+    let (mut scale, mut bias) = (Vec::new(), Vec::new());
+    let planes: Vec<Cow<'_, [u8]>> = (1..terms).map(|t| Cow::Borrowed(map.plane(0, t))).collect();
+    for t in 1..terms {
+        let a = q.affine(0, t);
+        scale.push(a.mul);
+        bias.push(if a.mul != 0.0 { -a.add / (255.0 * a.mul) } else { 0.0 });
+    }
+    let (kind, lights, sigma, resolution) = match sampled.interpolation() {
+        Interpolation::Bilinear { resolution } => ("bilinear", None, None, Some(resolution)),
+        Interpolation::Gaussian { sigma } => ("rbf", Some(sampled.lights().concat()), Some(sigma), None),
+        // OpenLIME's adaptive blend ignores sigma; Relight needs one: a width near the lights' spacing.
+        Interpolation::Adaptive => ("rbf", Some(sampled.lights().concat()), Some(0.125), None),
+    };
+    let info = RelightInfo {
+        width: map.width(),
+        height: map.height(),
+        format: "jpg".into(),
+        kind: kind.into(),
+        colorspace: "mrgb".into(),
+        nplanes: Some(terms - 1),
+        yccplanes: None,
+        lights,
+        sigma,
+        resolution,
+        basis: Some(basis.clone()),
+        quality: Some(u32::from(options.jpeg_quality)),
+        materials: vec![Material { range: Some(range), scale, bias }],
+        pixel_size_in_mm: None,
+    };
+    let mut files = finish(info, &planes, map.pixel_count(), options)?;
+    files.insert(files.len() - 1, ("materials.bin".to_owned(), basis));
     Ok(files)
 }
 

@@ -40,11 +40,9 @@ impl Effect for CoefficientUsm {
     fn supports(&self, basis: Basis, _layout: Layout) -> Result<(), String> {
         match basis {
             Basis::Ptm => Ok(()),
-            Basis::Hsh { .. } => {
-                Err("coefficient unsharp masking is defined on the six PTM coefficient planes (RTIViewer's \
+            _ => Err("coefficient unsharp masking is defined on the six PTM coefficient planes (RTIViewer's \
                  mode); for HSH maps use image-usm or normal-usm"
-                    .into())
-            }
+                .into()),
         }
     }
 

@@ -57,8 +57,8 @@ impl Effect for DiffuseGain {
     fn supports(&self, basis: Basis, _layout: Layout) -> Result<(), String> {
         match basis {
             Basis::Ptm => Ok(()),
-            Basis::Hsh { .. } => Err(
-                "diffuse gain scales the curvature terms a0, a1, a2 of the PTM biquadratic; hemispherical harmonics have no such terms (try image-usm or specular)"
+            _ => Err(
+                "diffuse gain scales the curvature terms a0, a1, a2 of the PTM biquadratic; other bases (HSH, SH, RBF, bilinear) have no such terms (try image-usm or specular)"
                     .into(),
             ),
         }

@@ -4,7 +4,7 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use ptm_core::{Affine, Basis, Light, ReflectanceMap};
+use ptm_core::{Affine, Basis, Layout, Light, ReflectanceMap};
 
 use super::shared::{AMBIENT, ambient_param};
 use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, render_spans};
@@ -47,6 +47,17 @@ impl PointLight {
 impl Effect for PointLight {
     fn info(&self) -> &EffectInfo {
         &self.info
+    }
+
+    fn supports(&self, basis: Basis, _layout: Layout) -> Result<(), String> {
+        if basis.is_formula() {
+            Ok(())
+        } else {
+            Err("a point light gives every pixel its own light direction, and an RBF or bilinear map \
+                 interpolates its weights over the sample lights for each direction: seconds a frame; \
+                 use the directional light"
+                .into())
+        }
     }
 
     fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {

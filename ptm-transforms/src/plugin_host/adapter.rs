@@ -83,6 +83,13 @@ impl Effect for PluginEffect {
         &self.info
     }
 
+    fn supports(&self, basis: Basis, _layout: Layout) -> Result<(), String> {
+        match basis {
+            Basis::Ptm | Basis::Hsh { .. } => Ok(()),
+            b => Err(format!("the plugin ABI describes PTM and HSH maps only, not {}", b.label())),
+        }
+    }
+
     fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
         // The ABI gives one scale and bias per term: a map with its own per colour channel (a
         // Relight map) is handed over as a copy quantised to that shared form.
@@ -117,7 +124,8 @@ impl Effect for PluginEffect {
             height: map.height(),
             basis: match map.basis() {
                 Basis::Ptm => abi::BASIS_PTM,
-                Basis::Hsh { .. } => abi::BASIS_HSH,
+                // `supports` keeps every other basis away (the Renderer checks it).
+                _ => abi::BASIS_HSH,
             },
             terms: map.basis().term_count() as u32,
             layout: match map.layout() {

@@ -8,5 +8,6 @@ mod hello_example;
 mod jpeg;
 mod plugins;
 mod ptm_files;
+mod relight;
 mod robustness;
 mod rti;

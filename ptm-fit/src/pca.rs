@@ -1,0 +1,320 @@
+//! Fitting Relight's PCA bases, `rbf` and `bilinear`, as RelightLab builds them.
+//!
+//! Each pixel's photographs form one vector: R, G, B under every sample light. The mean of these
+//! vectors over the image and their principal components (the eigenvectors of their covariance
+//! with the largest eigenvalues) become the light weights of a [`SampledBasis`]; each pixel keeps
+//! only its projections onto the components, one byte plane per component. Under a new light
+//! the weights are interpolated over the sample lights, so rendering stays a weighted sum of
+//! planes and every effect's kernel runs these maps unchanged.
+//!
+//! - `rbf`: the samples are the capture's own lights (those not held out); renders blend them
+//!   by Relight's Gaussian of width σ.
+//! - `bilinear`: the photographs are first resampled onto an octahedral grid of resolution²
+//!   light directions (each grid light a Gaussian blend of the nearby photographs), and the PCA
+//!   runs on the grid; renders blend the four surrounding grid lights.
+
+use nalgebra::{DMatrix, SymmetricEigen};
+use ptm_core::{
+    Basis, Layout, Light, MAX_TERMS, MapParts, QuantConvention, Quantisation, ReflectanceMap, SampledBasis, SourceInfo,
+};
+use rayon::prelude::*;
+
+use crate::{Capture, FitError, Fitted};
+
+/// Which sampled basis to fit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PcaKind {
+    /// Radial basis functions over the capture's lights, blended with width `sigma`.
+    Rbf {
+        /// The Gaussian's width (Relight's `sigma`; RelightLab's default is 0.125).
+        sigma: f32,
+    },
+    /// An octahedral grid of `resolution` × `resolution` sample lights.
+    Bilinear {
+        /// Grid side (RelightLab's default is 8).
+        resolution: u32,
+    },
+}
+
+/// What [`fit_pca`] builds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PcaOptions {
+    /// rbf or bilinear.
+    pub kind: PcaKind,
+    /// Principal components kept, one byte plane each (RelightLab's default is 9 for rbf).
+    pub planes: usize,
+    /// Indices of photographs left out of the fit.
+    pub held_out: Vec<usize>,
+}
+
+impl Default for PcaOptions {
+    /// An rbf map of 9 planes with Relight's σ = 0.125.
+    fn default() -> Self {
+        Self { kind: PcaKind::Rbf { sigma: 0.125 }, planes: 9, held_out: Vec::new() }
+    }
+}
+
+/// The most pixels whose vectors enter the covariance; larger images are sampled evenly.
+const COVARIANCE_PIXELS: usize = 1 << 16;
+
+/// Fits a PCA map to the capture (the photographs not in `held_out`).
+pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitError> {
+    let used: Vec<usize> = (0..capture.photos().len()).filter(|i| !options.held_out.contains(i)).collect();
+    let name = match options.kind {
+        PcaKind::Rbf { .. } => "rbf",
+        PcaKind::Bilinear { .. } => "bilinear",
+    };
+    if options.planes == 0 || options.planes >= MAX_TERMS {
+        return Err(FitError::UnsupportedBasis(format!(
+            "{name} with {} planes (1 to {})",
+            options.planes,
+            MAX_TERMS - 1
+        )));
+    }
+    let needed = options.planes.div_ceil(3).max(3);
+    if used.len() < needed {
+        return Err(FitError::TooFewLights { count: used.len(), needed, basis: name.into() });
+    }
+    let lights: Vec<[f32; 3]> = used.iter().map(|&i| capture.photos()[i].light.direction()).collect();
+    // The sample lights and, for each, its blend of the used photographs.
+    let (samples, resample): (Vec<[f32; 3]>, Option<Vec<Vec<(usize, f32)>>>) = match options.kind {
+        PcaKind::Rbf { .. } => (lights.clone(), None),
+        PcaKind::Bilinear { resolution } => {
+            let grid = octahedral_grid(resolution);
+            let spacing = 2.0 / (resolution as f32 - 1.0).max(1.0);
+            let blends = grid.iter().map(|g| gaussian_blend(&lights, *g, spacing)).collect();
+            (grid, Some(blends))
+        }
+    };
+    let dims = samples.len() * 3;
+    let pixels = capture.pixel_count();
+    let photos: Vec<&[u8]> = used.iter().map(|&i| capture.photos()[i].pixels.as_slice()).collect();
+    // One pixel's vector: R, G, B under every sample light, on the 0..255 scale.
+    let vector = |i: usize, out: &mut [f64]| match &resample {
+        None => {
+            for (s, photo) in photos.iter().enumerate() {
+                for c in 0..3 {
+                    out[s * 3 + c] = f64::from(photo[i * 3 + c]);
+                }
+            }
+        }
+        Some(blends) => {
+            for (s, blend) in blends.iter().enumerate() {
+                for c in 0..3 {
+                    out[s * 3 + c] = blend.iter().map(|&(p, w)| f64::from(w) * f64::from(photos[p][i * 3 + c])).sum();
+                }
+            }
+        }
+    };
+    let stride = pixels.div_ceil(COVARIANCE_PIXELS).max(1);
+    let chosen: Vec<usize> = (0..pixels).step_by(stride).collect();
+    let (sum, outer) = chosen
+        .par_chunks(1024)
+        .map(|chunk| {
+            let mut v = vec![0.0; dims];
+            let mut sum = vec![0.0; dims];
+            let mut outer = DMatrix::<f64>::zeros(dims, dims);
+            for &i in chunk {
+                vector(i, &mut v);
+                let col = nalgebra::DVector::from_column_slice(&v);
+                outer.ger(1.0, &col, &col, 1.0);
+                for (s, x) in sum.iter_mut().zip(&v) {
+                    *s += x;
+                }
+            }
+            (sum, outer)
+        })
+        .reduce(
+            || (vec![0.0; dims], DMatrix::zeros(dims, dims)),
+            |(mut s1, o1), (s2, o2)| {
+                for (a, b) in s1.iter_mut().zip(&s2) {
+                    *a += b;
+                }
+                (s1, o1 + o2)
+            },
+        );
+    let count = chosen.len() as f64;
+    let mean: Vec<f64> = sum.iter().map(|s| s / count).collect();
+    let m = nalgebra::DVector::from_column_slice(&mean);
+    let covariance = outer / count - &m * m.transpose();
+    let eigen = SymmetricEigen::new(covariance);
+    let mut order: Vec<usize> = (0..dims).collect();
+    order.sort_by(|&a, &b| eigen.eigenvalues[b].total_cmp(&eigen.eigenvalues[a]));
+    let planes = options.planes.min(dims);
+    let components: Vec<Vec<f64>> =
+        order[..planes].iter().map(|&k| eigen.eigenvectors.column(k).iter().copied().collect()).collect();
+    // Project every pixel: one value per component.
+    let mut values = vec![vec![0.0f32; pixels]; planes];
+    let rows: Vec<Vec<f32>> = (0..pixels)
+        .into_par_iter()
+        .map_init(
+            || vec![0.0; dims],
+            |v, i| {
+                vector(i, v);
+                components
+                    .iter()
+                    .map(|e| e.iter().zip(v.iter()).zip(&mean).map(|((e, x), m)| e * (x - m)).sum::<f64>() as f32)
+                    .collect()
+            },
+        )
+        .collect();
+    for (i, row) in rows.into_iter().enumerate() {
+        for (p, v) in row.into_iter().enumerate() {
+            values[p][i] = v;
+        }
+    }
+    // Quantise each plane over its own range (value = byte · scale + 255 · bias).
+    let terms = planes + 1;
+    let (mut scale, mut bias) = (vec![0.0], vec![1.0 / 255.0]);
+    let mut coefficients = vec![vec![0u8; pixels]];
+    for plane in &values {
+        let (lo, hi) = plane.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+        let step = ((hi - lo) / 255.0).max(1e-6);
+        scale.push(step);
+        bias.push(lo / 255.0);
+        coefficients.push(plane.iter().map(|&v| ((v - lo) / step).round().clamp(0.0, 255.0) as u8).collect());
+    }
+    let mut table = vec![0.0f32; samples.len() * 3 * terms];
+    for s in 0..samples.len() {
+        for c in 0..3 {
+            let row = &mut table[(s * 3 + c) * terms..][..terms];
+            row[0] = mean[s * 3 + c] as f32;
+            for (p, e) in components.iter().enumerate() {
+                row[p + 1] = e[s * 3 + c] as f32;
+            }
+        }
+    }
+    let sampled = match options.kind {
+        PcaKind::Rbf { sigma } => SampledBasis::rbf(samples, sigma, terms, table)?,
+        PcaKind::Bilinear { resolution } => SampledBasis::bilinear(resolution, terms, table)?,
+    };
+    let map = ReflectanceMap::new_sampled(
+        MapParts {
+            width: capture.width(),
+            height: capture.height(),
+            basis: Basis::Sampled { terms: terms as u8 },
+            layout: Layout::Rgb,
+            quantisation: Quantisation::per_plane(QuantConvention::UnitScaleBias, 1, scale, bias),
+            coefficients,
+            albedo: Vec::new(),
+            source: SourceInfo {
+                format: format!("fitted {name} ({planes} PCA planes)"),
+                version: String::new(),
+                details: vec![("sample lights".into(), samples_text(&sampled))],
+            },
+        },
+        sampled,
+    )?;
+    Ok(Fitted { map, condition: 1.0, kept_floats: true, warnings: Vec::new() })
+}
+
+fn samples_text(s: &SampledBasis) -> String {
+    format!("{} ({:?})", s.samples(), s.interpolation())
+}
+
+/// The grid lights of Relight's bilinear basis: node (i, j) at x = 2i/(res − 1) − 1,
+/// y = 2j/(res − 1) − 1 of the 45°-rotated octahedral map, turned back into a direction
+/// (lx = (x − y)/2, ly = (x + y)/2, lz = 1 − |lx| − |ly|, clamped to the horizon, normalised).
+pub fn octahedral_grid(resolution: u32) -> Vec<[f32; 3]> {
+    let last = (resolution as f32 - 1.0).max(1.0);
+    let mut out = Vec::with_capacity(resolution as usize * resolution as usize);
+    for j in 0..resolution {
+        for i in 0..resolution {
+            let (x, y) = (2.0 * i as f32 / last - 1.0, 2.0 * j as f32 / last - 1.0);
+            let (lx, ly) = ((x - y) / 2.0, (x + y) / 2.0);
+            let lz = (1.0 - lx.abs() - ly.abs()).max(0.0);
+            let light = Light::from_direction(lx, ly, lz);
+            out.push(light.direction());
+        }
+    }
+    out
+}
+
+/// The photographs' blend for one grid light: a normalised Gaussian of the distance to each
+/// photograph's light, of width `width` (the nearest photograph alone if none is near).
+fn gaussian_blend(lights: &[[f32; 3]], target: [f32; 3], width: f32) -> Vec<(usize, f32)> {
+    let d2 = |l: &[f32; 3]| l.iter().zip(target).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
+    let w: Vec<f32> = lights.iter().map(|l| (-d2(l) / (width * width)).exp()).collect();
+    let total: f32 = w.iter().sum();
+    if total > 1e-12 {
+        return w.iter().enumerate().filter(|(_, w)| **w / total > 1e-4).map(|(i, w)| (i, w / total)).collect();
+    }
+    let nearest = (0..lights.len()).min_by(|&a, &b| d2(&lights[a]).total_cmp(&d2(&lights[b]))).unwrap_or(0);
+    vec![(nearest, 1.0)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::{render_capture, spread_lights};
+    use crate::{FitOptions, assess, fit};
+
+    /// A shiny-ish surface: a PTM-like diffuse part plus a tight highlight that PTMs cannot hold.
+    fn capture(lights: &[Light]) -> Capture {
+        let map = ptm_core::synthetic::from_normals(
+            24,
+            16,
+            |x, y| {
+                let (u, v) = ((x as f32 - 12.0) / 20.0, (8.0 - y as f32) / 20.0);
+                [u, v, (1.0 - u * u - v * v).sqrt()]
+            },
+            |x, y| [120 + x as u8 * 3, 90 + y as u8 * 4, 150],
+        )
+        .unwrap();
+        render_capture(&map, lights)
+    }
+
+    #[test]
+    fn rbf_fit_reproduces_its_capture() {
+        let lights = spread_lights(36, 0.3);
+        let capture = capture(&lights);
+        let options = PcaOptions { kind: PcaKind::Rbf { sigma: 0.05 }, planes: 9, held_out: Vec::new() };
+        let fitted = fit_pca(&capture, &options).unwrap();
+        assert_eq!(fitted.map.basis(), Basis::Sampled { terms: 10 });
+        assert!(fitted.map.sampled().is_some());
+        // With a narrow Gaussian each capture light is rendered from its own sample: the PCA of
+        // a smooth surface with 9 planes holds it within a few levels.
+        let report = assess(&capture, &fitted.map, &[]);
+        let rmse = report.fitted.unwrap().rmse;
+        assert!(rmse < 3.0, "rmse {rmse}");
+    }
+
+    #[test]
+    fn held_out_lights_are_predicted_by_both_bases() {
+        let lights = spread_lights(40, 0.3);
+        let capture = capture(&lights);
+        let held: Vec<usize> = (0..40).step_by(5).collect();
+        let rbf =
+            fit_pca(&capture, &PcaOptions { kind: PcaKind::Rbf { sigma: 0.2 }, planes: 9, held_out: held.clone() })
+                .unwrap();
+        let bln = fit_pca(
+            &capture,
+            &PcaOptions { kind: PcaKind::Bilinear { resolution: 8 }, planes: 9, held_out: held.clone() },
+        )
+        .unwrap();
+        let ptm = fit(&capture, &FitOptions { held_out: held.clone(), ..FitOptions::default() }, None).unwrap();
+        for (name, map) in [("rbf", &rbf.map), ("bilinear", &bln.map), ("ptm", &ptm.map)] {
+            let psnr = assess(&capture, map, &held).held_out.unwrap().psnr;
+            // A smooth diffuse surface: every basis predicts unseen lights well (bilinear, whose
+            // grid is resampled from the photographs, measured 28.0 dB here, the others more).
+            assert!(psnr > 25.0, "{name}: held-out PSNR {psnr}");
+        }
+    }
+
+    #[test]
+    fn the_grid_covers_the_hemisphere_and_its_centre_is_overhead() {
+        let grid = octahedral_grid(9);
+        assert_eq!(grid.len(), 81);
+        assert!(grid.iter().all(|d| d[2] >= 0.0 && (d.iter().map(|v| v * v).sum::<f32>() - 1.0).abs() < 1e-4));
+        assert!((grid[40][2] - 1.0).abs() < 1e-5, "{:?}", grid[40]);
+    }
+
+    #[test]
+    fn too_few_lights_or_planes_are_refused() {
+        let capture = capture(&spread_lights(4, 0.3));
+        let many = PcaOptions { planes: 40, ..PcaOptions::default() };
+        assert!(matches!(fit_pca(&capture, &many), Err(FitError::UnsupportedBasis(_))));
+        let held = PcaOptions { held_out: vec![0, 1, 2], ..PcaOptions::default() };
+        assert!(matches!(fit_pca(&capture, &held), Err(FitError::TooFewLights { .. })));
+    }
+}
