@@ -116,29 +116,33 @@ fn quantise(v: [f64; 3]) -> [i16; 3] {
 /// Per-pixel normal solver for one map, with the per-term byte → value maps hoisted.
 struct PixelNormals<'a> {
     map: &'a ReflectanceMap,
+    /// One byte → value map per plane (channel · terms + term).
     affine: Vec<crate::Affine>,
     /// For HSH: the inverse of the matrix of the three synthetic light directions, and the
     /// basis weights of those lights.
-    photometric: Option<([[f64; 3]; 3], [crate::Weights; 3])>,
+    photometric: Option<([[f64; 3]; 3], [[crate::Weights; 3]; 3])>,
 }
 
 impl<'a> PixelNormals<'a> {
     fn new(map: &'a ReflectanceMap) -> Self {
         let terms = map.basis().term_count();
-        let affine = (0..terms).map(|k| map.quantisation().affine(k)).collect();
+        let channels = map.layout().coefficient_channels();
+        let affine = (0..channels * terms).map(|i| map.quantisation().affine(i / terms, i % terms)).collect();
         let photometric = match map.basis() {
             Basis::Ptm => None,
-            Basis::Hsh { .. } => {
+            // HSH, SH and sampled bases: photometric stereo from three synthetic lights.
+            _ => {
                 let lights = synthetic_lights();
                 let dirs = lights.map(|l| l.direction().map(f64::from));
-                Some((invert3(dirs), lights.map(|l| map.basis().weights(l))))
+                Some((invert3(dirs), lights.map(|l| map.weights(l))))
             }
         };
         Self { map, affine, photometric }
     }
 
     fn channel_coefficients(&self, channel: usize, i: usize, out: &mut [f64; MAX_TERMS]) {
-        for (k, a) in self.affine.iter().enumerate() {
+        let terms = self.map.basis().term_count();
+        for (k, a) in self.affine[channel * terms..][..terms].iter().enumerate() {
             out[k] = f64::from(a.apply(self.map.plane(channel, k)[i]));
         }
     }
@@ -163,7 +167,7 @@ impl<'a> PixelNormals<'a> {
                 for ch in 0..channels {
                     self.channel_coefficients(ch, i, &mut c);
                     for (fj, w) in f.iter_mut().zip(weights) {
-                        *fj += w.as_slice().iter().zip(&c).map(|(w, a)| f64::from(*w) * a).sum::<f64>();
+                        *fj += w[ch].as_slice().iter().zip(&c).map(|(w, a)| f64::from(*w) * a).sum::<f64>();
                     }
                 }
                 let n = mat_vec(inverse, f);

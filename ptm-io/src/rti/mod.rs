@@ -281,7 +281,7 @@ mod tests {
         let weights = back.basis().weights(light);
         // Each byte is off by at most half a step, so each value by half its scale (0..255 scale).
         let bound: f32 =
-            weights.as_slice().iter().zip(&back.quantisation().scale).map(|(w, s)| 0.5 * (w * s).abs()).sum();
+            weights.as_slice().iter().zip(back.quantisation().scale(0)).map(|(w, s)| 0.5 * (w * s).abs()).sum();
         for (x, y) in [(0, 0), (3, 2), (1, 1)] {
             let (a, b) = (lrgb.evaluate(x, y, light), back.evaluate(x, y, light));
             for c in 0..3 {

@@ -9,5 +9,6 @@ mod hello_example;
 mod jpeg;
 mod plugins;
 mod ptm_files;
+mod relight;
 mod robustness;
 mod rti;
