@@ -31,6 +31,8 @@ enum Command {
     Effects(commands::effects::Args),
     /// Time every effect against a streaming baseline (on FILE or a generated map).
     Bench(commands::bench::Args),
+    /// Write a new effect plugin crate, or check a built plugin library.
+    Plugin(commands::plugin::Args),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +45,7 @@ fn main() -> ExitCode {
         Command::Fit(args) => commands::fit::run(args),
         Command::Effects(args) => commands::effects::run(args),
         Command::Bench(args) => commands::bench::run(args),
+        Command::Plugin(args) => commands::plugin::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -29,6 +29,7 @@
 
 pub mod baseline;
 pub mod blur;
+pub mod colour_map;
 mod effect;
 pub mod effects;
 pub mod envmap;

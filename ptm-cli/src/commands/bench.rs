@@ -26,6 +26,8 @@ pub struct Args {
     /// Only the effects whose names contain this text.
     #[arg(long)]
     only: Option<String>,
+    #[command(flatten)]
+    plugins: super::plugins::PluginArgs,
 }
 
 /// Times the effects and prints the table.
@@ -41,7 +43,8 @@ pub fn run(args: Args) -> Result<()> {
     };
     let map = Arc::new(map);
     let min_time = Duration::from_secs_f64(args.seconds.clamp(0.01, 600.0));
-    pool.install(|| table(&map, min_time, args.only.as_deref(), pool.current_num_threads()))
+    let registry = args.plugins.registry()?;
+    pool.install(|| table(&registry, &map, min_time, args.only.as_deref(), pool.current_num_threads()))
 }
 
 /// Frame times of one effect (or the baseline): run at least `min_time` and 3 frames.
@@ -58,7 +61,13 @@ fn time_frames(min_time: Duration, mut frame: impl FnMut(usize) -> Result<()>) -
     Ok(times)
 }
 
-fn table(map: &Arc<ReflectanceMap>, min_time: Duration, only: Option<&str>, threads: usize) -> Result<()> {
+fn table(
+    registry: &EffectRegistry,
+    map: &Arc<ReflectanceMap>,
+    min_time: Duration,
+    only: Option<&str>,
+    threads: usize,
+) -> Result<()> {
     let pixels = map.pixel_count() as f64;
     let bytes = baseline::bytes_per_pixel(map);
     println!(
@@ -93,7 +102,6 @@ fn table(map: &Arc<ReflectanceMap>, min_time: Duration, only: Option<&str>, thre
         );
     };
     row(&format!("baseline ({bytes} B/px)"), &base, None, None);
-    let registry = EffectRegistry::with_builtins();
     let path = LightPath::lissajous_seed();
     let region = Region::full(map);
     let mut directional = None;

@@ -6,6 +6,7 @@ pub mod effects;
 pub mod fit;
 pub mod info;
 pub mod normals;
+pub mod plugin;
 pub mod plugins;
 pub mod progress;
 pub mod render;

@@ -1,5 +1,6 @@
-//! The plugin options shared by `ptm effects` and `ptm render`, and the effect registry they
-//! build: the built-ins, then the plugins of `PTM_PLUGIN_PATH`, `--plugin-dir` and `--plugin`.
+//! The plugin options shared by every command that lists or runs effects (`ptm effects`,
+//! `ptm render`, `ptm bench`), and the effect registry they build: the built-ins, then the
+//! plugins of `PTM_PLUGIN_PATH`, `--plugin-dir` and `--plugin`.
 
 use std::path::PathBuf;
 

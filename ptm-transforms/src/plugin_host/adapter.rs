@@ -43,7 +43,7 @@ unsafe impl Send for Callable {}
 unsafe impl Sync for Callable {}
 
 /// A plugin effect as the registry sees it.
-pub(crate) struct PluginEffect {
+pub(crate) struct AdaptedEffect {
     info: EffectInfo,
     callable: Arc<Callable>,
 }
@@ -75,10 +75,10 @@ pub(crate) fn adapt(raw: RawEffect, origin: Arc<Origin>) -> Arc<dyn Effect> {
         needs_normals: raw.flags & abi::FLAG_NEEDS_NORMALS != 0,
         serial: (!thread_safe).then(|| Mutex::new(())),
     };
-    Arc::new(PluginEffect { info, callable: Arc::new(callable) })
+    Arc::new(AdaptedEffect { info, callable: Arc::new(callable) })
 }
 
-impl Effect for PluginEffect {
+impl Effect for AdaptedEffect {
     fn info(&self) -> &EffectInfo {
         &self.info
     }

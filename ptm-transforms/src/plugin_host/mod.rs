@@ -16,7 +16,11 @@
 #![allow(unsafe_code)]
 
 mod adapter;
+mod elf;
 mod validate;
+mod watch;
+
+pub use watch::{PluginEvent, PluginWatcher};
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -33,12 +37,22 @@ pub const PLUGIN_PATH_VARIABLE: &str = "PTM_PLUGIN_PATH";
 #[derive(Debug, Error)]
 #[non_exhaustive]
 pub enum PluginError {
-    /// The dynamic loader refused the file (missing, not a library, wrong architecture…).
+    /// The file was refused before the dynamic loader saw it: missing, not a regular file,
+    /// not an ELF shared library of this machine, or truncated (headers pointing past its end,
+    /// which would crash the loader).
+    #[error("{}: cannot load the library: {reason}", path.display())]
+    NotLoadable {
+        /// The file.
+        path: PathBuf,
+        /// Why, e.g. "truncated: headers point past the end (…)".
+        reason: String,
+    },
+    /// The dynamic loader refused the file (a missing dependency, an unresolved symbol…).
     #[error("{}: cannot load the library: {message}", path.display())]
     Open {
         /// The library.
         path: PathBuf,
-        /// The loader's message.
+        /// The loader's own message (dlerror's text on Unix).
         message: String,
     },
     /// The library exports no plugin entry points.
@@ -86,6 +100,20 @@ pub enum PluginError {
         /// The name.
         name: String,
     },
+    /// A plugin directory does not exist.
+    #[error("{}: no such directory (named as a plugin directory)", dir.display())]
+    NoSuchDirectory {
+        /// The directory.
+        dir: PathBuf,
+    },
+    /// A library or its directory could not be watched for hot reload.
+    #[error("{}: cannot watch for changes: {message}", path.display())]
+    Watch {
+        /// The file or directory.
+        path: PathBuf,
+        /// The reason.
+        message: String,
+    },
     /// A plugin directory could not be listed.
     #[error("{}: cannot read the plugin directory: {source}", dir.display())]
     Directory {
@@ -119,15 +147,55 @@ impl std::fmt::Debug for LoadedPlugin {
     }
 }
 
+/// The path handed to the loader: a name without a directory part means the file in the
+/// current directory, never a search of the system's library path (which `dlopen` would do
+/// for `libm.so.6`).
+pub fn resolve(path: &Path) -> PathBuf {
+    let bare = path.parent().is_some_and(|p| p.as_os_str().is_empty()) && !path.as_os_str().is_empty();
+    if bare { Path::new(".").join(path) } else { path.to_path_buf() }
+}
+
+/// An error with its chain of sources, e.g. libloading's "dlopen failed" followed by dlerror's
+/// text, which the top-level message alone drops.
+fn with_sources(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
+}
+
 /// Loads the library at `path`, checks it, and returns its effects (not registered).
+///
+/// The file is checked before the loader maps it ([`resolve`] for bare names, then a regular
+/// file whose ELF headers lie inside it), so a truncated or foreign file is an error, not a
+/// crash.
 pub fn load(path: &Path) -> Result<LoadedPlugin, PluginError> {
-    let path = path.to_path_buf();
+    let path = resolve(path);
+    load_file(&path, path.clone())
+}
+
+/// Checks a library file before the loader sees it (see [`load`]).
+fn check_file(file: &Path, path: &Path) -> Result<(), PluginError> {
+    elf::check_library_file(file)
+        .map_err(|problem| PluginError::NotLoadable { path: path.to_path_buf(), reason: problem.to_string() })
+}
+
+/// Loads `file`, naming it `path` in errors and effect descriptions (the watcher loads a copy
+/// of the library the user named).
+fn load_file(file: &Path, path: PathBuf) -> Result<LoadedPlugin, PluginError> {
+    check_file(file, &path)?;
     // SAFETY: loading a library runs its initialisers: arbitrary native code. That is the
     // documented trust model: the host loads only paths the user named, and a plugin runs with
-    // the user's rights. The library is leaked below and never unloaded, so no function or
-    // data pointer taken from it can dangle.
-    let library = unsafe { libloading::Library::new(&path) }
-        .map_err(|e| PluginError::Open { path: path.clone(), message: e.to_string() })?;
+    // the user's rights. The path has a directory part (`resolve`), so no system search takes
+    // place, and its headers were checked against its size so the loader maps no page past the
+    // end. The library is leaked below and never unloaded, so no function or data pointer
+    // taken from it can dangle.
+    let library = unsafe { libloading::Library::new(file) }
+        .map_err(|e| PluginError::Open { path: path.clone(), message: with_sources(&e) })?;
     let library: &'static libloading::Library = Box::leak(Box::new(library));
 
     // SAFETY: if the symbol exists, the ABI defines its type as `AbiVersionFn`; a library that
@@ -180,9 +248,53 @@ pub fn register(registry: &mut EffectRegistry, plugin: LoadedPlugin) -> Result<V
     Ok(names)
 }
 
+/// The registry with a reloaded library's effects in place of its `previous` ones: an effect
+/// of the same name takes the old one's place, names the new build no longer has go, new
+/// names are added at the end. Refused whole (the registry unchanged) if a new name belongs
+/// to another effect (a built-in or another library's).
+pub fn swap(
+    registry: &EffectRegistry,
+    library: &Path,
+    previous: &[String],
+    effects: Vec<Arc<dyn Effect>>,
+) -> Result<EffectRegistry, PluginError> {
+    let is_new = |name: &String| effects.iter().any(|e| &e.info().name == name);
+    if let Some(taken) =
+        effects.iter().map(|e| &e.info().name).find(|n| registry.get(n).is_some() && !previous.contains(n))
+    {
+        return Err(PluginError::NameTaken { path: library.to_path_buf(), name: taken.clone() });
+    }
+    let mut swapped = EffectRegistry::new();
+    let mut placed = Vec::new();
+    for effect in registry.iter() {
+        let name = &effect.info().name;
+        let kept = if !previous.contains(name) {
+            Some(Arc::clone(effect))
+        } else if is_new(name) {
+            placed.push(name.clone());
+            effects.iter().find(|e| &e.info().name == name).cloned()
+        } else {
+            None
+        };
+        if let Some(kept) = kept {
+            swapped
+                .register(kept)
+                .map_err(|_| PluginError::NameTaken { path: library.to_path_buf(), name: name.clone() })?;
+        }
+    }
+    for effect in effects.into_iter().filter(|e| !placed.contains(&e.info().name)) {
+        let name = effect.info().name.clone();
+        swapped.register(effect).map_err(|_| PluginError::NameTaken { path: library.to_path_buf(), name })?;
+    }
+    Ok(swapped)
+}
+
 /// The dynamic libraries directly inside `dir` (by the platform's extension: .so, .dylib,
 /// .dll), sorted by name.
 pub fn libraries_in(dir: &Path) -> Result<Vec<PathBuf>, PluginError> {
+    if !dir.exists() {
+        return Err(PluginError::NoSuchDirectory { dir: dir.to_path_buf() });
+    }
     let directory_error = |source| PluginError::Directory { dir: dir.to_path_buf(), source };
     let mut out = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(directory_error)? {

@@ -5,10 +5,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Arc, OnceLock};
+use std::time::{Duration, Instant};
 
 use ptm_core::{Light, ReflectanceMap, synthetic};
 use ptm_tests::{fixture, max_abs_diff, run_ptm, target_dir};
-use ptm_transforms::plugin_host::{self, PluginError};
+use ptm_transforms::plugin_host::{self, PluginError, PluginEvent, PluginWatcher};
 use ptm_transforms::{EffectError, EffectRegistry, Frame, Locality, ParamValue, Params, Region, Renderer};
 
 /// The example plugins with the effect each provides.
@@ -20,13 +21,14 @@ const EXAMPLES: [(&str, &str); 4] = [
 ];
 
 /// The broken fixture plugins.
-const FIXTURES: [&str; 6] = [
+const FIXTURES: [&str; 7] = [
     "ptm-fixture-not-a-plugin",
     "ptm-fixture-abi-major",
     "ptm-fixture-abi-minor",
     "ptm-fixture-bad-descriptor",
     "ptm-fixture-render-error",
     "ptm-fixture-render-panic",
+    "ptm-fixture-abi-1-0",
 ];
 
 /// Builds every plugin of the workspace once per test process (cargo test does not build
@@ -184,11 +186,105 @@ fn a_file_that_is_not_a_library_or_is_missing_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let text = dir.path().join(format!("notes{}", std::env::consts::DLL_SUFFIX));
     std::fs::write(&text, "not a library").unwrap();
-    for path in [text, dir.path().join("missing.so")] {
+    let png = dir.path().join(format!("picture{}", std::env::consts::DLL_SUFFIX));
+    std::fs::copy(fixture("encoded-8x5/LRGB.ptm"), &png).unwrap();
+    for (path, expected) in [
+        (text, "not an ELF shared library"),
+        (png, "not an ELF shared library"),
+        (dir.path().join("missing.so"), "no such file"),
+        (dir.path().to_path_buf(), "not a regular file"),
+    ] {
         let err = plugin_host::load_into(&mut EffectRegistry::with_builtins(), &path).unwrap_err();
-        assert!(matches!(err, PluginError::Open { .. }), "{err}");
-        assert!(err.to_string().contains(&path.display().to_string()), "{err}");
+        assert!(matches!(err, PluginError::NotLoadable { .. }), "{err}");
+        let text = err.to_string();
+        assert!(text.contains(&path.display().to_string()) && text.contains(expected), "{text}");
     }
+}
+
+#[test]
+fn a_truncated_library_is_refused_before_the_loader_maps_it() {
+    // Without the header check, dlopen of a library cut to 5 % dies of SIGBUS inside the loader.
+    let whole = std::fs::read(library("ptm-plugin-cavity")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let n = whole.len();
+    // Inside the ELF identification, inside the header, then 5 % to 99.9 % of the file.
+    let cuts = [0, 10, 63, n * 5 / 100, n * 30 / 100, n * 60 / 100, n * 95 / 100, n * 999 / 1000];
+    for len in cuts {
+        let path = dir.path().join(format!("cut-{len}.so"));
+        std::fs::write(&path, &whole[..len]).unwrap();
+        let err = plugin_host::load(&path).unwrap_err();
+        let text = err.to_string();
+        assert!(matches!(err, PluginError::NotLoadable { .. }), "{len} of {} bytes: {text}", whole.len());
+        let expected = if len == 0 { "not an ELF shared library" } else { "truncated: headers point past the end" };
+        assert!(text.contains(expected) && text.contains(&path.display().to_string()), "{len} bytes: {text}");
+    }
+    // The whole file still loads from the same directory.
+    let path = dir.path().join("whole.so");
+    std::fs::write(&path, &whole).unwrap();
+    assert_eq!(plugin_host::load(&path).unwrap().effects.len(), 1);
+}
+
+#[test]
+fn a_bare_name_is_the_file_in_the_current_directory_never_a_system_search() {
+    assert_eq!(plugin_host::resolve(Path::new("libm.so.6")), Path::new("./libm.so.6"));
+    assert_eq!(plugin_host::resolve(Path::new("sub/lib.so")), Path::new("sub/lib.so"));
+    let dir = tempfile::tempdir().unwrap();
+    // libm is on every system's library path: a search would find it (and call it not a plugin).
+    let system = Command::new(ptm_tests::ptm_binary())
+        .args(["effects", "--plugin", "libm.so.6"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&system.stderr);
+    assert_eq!(system.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("./libm.so.6: cannot load the library: no such file"), "{stderr}");
+    // A plugin copied into the current directory loads by its bare name.
+    let plugin = library("ptm-plugin-cavity");
+    let name = plugin.file_name().unwrap();
+    std::fs::copy(&plugin, dir.path().join(name)).unwrap();
+    let local = Command::new(ptm_tests::ptm_binary())
+        .arg("effects")
+        .arg("--plugin")
+        .arg(name)
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(local.status.success(), "{}", String::from_utf8_lossy(&local.stderr));
+    assert!(String::from_utf8_lossy(&local.stdout).contains("cavity"));
+}
+
+#[test]
+fn the_loader_s_own_reason_is_kept() {
+    // A whole, well-formed library that needs a library which does not exist: the header check
+    // passes, dlopen refuses, and its own text (not just "dlopen failed") reaches the message.
+    let whole = std::fs::read(library("ptm-plugin-cavity")).unwrap();
+    let (from, to) = (b"libc.so.6\0", b"libq.so.6\0");
+    let mut patched = whole.clone();
+    let mut replaced = 0;
+    for i in 0..patched.len() - from.len() {
+        if &patched[i..i + from.len()] == from {
+            patched[i..i + to.len()].copy_from_slice(to);
+            replaced += 1;
+        }
+    }
+    assert!(replaced > 0, "the plugin names libc.so.6 among the libraries it needs");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("needs-libq.so");
+    std::fs::write(&path, &patched).unwrap();
+    let err = plugin_host::load(&path).unwrap_err();
+    let text = err.to_string();
+    assert!(matches!(err, PluginError::Open { .. }), "{text}");
+    assert!(text.contains("dlopen failed: ") && text.contains("libq.so.6"), "{text}");
+}
+
+#[test]
+fn a_plugin_built_against_the_1_0_api_still_loads_and_renders() {
+    let registry = registry_with("ptm-fixture-abi-1-0");
+    let map = dome();
+    let frame = Frame { light: Light::new(0.6, -0.3), region: Region::full(&map) };
+    let builtin = render(&registry, "directional", &map, &Params::default(), &frame).unwrap();
+    let old = render(&registry, "exposure-1-0", &map, &Params::default(), &frame).unwrap();
+    assert!(max_abs_diff(&builtin, &old) <= 1);
 }
 
 #[test]
@@ -256,7 +352,8 @@ fn a_directory_loads_every_library_and_reports_each_failure() {
     let failed: Vec<&Path> = results.iter().filter(|(_, r)| r.is_err()).map(|(p, _)| p.as_path()).collect();
     assert!(failed.len() == 1 && failed[0].to_string_lossy().contains("not_a_plugin"), "{failed:?}");
     let err = plugin_host::load_dir(&mut registry, &dir.path().join("absent")).unwrap_err();
-    assert!(matches!(err, PluginError::Directory { .. }), "{err}");
+    assert!(matches!(err, PluginError::NoSuchDirectory { .. }), "{err}");
+    assert!(err.to_string().contains("absent: no such directory"), "{err}");
 }
 
 #[test]
@@ -326,5 +423,175 @@ fn the_command_line_fails_cleanly_on_every_broken_plugin() {
     }
     let missing = run_ptm([Path::new("effects"), Path::new("--plugin-dir"), &dir.path().join("absent")]);
     assert_eq!(missing.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&missing.stderr).contains("cannot read the plugin directory"));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("no such directory"));
+}
+
+/// Polls `watcher` every 10 ms until it reports something or `limit` passes.
+fn poll_until(watcher: &mut PluginWatcher, limit: Duration) -> Vec<PluginEvent> {
+    let start = Instant::now();
+    loop {
+        let events = watcher.poll();
+        if !events.is_empty() || start.elapsed() > limit {
+            return events;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// The one event of `events`, as (library, result).
+fn reloaded(mut events: Vec<PluginEvent>) -> (PathBuf, Result<Vec<Arc<dyn ptm_transforms::Effect>>, PluginError>) {
+    assert_eq!(events.len(), 1, "{events:?}");
+    match events.remove(0) {
+        PluginEvent::Reloaded { library, result } => (library, result),
+        other => panic!("{other:?}"),
+    }
+}
+
+/// Writes `bytes` as a new file at `path` (a new inode, as a linker does: writing into a loaded
+/// library's file in place would change the code of the running process), in two steps with a
+/// pause between them, as a build that is still writing.
+fn write_in_two_steps(path: &Path, bytes: &[u8], pause: Duration) {
+    use std::io::Write;
+    let _ = std::fs::remove_file(path);
+    let mut file = std::fs::File::create(path).unwrap();
+    file.write_all(&bytes[..bytes.len() / 2]).unwrap();
+    file.flush().unwrap();
+    std::thread::sleep(pause);
+    file.write_all(&bytes[bytes.len() / 2..]).unwrap();
+}
+
+#[test]
+fn the_watcher_loads_each_new_build_once_it_is_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join(format!("{}effect{}", std::env::consts::DLL_PREFIX, std::env::consts::DLL_SUFFIX));
+    std::fs::copy(library("ptm-plugin-template"), &lib).unwrap();
+    let mut registry = EffectRegistry::with_builtins();
+    let names = plugin_host::load_into(&mut registry, &lib).unwrap();
+    assert_eq!(names, ["exposure"]);
+    let mut watcher = PluginWatcher::with_timing(Duration::from_millis(30), Duration::from_millis(800)).unwrap();
+    watcher.watch(&lib).unwrap();
+    assert!(watcher.poll().is_empty(), "nothing changed yet");
+
+    // A new build, written in two steps 300 ms apart: the half-written file is not reported.
+    let cavity = std::fs::read(library("ptm-plugin-cavity")).unwrap();
+    let writer = {
+        let lib = lib.clone();
+        std::thread::spawn(move || write_in_two_steps(&lib, &cavity, Duration::from_millis(300)))
+    };
+    let early = poll_until(&mut watcher, Duration::from_millis(250));
+    assert!(early.is_empty(), "a half-written library was reported: {early:?}");
+    writer.join().unwrap();
+    let written = Instant::now();
+    let (library_path, result) = reloaded(poll_until(&mut watcher, Duration::from_secs(10)));
+    let latency = written.elapsed();
+    eprintln!("plugin watcher: file complete → new effects from poll() in {:.0} ms", latency.as_secs_f64() * 1e3);
+    assert_eq!(library_path, lib);
+    let effects = result.unwrap();
+    assert_eq!(effects.iter().map(|e| e.info().name.as_str()).collect::<Vec<_>>(), ["cavity"]);
+    assert!(
+        effects[0].info().description.contains(&lib.display().to_string()),
+        "named after the library, not the copy"
+    );
+    let swapped = plugin_host::swap(&registry, &lib, &names, effects).unwrap();
+    assert!(swapped.get("exposure").is_none() && swapped.get("cavity").is_some());
+    assert_eq!(swapped.names().len(), registry.names().len());
+    let map = dome();
+    let frame = Frame { light: Light::new(0.3, 0.3), region: Region::full(&map) };
+    assert!(render(&swapped, "cavity", &map, &Params::default(), &frame).is_ok());
+    // The old effect, from the first library, still renders: libraries are never unloaded.
+    assert!(render(&registry, "exposure", &map, &Params::default(), &frame).is_ok());
+
+    // A broken build is reported once the patience runs out; the old effects stay usable.
+    let _ = std::fs::remove_file(&lib);
+    std::fs::write(&lib, "error: linking failed").unwrap();
+    let (_, result) = reloaded(poll_until(&mut watcher, Duration::from_secs(10)));
+    let Err(err) = result else { panic!("a text file loaded as a plugin") };
+    assert!(matches!(err, PluginError::NotLoadable { .. }) && err.to_string().contains("not an ELF"), "{err}");
+    assert!(render(&swapped, "cavity", &map, &Params::default(), &frame).is_ok());
+
+    // A swap that would take a built-in's name is refused whole.
+    let template = plugin_host::load(&library("ptm-plugin-template")).unwrap();
+    let err = plugin_host::swap(&swapped, &lib, &["cavity".into()], template.effects.clone());
+    assert!(err.is_ok(), "exposure is free again after the swap");
+    let builtin = registry.lookup("directional").unwrap().clone();
+    let err = plugin_host::swap(&swapped, &lib, &["cavity".into()], vec![builtin]).unwrap_err();
+    assert!(matches!(err, PluginError::NameTaken { .. }), "{err}");
+}
+
+/// Runs cargo in `dir` for a crate outside the workspace, sharing one target directory under
+/// this workspace's target/ so that the API crate is built once across runs.
+fn cargo_outside(dir: &Path, args: &[&str]) -> std::process::Output {
+    let target = target_dir().parent().unwrap().join("plugin-new");
+    Command::new(env!("CARGO"))
+        .args(args)
+        .current_dir(dir)
+        .env("CARGO_TARGET_DIR", &target)
+        .env_remove("CARGO_MANIFEST_DIR")
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn ptm_plugin_new_writes_a_crate_that_builds_alone_loads_and_reloads_when_rebuilt() {
+    let dir = tempfile::tempdir().unwrap();
+    let krate = dir.path().join("slope-check");
+    let made =
+        Command::new(ptm_tests::ptm_binary()).args(["plugin", "new", "slope-check"]).arg(&krate).output().unwrap();
+    assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+    let manifest = std::fs::read_to_string(krate.join("Cargo.toml")).unwrap();
+    assert!(!manifest.contains(".workspace"), "no workspace inheritance:\n{manifest}");
+    let api = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().join("plugins/ptm-plugin-api");
+    assert!(manifest.contains(&api.canonicalize().unwrap().display().to_string()), "{manifest}");
+    // A second `new` into the same directory is refused, leaving the crate as it was.
+    let again =
+        Command::new(ptm_tests::ptm_binary()).args(["plugin", "new", "slope-check"]).arg(&krate).output().unwrap();
+    assert_eq!(again.status.code(), Some(1));
+    assert_eq!(std::fs::read_to_string(krate.join("Cargo.toml")).unwrap(), manifest);
+
+    // Its own tests pass, and it builds as is with `cargo build --release`.
+    let tested = cargo_outside(&krate, &["test", "--release", "--quiet"]);
+    assert!(tested.status.success(), "{}", String::from_utf8_lossy(&tested.stderr));
+    let built = cargo_outside(&krate, &["build", "--release", "--quiet"]);
+    assert!(built.status.success(), "{}", String::from_utf8_lossy(&built.stderr));
+    let file = format!("{}slope_check{}", std::env::consts::DLL_PREFIX, std::env::consts::DLL_SUFFIX);
+    // Loaded and watched where cargo puts it, as an author's viewer would.
+    let lib = target_dir().parent().unwrap().join("plugin-new/release").join(&file);
+    let mut registry = EffectRegistry::with_builtins();
+    assert_eq!(plugin_host::load_into(&mut registry, &lib).unwrap(), ["slope-check"]);
+    assert_eq!(registry.lookup("slope-check").unwrap().info().label, "Slope check");
+    let map = dome();
+    let frame = Frame { light: Light::new(0.2, 0.4), region: Region::full(&map) };
+    let first = render(&registry, "slope-check", &map, &Params::default(), &frame).unwrap();
+
+    // `ptm plugin check` loads it, lists the descriptors and times it.
+    let checked =
+        Command::new(ptm_tests::ptm_binary()).args(["plugin", "check", "--size", "64"]).arg(&lib).output().unwrap();
+    let stdout = String::from_utf8_lossy(&checked.stdout);
+    assert!(checked.status.success(), "{}", String::from_utf8_lossy(&checked.stderr));
+    assert!(
+        stdout.contains("plugin 'slope-check'") && stdout.contains("--param stops=") && stdout.contains("ms per frame"),
+        "{stdout}"
+    );
+
+    // Edit → build → see: the watcher reports the rebuilt effect with its new label.
+    let mut watcher = PluginWatcher::new().unwrap();
+    watcher.watch(&lib).unwrap();
+    let source = krate.join("src/lib.rs");
+    let code = std::fs::read_to_string(&source).unwrap();
+    let edited = code
+        .replace("\"Slope check\"", "\"Slope check, edited\"")
+        .replace("let gain = input.float(\"stops\").exp2();", "let gain = input.float(\"stops\").exp2() * 0.5;");
+    assert_ne!(code, edited);
+    std::fs::write(&source, edited).unwrap();
+    let rebuilt = cargo_outside(&krate, &["build", "--release", "--quiet"]);
+    assert!(rebuilt.status.success(), "{}", String::from_utf8_lossy(&rebuilt.stderr));
+    let build_end = Instant::now();
+    let (_, result) = reloaded(poll_until(&mut watcher, Duration::from_secs(10)));
+    let latency = build_end.elapsed();
+    eprintln!("plugin watcher: end of cargo build → new effect from poll() in {:.0} ms", latency.as_secs_f64() * 1e3);
+    let effects = result.unwrap();
+    assert_eq!(effects[0].info().label, "Slope check, edited");
+    let swapped = plugin_host::swap(&registry, &lib, &["slope-check".into()], effects).unwrap();
+    let second = render(&swapped, "slope-check", &map, &Params::default(), &frame).unwrap();
+    assert_ne!(first, second, "the edit halves the brightness");
 }
