@@ -10,6 +10,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::{EffectInfo, ParamValue, Params};
+
 /// A colour map for one-number-per-pixel output.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum ColourMap {
@@ -130,6 +132,28 @@ pub struct Legend {
     pub stops: Vec<(f32, [u8; 3])>,
     /// Values to label along the key, from `range.min` to `range.max`.
     pub ticks: Vec<f32>,
+}
+
+/// The names of the parameters that choose a scalar effect's colour map and range (plugin
+/// hosts add them to scalar effects; a built-in may declare them too).
+pub const SCALAR_PARAMS: [&str; 3] = ["colour-map", "range-min", "range-max"];
+
+/// The colour map and range an effect with the [`SCALAR_PARAMS`] shows under `params`
+/// (defaults from its descriptors); `None` for an effect without them.
+pub fn scalar_choice(info: &EffectInfo, params: &Params) -> Option<(ColourMap, ScalarRange)> {
+    let [map, low, high] = SCALAR_PARAMS.map(|name| {
+        let desc = info.params.iter().find(|p| p.name == name)?;
+        Some(params.get(name).unwrap_or(&desc.default).clone())
+    });
+    let ParamValue::Choice(map) = map? else { return None };
+    let (Some(ParamValue::Float(min)), Some(ParamValue::Float(max))) = (low, high) else { return None };
+    Some((ColourMap::from_name(&map)?, ScalarRange { min, max }))
+}
+
+/// The legend (five ticks) a viewer draws beside a scalar effect's image; `None` for effects
+/// without the [`SCALAR_PARAMS`].
+pub fn legend_for(info: &EffectInfo, params: &Params) -> Option<Legend> {
+    scalar_choice(info, params).map(|(map, range)| map.legend(range, 5))
 }
 
 #[cfg(test)]

@@ -139,4 +139,10 @@ pub trait Prepared: Send + Sync {
     /// `frame.region.output_width()` pixels, alpha 255. For [`Locality::Neighbourhood`]
     /// effects `rows` is always all output rows.
     fn render(&self, frame: &Frame, rows: Range<u32>, out: &mut [u8]) -> Result<(), EffectError>;
+
+    /// A warning about the frames rendered since the last call (for example, plugin values
+    /// that were not numbers), taken once: callers ask after each frame and show it once.
+    fn take_warning(&self) -> Option<String> {
+        None
+    }
 }

@@ -69,6 +69,12 @@ impl Renderer {
         }
     }
 
+    /// A warning about the frames rendered since the last call, if the effect has one (a
+    /// plugin's values that were not numbers): ask after each frame, show it once.
+    pub fn take_warning(&self) -> Option<String> {
+        self.prepared.take_warning()
+    }
+
     /// Renders a frame into a new buffer.
     pub fn render(&self, frame: &Frame) -> Result<Vec<u8>, EffectError> {
         let mut out = vec![0; frame.region.output_len()];

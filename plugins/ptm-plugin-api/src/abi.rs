@@ -14,13 +14,21 @@
 //! * Strings are NUL-terminated UTF-8 that stay valid for the life of the process.
 //! * The host owns every buffer passed to a render call; nothing is freed across the boundary.
 //! * Functions return a [`Status`]; none may unwind (the export macro catches panics).
+//!
+//! # What 1.1 adds
+//!
+//! Fields appended to [`EffectDescriptor`] (scalar output, a prepare step), to
+//! [`ParamDescriptor`] (a default text) and to [`RenderRequest`] (texts, prepared state, the
+//! scalar output buffer); the [`PARAM_PATH`] kind; the [`PrepareRequest`] call. A 1.1 host
+//! reads a 1.0 plugin's shorter structures and gives it the 1.0 request, whose fields are the
+//! first ones of the 1.1 request; a 1.0 host refuses a 1.1 plugin by its version.
 
 use std::ffi::{c_char, c_void};
 
 /// The major version: a change here means an incompatible ABI.
 pub const ABI_MAJOR: u16 = 1;
 /// The minor version: later minors only append fields and flags.
-pub const ABI_MINOR: u16 = 0;
+pub const ABI_MINOR: u16 = 1;
 /// `(ABI_MAJOR << 16) | ABI_MINOR`, as returned by [`AbiVersionFn`].
 pub const ABI_VERSION: u32 = pack_version(ABI_MAJOR, ABI_MINOR);
 
@@ -66,7 +74,7 @@ pub const FLAG_THREAD_SAFE: u32 = 1 << 1;
 pub const FLAG_FOLLOWS_LIGHT: u32 = 1 << 2;
 /// Effect flag: the effect reads the surface normals, so the host must pass them.
 pub const FLAG_NEEDS_NORMALS: u32 = 1 << 3;
-/// Every flag ABI 1.0 defines; the host refuses others (a newer plugin would be refused by
+/// Every flag ABI 1.x defines; the host refuses others (a newer plugin would be refused by
 /// version first).
 pub const KNOWN_FLAGS: u32 = FLAG_POINTWISE | FLAG_THREAD_SAFE | FLAG_FOLLOWS_LIGHT | FLAG_NEEDS_NORMALS;
 
@@ -132,6 +140,64 @@ pub struct EffectDescriptor {
     pub instance: *const c_void,
     /// The render entry.
     pub render: Option<RenderFn>,
+    /// 1.1: [`OUTPUT_RGBA`] (the plugin writes colours) or [`OUTPUT_SCALAR`] (the plugin writes
+    /// one `f32` per pixel into [`RenderRequest::scalar_out`] and the host colours them).
+    pub output: u32,
+    /// 1.1, scalar output: the value shown at the low end of the colour map by default.
+    pub scalar_min: f32,
+    /// 1.1, scalar output: the value shown at the high end by default (> `scalar_min`).
+    pub scalar_max: f32,
+    /// 1.1, scalar output: the default colour map, one of `COLOUR_MAP_*`.
+    pub colour_map: u32,
+    /// 1.1: called once per set of parameter values, before the renders that use them; what it
+    /// stores in `*state` is passed to each of those renders. Null: no preparation.
+    pub prepare: Option<PrepareFn>,
+    /// 1.1: frees a state `prepare` made, when the host no longer renders with it.
+    pub release: Option<ReleaseFn>,
+}
+
+/// The size of an [`EffectDescriptor`] of ABI 1.0 (up to `render`).
+pub const EFFECT_DESCRIPTOR_1_0_SIZE: usize = std::mem::offset_of!(EffectDescriptor, output);
+
+/// 1.1: the effect writes RGBA8 colours (as in 1.0).
+pub const OUTPUT_RGBA: u32 = 0;
+/// 1.1: the effect writes one `f32` per pixel, coloured by the host through a colour map.
+pub const OUTPUT_SCALAR: u32 = 1;
+
+/// 1.1 colour map: viridis (dark blue, green, yellow), for values of one sign.
+pub const COLOUR_MAP_VIRIDIS: u32 = 0;
+/// 1.1 colour map: cool-warm (blue, grey, red), for signed values around zero.
+pub const COLOUR_MAP_COOL_WARM: u32 = 1;
+/// 1.1 colour map: black to white.
+pub const COLOUR_MAP_GREY: u32 = 2;
+
+/// 1.1 `prepare`: reads `request` (valid for the call), stores an opaque state in `*state`
+/// (or leaves it null) and returns a [`Status`], with a message in the request's error buffer
+/// on failure.
+pub type PrepareFn =
+    extern "C" fn(instance: *const c_void, request: *const PrepareRequest, state: *mut *const c_void) -> Status;
+
+/// 1.1 `release`: frees a state made by `prepare`. Never called with null.
+pub type ReleaseFn = extern "C" fn(instance: *const c_void, state: *const c_void);
+
+/// 1.1: the input of `prepare`: the map and the parameter values (no light, no region).
+#[repr(C)]
+#[derive(Debug)]
+pub struct PrepareRequest {
+    /// `size_of::<PrepareRequest>()` as the host was built.
+    pub struct_size: usize,
+    /// The map.
+    pub model: *const ModelView,
+    /// Parameter values as in [`RenderRequest::params`].
+    pub params: *const f64,
+    /// The number of values.
+    pub param_count: usize,
+    /// As [`RenderRequest::texts`].
+    pub texts: *const *const c_char,
+    /// A buffer for a NUL-terminated UTF-8 error message.
+    pub error: *mut u8,
+    /// Bytes in `error`.
+    pub error_capacity: usize,
 }
 
 /// A real number; the value is passed as is.
@@ -144,6 +210,9 @@ pub const PARAM_BOOL: u32 = 2;
 pub const PARAM_CHOICE: u32 = 3;
 /// An sRGB colour; passed (and its default given) as 0xRRGGBB.
 pub const PARAM_COLOUR: u32 = 4;
+/// 1.1: a file path (UTF-8; empty means none), default in [`ParamDescriptor::default_text`];
+/// passed in [`RenderRequest::texts`] (the f64 value is 0).
+pub const PARAM_PATH: u32 = 5;
 
 /// One control of an effect.
 #[repr(C)]
@@ -171,7 +240,12 @@ pub struct ParamDescriptor {
     pub options: *const *const c_char,
     /// For choices: the number of options (1..=[`MAX_OPTIONS`]).
     pub option_count: usize,
+    /// 1.1: for path parameters, the default text (null means empty).
+    pub default_text: *const c_char,
 }
+
+/// The size of a [`ParamDescriptor`] of ABI 1.0 (up to `option_count`).
+pub const PARAM_DESCRIPTOR_1_0_SIZE: usize = std::mem::offset_of!(ParamDescriptor, default_text);
 
 /// The basis: HP's PTM biquadratic.
 pub const BASIS_PTM: u32 = 0;
@@ -305,4 +379,17 @@ pub struct RenderRequest {
     pub error_capacity: usize,
     /// Services of the host.
     pub host: *const HostServices,
+    /// 1.1: per parameter, its text (path parameters) or null (other kinds); null if the
+    /// effect has no text parameters.
+    pub texts: *const *const c_char,
+    /// 1.1: what the effect's `prepare` stored for these parameter values, or null.
+    pub state: *const c_void,
+    /// 1.1, scalar output: `row_count` rows of ⌈region.width / step⌉ values; null for RGBA
+    /// effects (whose output goes to `out`).
+    pub scalar_out: *mut f32,
+    /// 1.1: values in `scalar_out`.
+    pub scalar_len: usize,
 }
+
+/// The size of a [`RenderRequest`] of ABI 1.0 (up to `host`): what a 1.0 plugin checks for.
+pub const RENDER_REQUEST_1_0_SIZE: usize = std::mem::offset_of!(RenderRequest, texts);

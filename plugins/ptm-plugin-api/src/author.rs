@@ -3,7 +3,7 @@
 
 use std::ops::Range;
 
-use crate::abi::{self, FoldedWeights};
+use crate::abi;
 
 /// One effect of a plugin. Implement this and list the effect in [`crate::export_plugin!`];
 /// no `unsafe` is needed, and a panic inside [`PluginEffect::render`] becomes an error the
@@ -14,8 +14,75 @@ pub trait PluginEffect: Send + Sync + 'static {
 
     /// Renders output rows `input.rows()` of `input.region()` into `out`: RGBA8, one row of
     /// `input.region().output_width()` pixels after another. The error message is shown to
-    /// the user.
-    fn render(&self, input: &RenderInput<'_>, out: &mut [u8]) -> Result<(), String>;
+    /// the user. Effects declared [`EffectSpec::scalar`] implement [`Self::render_scalar`]
+    /// instead.
+    fn render(&self, input: &RenderInput<'_>, out: &mut [u8]) -> Result<(), String> {
+        let _ = (input, out);
+        Err(format!(
+            "effect '{}' has no colour output (it implements neither render nor render_scalar)",
+            self.spec().name
+        ))
+    }
+
+    /// (ABI 1.1) For effects declared [`EffectSpec::scalar`]: one value per output pixel of
+    /// `input.rows()`, in the order of [`Self::render`]'s pixels; the host maps them through
+    /// the colour map the user picked, over the range the user set (defaults from the spec),
+    /// and counts values that are not finite (shown in magenta, reported once per frame).
+    fn render_scalar(&self, input: &RenderInput<'_>, out: &mut [f32]) -> Result<(), String> {
+        let _ = (input, out);
+        Err(format!("effect '{}' declares scalar output but does not implement render_scalar", self.spec().name))
+    }
+
+    /// (ABI 1.1) Work that depends on the map and the parameter values but not on the light,
+    /// done once per parameter change (a blurred copy, a lookup table, a file read from a
+    /// path parameter). What it returns is given to every render of these values through
+    /// [`RenderInput::state`]. The default prepares nothing.
+    fn prepare(&self, input: &PrepareInput<'_>) -> Result<Option<State>, String> {
+        let _ = input;
+        Ok(None)
+    }
+}
+
+/// What [`PluginEffect::prepare`] makes: any value that can be shared between threads.
+pub type State = Box<dyn std::any::Any + Send + Sync>;
+
+/// (ABI 1.1) A colour map the host applies to scalar output. The host's maps of the same
+/// names (ptm-transforms `colour_map`) draw the legend.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ColourMap {
+    /// Dark blue, green, yellow: for values of one sign (slope, change).
+    #[default]
+    Viridis,
+    /// Blue, grey, red: for signed values around zero (curvature).
+    CoolWarm,
+    /// Black to white.
+    Grey,
+}
+
+impl ColourMap {
+    pub(crate) fn code(self) -> u32 {
+        match self {
+            ColourMap::Viridis => abi::COLOUR_MAP_VIRIDIS,
+            ColourMap::CoolWarm => abi::COLOUR_MAP_COOL_WARM,
+            ColourMap::Grey => abi::COLOUR_MAP_GREY,
+        }
+    }
+}
+
+/// What an effect outputs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Output {
+    /// RGBA8 colours ([`PluginEffect::render`]).
+    Rgba,
+    /// (ABI 1.1) One number per pixel ([`PluginEffect::render_scalar`]), coloured by the host.
+    Scalar {
+        /// The value at the low end of the colour map by default.
+        min: f32,
+        /// The value at the high end by default.
+        max: f32,
+        /// The colour map offered first.
+        colour_map: ColourMap,
+    },
 }
 
 /// Whether an effect's output at a pixel depends only on the same map pixel.
@@ -48,6 +115,8 @@ pub struct EffectSpec {
     pub follows_light: bool,
     /// Whether [`RenderInput::normal`] is needed (the host computes normals only then).
     pub needs_normals: bool,
+    /// Colours, or one number per pixel.
+    pub output: Output,
 }
 
 impl EffectSpec {
@@ -62,7 +131,17 @@ impl EffectSpec {
             thread_safe: true,
             follows_light: true,
             needs_normals: false,
+            output: Output::Rgba,
         }
+    }
+
+    /// (ABI 1.1) Makes the effect a scalar one: it computes one number per pixel
+    /// ([`PluginEffect::render_scalar`]) and the host colours it through `colour_map` from
+    /// `min` to `max` (the user can change both; the viewer draws the legend). Also adds the
+    /// host's parameters `colour-map`, `range-min` and `range-max`, so those names are taken.
+    pub fn scalar(mut self, min: f32, max: f32, colour_map: ColourMap) -> Self {
+        self.output = Output::Scalar { min, max, colour_map };
+        self
     }
 
     /// Adds a control.
@@ -167,6 +246,11 @@ pub enum ParamSpecKind {
         /// Starting colour.
         default: [u8; 3],
     },
+    /// (ABI 1.1) A file path (UTF-8; empty means none), e.g. a calibration table or an image.
+    Path {
+        /// Starting path.
+        default: String,
+    },
 }
 
 impl ParamSpec {
@@ -198,6 +282,12 @@ impl ParamSpec {
     /// An sRGB colour.
     pub fn colour(name: &str, label: &str, description: &str, default: [u8; 3]) -> Self {
         Self::new(name, label, description, ParamSpecKind::Colour { default })
+    }
+
+    /// (ABI 1.1) A file path, read with [`PrepareInput::path`] (best in
+    /// [`PluginEffect::prepare`], once per change, not per frame).
+    pub fn path(name: &str, label: &str, description: &str, default: &str) -> Self {
+        Self::new(name, label, description, ParamSpecKind::Path { default: default.to_owned() })
     }
 }
 
@@ -272,11 +362,16 @@ impl Region {
 }
 
 /// Light weights with the map's scale and bias folded in: a coefficient set's value is
-/// Σ byte_k · factor_k + constant, on the 0..255 intensity scale.
+/// Σ byte_k · factor_k + constant, on the 0..255 intensity scale. The host's ptm-core has the
+/// same concept under the same name; its `Weights` are the unfolded basis values.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Weights(pub(crate) FoldedWeights);
+pub struct FoldedWeights(pub(crate) abi::FoldedWeights);
 
-impl Weights {
+/// The 1.0 name of [`FoldedWeights`], kept so that plugins written for 1.0 build unchanged.
+#[deprecated(since = "0.1.0", note = "renamed FoldedWeights: the folded weights (ptm-core's `Weights` are unfolded)")]
+pub type Weights = FoldedWeights;
+
+impl FoldedWeights {
     /// One factor per term.
     #[inline]
     pub fn factors(&self) -> &[f32] {
@@ -297,23 +392,47 @@ impl Weights {
 
     /// `self − other`, term by term: the weights of the difference of two lights' values
     /// (both linear in the coefficients).
-    pub fn minus(&self, other: &Weights) -> Weights {
+    pub fn minus(&self, other: &FoldedWeights) -> FoldedWeights {
         let mut out = self.0;
         for (o, b) in out.factors.iter_mut().zip(other.0.factors) {
             *o -= b;
         }
         out.constant -= other.0.constant;
-        Weights(out)
+        FoldedWeights(out)
     }
 
     /// `self · factor`.
-    pub fn scaled(&self, factor: f32) -> Weights {
+    pub fn scaled(&self, factor: f32) -> FoldedWeights {
         let mut out = self.0;
         for o in &mut out.factors {
             *o *= factor;
         }
         out.constant *= factor;
-        Weights(out)
+        FoldedWeights(out)
+    }
+}
+
+/// How a map's stored bytes become coefficient values ([`RenderInput::coefficients`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quantisation {
+    /// HP PTM: value = (byte − bias) · scale.
+    Ptm,
+    /// RTI / HSH: value = (byte / 255 · scale + bias) · 255.
+    Unit,
+}
+
+/// One pixel's coefficient values for one channel ([`RenderInput::coefficients`]); derefs to
+/// a slice of `terms` values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Coefficients {
+    values: [f32; abi::MAX_TERMS],
+    terms: usize,
+}
+
+impl std::ops::Deref for Coefficients {
+    type Target = [f32];
+    fn deref(&self) -> &[f32] {
+        &self.values[..self.terms]
     }
 }
 
@@ -328,26 +447,46 @@ pub(crate) struct ModelData<'a> {
     pub(crate) basis: Basis,
     pub(crate) layout: Layout,
     pub(crate) terms: usize,
+    pub(crate) quantisation: Quantisation,
+    pub(crate) scale: &'a [f32; abi::MAX_TERMS],
+    pub(crate) bias: &'a [f32; abi::MAX_TERMS],
     pub(crate) planes: [&'a [u8]; MAX_PLANES],
     pub(crate) rgb: Option<[&'a [u8]; 3]>,
     pub(crate) normals: Option<[&'a [i16]; 3]>,
     pub(crate) normal_one: f32,
 }
 
-/// Everything one render call receives: the map, the light, the region and rows to render,
-/// and the parameter values.
-pub struct RenderInput<'a> {
+/// The map and the parameter values, as the prepare step sees them (and, through
+/// [`RenderInput`]'s `Deref`, every render call).
+pub struct PrepareInput<'a> {
     pub(crate) model: ModelData<'a>,
-    pub(crate) light: [f32; 3],
-    pub(crate) weights: Weights,
-    pub(crate) region: Region,
-    pub(crate) rows: Range<u32>,
     pub(crate) spec: &'a EffectSpec,
     pub(crate) params: &'a [f64],
-    pub(crate) host: Option<&'a abi::HostServices>,
+    /// Per parameter: the text of path parameters, empty for the others.
+    pub(crate) texts: Vec<&'a str>,
 }
 
-impl<'a> RenderInput<'a> {
+/// Everything one render call receives: the map and parameter values (every method of
+/// [`PrepareInput`], through `Deref`), the light, the region and rows to render, and what the
+/// effect's [`PluginEffect::prepare`] made.
+pub struct RenderInput<'a> {
+    pub(crate) base: PrepareInput<'a>,
+    pub(crate) light: [f32; 3],
+    pub(crate) weights: FoldedWeights,
+    pub(crate) region: Region,
+    pub(crate) rows: Range<u32>,
+    pub(crate) host: Option<&'a abi::HostServices>,
+    pub(crate) state: Option<&'a (dyn std::any::Any + Send + Sync)>,
+}
+
+impl<'a> std::ops::Deref for RenderInput<'a> {
+    type Target = PrepareInput<'a>;
+    fn deref(&self) -> &PrepareInput<'a> {
+        &self.base
+    }
+}
+
+impl<'a> PrepareInput<'a> {
     /// Map pixels per row.
     pub fn width(&self) -> u32 {
         self.model.width
@@ -386,46 +525,48 @@ impl<'a> RenderInput<'a> {
         self.model.planes[channel * self.model.terms + term]
     }
 
+    /// How the stored bytes become coefficient values.
+    pub fn quantisation(&self) -> Quantisation {
+        self.model.quantisation
+    }
+
+    /// The file's per-term scale (`terms()` values), as [`Self::quantisation`] applies it.
+    pub fn scale(&self) -> &'a [f32] {
+        &self.model.scale[..self.model.terms]
+    }
+
+    /// The file's per-term bias (`terms()` values), as [`Self::quantisation`] applies it.
+    pub fn bias(&self) -> &'a [f32] {
+        &self.model.bias[..self.model.terms]
+    }
+
+    /// The true coefficient values of channel `channel` at map pixel (x, y), scale and bias
+    /// applied, on the 0..255 intensity scale: the pixel's brightness under a light is
+    /// Σ_k value_k · basis_k(light). For fitting-quality checks, curvature from the PTM
+    /// quadratic, and other analyses of the function itself; relighting is faster with
+    /// [`FoldedWeights`], which fold scale and bias in once per frame.
+    pub fn coefficients(&self, channel: usize, x: u32, y: u32) -> Coefficients {
+        let index = self.index(x, y);
+        let mut values = [0.0; abi::MAX_TERMS];
+        for (k, v) in values.iter_mut().enumerate().take(self.model.terms) {
+            let byte = f32::from(self.plane(channel, k)[index]);
+            let (scale, bias) = (self.model.scale[k], self.model.bias[k]);
+            *v = match self.model.quantisation {
+                Quantisation::Ptm => (byte - bias) * scale,
+                Quantisation::Unit => (byte / 255.0 * scale + bias) * 255.0,
+            };
+        }
+        Coefficients { values, terms: self.model.terms }
+    }
+
     /// The R, G, B colour planes of an LRGB map.
     pub fn rgb_planes(&self) -> Option<[&'a [u8]; 3]> {
         self.model.rgb
     }
 
-    /// The light direction (lu, lv, lw), unit length, lw ≥ 0; +lu right, +lv up.
-    pub fn light(&self) -> [f32; 3] {
-        self.light
-    }
-
-    /// The folded weights of the frame's light.
-    pub fn weights(&self) -> &Weights {
-        &self.weights
-    }
-
-    /// The folded weights of another light (lu, lv), computed by the host for this map's
-    /// basis and quantisation.
-    pub fn weights_for(&self, lu: f32, lv: f32) -> Result<Weights, String> {
-        let host = self.host.ok_or("the host offers no light weights")?;
-        let function = host.light_weights.ok_or("the host offers no light weights")?;
-        let mut out = FoldedWeights::default();
-        match function(host.context, lu, lv, &mut out) {
-            abi::STATUS_OK if out.terms as usize == self.model.terms => Ok(Weights(out)),
-            status => Err(format!("the host could not compute light weights (status {status})")),
-        }
-    }
-
-    /// The region of the frame.
-    pub fn region(&self) -> Region {
-        self.region
-    }
-
-    /// The output rows of the region this call renders.
-    pub fn rows(&self) -> Range<u32> {
-        self.rows.clone()
-    }
-
     /// The value of coefficient channel `channel` at pixel `index` under `weights`.
     #[inline]
-    pub fn channel_value(&self, channel: usize, index: usize, weights: &Weights) -> f32 {
+    pub fn channel_value(&self, channel: usize, index: usize, weights: &FoldedWeights) -> f32 {
         let mut value = weights.constant();
         for (k, f) in weights.factors().iter().enumerate() {
             value += f32::from(self.plane(channel, k)[index]) * f;
@@ -437,7 +578,7 @@ impl<'a> RenderInput<'a> {
     /// built-in directional light computes it: LRGB colour × luminance / 255, RGB per
     /// channel, LUM grey.
     #[inline]
-    pub fn relit_rgb(&self, index: usize, weights: &Weights) -> [f32; 3] {
+    pub fn relit_rgb(&self, index: usize, weights: &FoldedWeights) -> [f32; 3] {
         match (self.model.layout, self.model.rgb) {
             (Layout::Rgb, _) => [0, 1, 2].map(|c| self.channel_value(c, index, weights)),
             (Layout::Lrgb, Some(rgb)) => {
@@ -451,7 +592,7 @@ impl<'a> RenderInput<'a> {
     /// The brightness (0..255, not clamped) of pixel `index` under `weights`: the luminance
     /// function for LRGB and LUM, the mean of the three channels for RGB.
     #[inline]
-    pub fn brightness(&self, index: usize, weights: &Weights) -> f32 {
+    pub fn brightness(&self, index: usize, weights: &FoldedWeights) -> f32 {
         match self.model.layout {
             Layout::Rgb => (0..3).map(|c| self.channel_value(c, index, weights)).sum::<f32>() / 3.0,
             Layout::Lrgb | Layout::Lum => self.channel_value(0, index, weights),
@@ -464,31 +605,6 @@ impl<'a> RenderInput<'a> {
     pub fn normal(&self, index: usize) -> Option<[f32; 3]> {
         let planes = self.model.normals?;
         Some(planes.map(|p| f32::from(p[index]) / self.model.normal_one))
-    }
-
-    /// Fills `out` for a pointwise effect that starts from the relit colour: calls
-    /// `pixel(index, rgb)` for every output pixel of this call's rows, in output order, with
-    /// the pixel's map index and its relit colour under `weights` (as [`Self::relit_rgb`]
-    /// gives it), and stores the RGBA it returns.
-    ///
-    /// The relighting runs a span of pixels at a time in vectorised loops, and the whole loop,
-    /// `pixel` included, is compiled for AVX2 where the processor has it, so an effect built on
-    /// this costs what the same code built into the host costs (`cargo bench -p ptm-transforms
-    /// --bench plugin_overhead`).
-    pub fn fill_relit(&self, out: &mut [u8], weights: &Weights, pixel: impl FnMut(usize, [f32; 3]) -> [u8; 4]) {
-        crate::simd::dispatch(FillRelit { input: self, out, weights, pixel });
-    }
-
-    /// Fills `out` for a pointwise effect: calls `pixel(index)` with the map index of every
-    /// output pixel of this call's rows, in output order, and stores the RGBA it returns.
-    pub fn fill_pointwise(&self, out: &mut [u8], mut pixel: impl FnMut(usize) -> [u8; 4]) {
-        let width = self.region.output_width() as usize;
-        for (row, j) in out.chunks_exact_mut(width * 4).zip(self.rows()) {
-            let y = self.region.source_row(j);
-            for (i, px) in row.as_chunks_mut::<4>().0.iter_mut().enumerate() {
-                *px = pixel(self.index(self.region.source_column(i as u32), y));
-            }
-        }
     }
 
     fn param_value(&self, name: &str) -> (f64, &ParamSpecKind) {
@@ -533,13 +649,134 @@ impl<'a> RenderInput<'a> {
         let packed = self.param_value(name).0 as u32;
         [(packed >> 16) as u8, (packed >> 8) as u8, packed as u8]
     }
+
+    /// The text of path parameter `name` (empty means none).
+    pub fn path(&self, name: &str) -> &'a str {
+        match self.param_value(name) {
+            (_, ParamSpecKind::Path { .. }) => {
+                let i = self.spec.params.iter().position(|p| p.name == name).unwrap_or(0);
+                self.texts.get(i).copied().unwrap_or("")
+            }
+            _ => panic!("parameter '{name}' of effect '{}' is not a path", self.spec.name),
+        }
+    }
 }
 
-/// The loop of [`RenderInput::fill_relit`].
-struct FillRelit<'i, 'a, 'o, F> {
+impl<'a> RenderInput<'a> {
+    /// The light direction (lu, lv, lw), unit length, lw ≥ 0; +lu right, +lv up.
+    pub fn light(&self) -> [f32; 3] {
+        self.light
+    }
+
+    /// The folded weights of the frame's light.
+    pub fn weights(&self) -> &FoldedWeights {
+        &self.weights
+    }
+
+    /// The folded weights of another light (lu, lv), computed by the host for this map's
+    /// basis and quantisation.
+    pub fn weights_for(&self, lu: f32, lv: f32) -> Result<FoldedWeights, String> {
+        let host = self.host.ok_or("the host offers no light weights")?;
+        let function = host.light_weights.ok_or("the host offers no light weights")?;
+        let mut out = abi::FoldedWeights::default();
+        match function(host.context, lu, lv, &mut out) {
+            abi::STATUS_OK if out.terms as usize == self.model.terms => Ok(FoldedWeights(out)),
+            status => Err(format!("the host could not compute light weights (status {status})")),
+        }
+    }
+
+    /// The region of the frame.
+    pub fn region(&self) -> Region {
+        self.region
+    }
+
+    /// The output rows of the region this call renders.
+    pub fn rows(&self) -> Range<u32> {
+        self.rows.clone()
+    }
+
+    /// Fills `out` for a pointwise effect that starts from the relit colour: calls
+    /// `pixel(index, rgb)` for every output pixel of this call's rows, in output order, with
+    /// the pixel's map index and its relit colour under `weights` (as [`Self::relit_rgb`]
+    /// gives it), and stores the RGBA it returns.
+    ///
+    /// The relighting runs a span of pixels at a time in vectorised loops, and the whole loop,
+    /// `pixel` included, is compiled for AVX2 where the processor has it, so an effect built on
+    /// this costs what the same code built into the host costs (`cargo bench -p ptm-transforms
+    /// --bench plugin_overhead`).
+    pub fn fill_relit(
+        &self,
+        out: &mut [u8],
+        weights: &FoldedWeights,
+        mut pixel: impl FnMut(usize, [f32; 3]) -> [u8; 4],
+    ) {
+        let pixel = |i, [rgb]: [[f32; 3]; 1]| pixel(i, rgb);
+        crate::simd::dispatch(FillRelit { input: self, out, weights: [weights], brightness: false, pixel });
+    }
+
+    /// [`Self::fill_relit`] under `N` lights at once: `pixel(index, [rgb_0, …, rgb_N−1])`
+    /// receives the pixel's relit colour under each of `weights`, computed in the same
+    /// vectorised span loops. For effects that compare lights (a raking pair, the change
+    /// between two lights): much faster than calling [`Self::relit_rgb`] per pixel and light.
+    pub fn fill_relit_lights<const N: usize>(
+        &self,
+        out: &mut [u8],
+        weights: [&FoldedWeights; N],
+        pixel: impl FnMut(usize, [[f32; 3]; N]) -> [u8; 4],
+    ) {
+        crate::simd::dispatch(FillRelit { input: self, out, weights, brightness: false, pixel });
+    }
+
+    /// Like [`Self::fill_relit_lights`], with each pixel's brightness under each light (as
+    /// [`Self::brightness`] gives it) instead of its colour: for analyses of how the surface
+    /// responds to light, where colour does not matter.
+    pub fn fill_brightness_lights<const N: usize>(
+        &self,
+        out: &mut [u8],
+        weights: [&FoldedWeights; N],
+        mut pixel: impl FnMut(usize, [f32; N]) -> [u8; 4],
+    ) {
+        let pixel = |i, rgb: [[f32; 3]; N]| pixel(i, rgb.map(|c| c[0]));
+        crate::simd::dispatch(FillRelit { input: self, out, weights, brightness: true, pixel });
+    }
+
+    /// Fills `out` for a pointwise effect: calls `pixel(index)` with the map index of every
+    /// output pixel of this call's rows, in output order, and stores the RGBA it returns.
+    pub fn fill_pointwise(&self, out: &mut [u8], mut pixel: impl FnMut(usize) -> [u8; 4]) {
+        let width = self.region.output_width() as usize;
+        for (row, j) in out.chunks_exact_mut(width * 4).zip(self.rows()) {
+            let y = self.region.source_row(j);
+            for (i, px) in row.as_chunks_mut::<4>().0.iter_mut().enumerate() {
+                *px = pixel(self.index(self.region.source_column(i as u32), y));
+            }
+        }
+    }
+
+    /// (ABI 1.1) Fills `out` for a scalar effect: calls `value(index)` with the map index of
+    /// every output pixel of this call's rows, in output order, and stores what it returns.
+    pub fn fill_scalar(&self, out: &mut [f32], mut value: impl FnMut(usize) -> f32) {
+        let width = self.region.output_width() as usize;
+        for (row, j) in out.chunks_exact_mut(width).zip(self.rows()) {
+            let y = self.region.source_row(j);
+            for (i, v) in row.iter_mut().enumerate() {
+                *v = value(self.index(self.region.source_column(i as u32), y));
+            }
+        }
+    }
+
+    /// What [`PluginEffect::prepare`] made for these parameter values, if it made a `T`.
+    pub fn state<T: std::any::Any>(&self) -> Option<&'a T> {
+        self.state.and_then(|s| s.downcast_ref::<T>())
+    }
+}
+
+/// The loop of [`RenderInput::fill_relit_lights`] (and so of [`RenderInput::fill_relit`]).
+struct FillRelit<'i, 'a, 'o, F, const N: usize> {
     input: &'i RenderInput<'a>,
     out: &'o mut [u8],
-    weights: &'i Weights,
+    weights: [&'i FoldedWeights; N],
+    /// Brightness in the first of the three values instead of the colour.
+    brightness: bool,
     pixel: F,
 }
 
@@ -547,25 +784,26 @@ struct FillRelit<'i, 'a, 'o, F> {
 /// effect's own loop.
 const SPAN: usize = 256;
 
-impl<F: FnMut(usize, [f32; 3]) -> [u8; 4]> crate::simd::PixelLoop for FillRelit<'_, '_, '_, F> {
+impl<F: FnMut(usize, [[f32; 3]; N]) -> [u8; 4], const N: usize> crate::simd::PixelLoop for FillRelit<'_, '_, '_, F, N> {
     #[inline(always)]
     fn run(self) {
-        let Self { input, out, weights, mut pixel } = self;
+        let Self { input, out, weights, brightness, mut pixel } = self;
         let region = input.region;
         let width = region.output_width() as usize;
         let step = region.step as usize;
         let mut gather = [[0u8; SPAN]; abi::MAX_TERMS];
-        let mut rgb = [[0.0f32; SPAN]; 3];
+        let mut rgb = [[[0.0f32; SPAN]; 3]; N];
         for (row, j) in out.chunks_exact_mut(width * 4).zip(input.rows()) {
             let y = region.source_row(j);
             for (c, span) in row.chunks_mut(SPAN * 4).enumerate() {
                 let first = input.index(region.source_column((c * SPAN) as u32), y);
                 let count = span.len() / 4;
-                input.relit_span(weights, (first, step, count), &mut gather, &mut rgb);
-                let [r, g, b] = &rgb;
+                for (light, w) in rgb.iter_mut().zip(weights) {
+                    input.relit_span(w, (first, step, count), brightness, &mut gather, light);
+                }
                 // Whole `[u8; 4]` stores: they compile to vector stores, a byte copy per pixel does not.
                 for (i, px) in span.as_chunks_mut::<4>().0.iter_mut().enumerate() {
-                    *px = pixel(first + i * step, [r[i], g[i], b[i]]);
+                    *px = pixel(first + i * step, std::array::from_fn(|l| [rgb[l][0][i], rgb[l][1][i], rgb[l][2][i]]));
                 }
             }
         }
@@ -580,8 +818,9 @@ impl RenderInput<'_> {
     #[inline(always)]
     fn relit_span(
         &self,
-        weights: &Weights,
+        weights: &FoldedWeights,
         (first, step, count): (usize, usize, usize),
+        brightness: bool,
         gather: &mut [[u8; SPAN]; abi::MAX_TERMS],
         rgb: &mut [[f32; SPAN]; 3],
     ) {
@@ -604,6 +843,13 @@ impl RenderInput<'_> {
         let [r, g, b] = rgb;
         let (r, g, b) = (&mut r[..count], &mut g[..count], &mut b[..count]);
         match (self.model.layout, self.model.rgb) {
+            (Layout::Rgb, _) if brightness => {
+                for i in 0..count {
+                    r[i] = (r[i] + g[i] + b[i]) * (1.0 / 3.0);
+                }
+            }
+            // The luminance function's value is the brightness.
+            _ if brightness => {}
             (Layout::Rgb, _) => {}
             (Layout::Lrgb, Some(colour)) => {
                 let [g0, g1, g2, ..] = gather;

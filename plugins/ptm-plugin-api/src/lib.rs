@@ -44,8 +44,11 @@ mod export;
 mod simd;
 pub mod testing;
 
+#[allow(deprecated)]
+pub use author::Weights;
 pub use author::{
-    Basis, EffectSpec, Layout, Locality, ParamSpec, ParamSpecKind, PluginEffect, Region, RenderInput, Weights, to_byte,
+    Basis, Coefficients, ColourMap, EffectSpec, FoldedWeights, Layout, Locality, Output, ParamSpec, ParamSpecKind,
+    PluginEffect, PrepareInput, Quantisation, Region, RenderInput, State, to_byte,
 };
 pub use export::{ExportCell, Plugin};
 

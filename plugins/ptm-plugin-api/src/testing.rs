@@ -83,6 +83,31 @@ impl TestModel {
         params: &[(&str, f64)],
         step: u32,
     ) -> Result<Vec<u8>, String> {
+        self.run(effect, (lu, lv), params, step, false).map(|(rgba, _)| rgba)
+    }
+
+    /// (ABI 1.1) Renders a scalar effect ([`crate::EffectSpec::scalar`]) over the whole map:
+    /// the values it computes, one per pixel, before the host's colour map.
+    pub fn render_scalar(
+        &self,
+        effect: impl PluginEffect,
+        lu: f32,
+        lv: f32,
+        params: &[(&str, f64)],
+    ) -> Result<Vec<f32>, String> {
+        self.run(effect, (lu, lv), params, 1, true).map(|(_, values)| values)
+    }
+
+    /// Calls `effect` as the host does: prepare, render, release. Path parameters get their
+    /// defaults.
+    fn run(
+        &self,
+        effect: impl PluginEffect,
+        (lu, lv): (f32, f32),
+        params: &[(&str, f64)],
+        step: u32,
+        scalar: bool,
+    ) -> Result<(Vec<u8>, Vec<f32>), String> {
         let step = step.max(1);
         let spec = effect.spec();
         let values: Vec<f64> = spec
@@ -97,9 +122,19 @@ impl TestModel {
                     ParamSpecKind::Colour { default: [r, g, b] } => {
                         f64::from(u32::from(*r) << 16 | u32::from(*g) << 8 | u32::from(*b))
                     }
+                    ParamSpecKind::Path { .. } => 0.0,
                 })
             })
             .collect();
+        let texts: Vec<std::ffi::CString> = spec
+            .params
+            .iter()
+            .map(|p| match &p.kind {
+                ParamSpecKind::Path { default } => std::ffi::CString::new(default.as_str()).unwrap_or_default(),
+                _ => std::ffi::CString::default(),
+            })
+            .collect();
+        let texts: Vec<*const std::ffi::c_char> = texts.iter().map(|t| t.as_ptr()).collect();
         let plugin = crate::Plugin::new("test", "0").effect(effect);
         let cell = crate::ExportCell::new();
         let descriptor = cell.descriptor(abi::ABI_VERSION, || plugin);
@@ -142,7 +177,9 @@ impl TestModel {
         };
         let lw = (1.0 - lu * lu - lv * lv).max(0.0).sqrt();
         let (columns, rows) = (self.width.div_ceil(step), self.height.div_ceil(step));
-        let mut out = vec![0u8; columns as usize * rows as usize * 4];
+        let pixels = columns as usize * rows as usize;
+        let mut out = if scalar { Vec::new() } else { vec![0u8; pixels * 4] };
+        let mut values_out = if scalar { vec![0.0f32; pixels] } else { Vec::new() };
         let mut error = [0u8; 1024];
         let request = abi::RenderRequest {
             struct_size: size_of::<abi::RenderRequest>(),
@@ -154,19 +191,46 @@ impl TestModel {
             row_count: rows,
             params: values.as_ptr(),
             param_count: values.len(),
-            out: out.as_mut_ptr(),
+            out: if scalar { std::ptr::null_mut() } else { out.as_mut_ptr() },
             out_len: out.len(),
             error: error.as_mut_ptr(),
             error_capacity: error.len(),
             host: &host,
+            texts: texts.as_ptr(),
+            state: std::ptr::null(),
+            scalar_out: if scalar { values_out.as_mut_ptr() } else { std::ptr::null_mut() },
+            scalar_len: if scalar { values_out.len() } else { 0 },
         };
-        let render = entry.render.ok_or("no render function")?;
-        match render(entry.instance, &request) {
-            abi::STATUS_OK => Ok(out),
-            status => {
-                let len = error.iter().position(|&b| b == 0).unwrap_or(0);
-                Err(format!("status {status}: {}", String::from_utf8_lossy(&error[..len])))
+        let failed = |status, error: &[u8]| {
+            let len = error.iter().position(|&b| b == 0).unwrap_or(0);
+            format!("status {status}: {}", String::from_utf8_lossy(&error[..len]))
+        };
+        // The host's order: prepare for these values, render, release.
+        let mut state = std::ptr::null();
+        if let Some(prepare) = entry.prepare {
+            let prepare_request = abi::PrepareRequest {
+                struct_size: size_of::<abi::PrepareRequest>(),
+                model: &model,
+                params: values.as_ptr(),
+                param_count: values.len(),
+                texts: texts.as_ptr(),
+                error: error.as_mut_ptr(),
+                error_capacity: error.len(),
+            };
+            let status = prepare(entry.instance, &prepare_request, &mut state);
+            if status != abi::STATUS_OK {
+                return Err(failed(status, &error));
             }
+        }
+        let request = abi::RenderRequest { state, error: error.as_mut_ptr(), ..request };
+        let render = entry.render.ok_or("no render function")?;
+        let status = render(entry.instance, &request);
+        if let (Some(release), false) = (entry.release, state.is_null()) {
+            release(entry.instance, state);
+        }
+        match status {
+            abi::STATUS_OK => Ok((out, values_out)),
+            status => Err(failed(status, &error)),
         }
     }
 }

@@ -76,5 +76,8 @@ pub fn run(args: Args) -> Result<()> {
     let renderer = Renderer::new(registry.lookup(&args.effect)?.clone(), Arc::clone(&map), &params)?;
     let region = Region::full(&map);
     let rgba = renderer.render(&Frame { light: args.light, region })?;
+    if let Some(warning) = renderer.take_warning() {
+        eprintln!("ptm: warning: {warning}");
+    }
     super::save_png(&args.output, region.output_width(), region.output_height(), rgba)
 }

@@ -2,17 +2,20 @@
 //! parameterised, parallelised and rendered like a built-in.
 #![allow(unsafe_code)]
 
-use std::ffi::c_void;
+use std::ffi::{CString, c_char, c_void};
 use std::ops::Range;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 use ptm_core::{Basis, Layout, Light, NORMAL_ONE, QuantConvention, ReflectanceMap};
 use ptm_plugin_api::abi;
 
-use super::validate::RawEffect;
-use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamKind, ParamValue, Params, Prepared};
+use super::validate::{RawEffect, SCALAR_PARAMS, ScalarOutput};
+use crate::colour_map::{ColourMap, ScalarRange};
+
+use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, ParamKind, ParamValue, Params, Prepared};
 
 /// Bytes of the buffer a plugin writes its error message into.
 const ERROR_CAPACITY: usize = 2048;
@@ -33,6 +36,32 @@ struct Callable {
     needs_normals: bool,
     /// Held during each call of an effect that is not thread-safe.
     serial: Option<Mutex<()>>,
+    /// The parameters the plugin declared (the first of the effect's; the host's scalar
+    /// parameters follow them).
+    own_params: usize,
+    /// ABI 1.1: scalar output, coloured here.
+    scalar: Option<ScalarOutput>,
+    /// ABI 1.1: the prepare step and the release of what it makes.
+    prepare: Option<(abi::PrepareFn, Option<abi::ReleaseFn>)>,
+}
+
+impl Callable {
+    /// The error of a call that returned `status` with `error` in its message buffer.
+    fn failure(&self, status: abi::Status, error: &[u8]) -> EffectError {
+        let len = error.iter().position(|&b| b == 0).unwrap_or(error.len());
+        let message = String::from_utf8_lossy(&error[..len]);
+        let message = if message.trim().is_empty() { "no message".into() } else { message };
+        let what = match status {
+            abi::STATUS_ERROR => format!("{message}"),
+            abi::STATUS_PANICKED => format!("the plugin {message}"),
+            abi::STATUS_BAD_REQUEST => format!("the plugin refused the request: {message}"),
+            other => format!("the plugin returned the unknown status {other}: {message}"),
+        };
+        EffectError::Failed {
+            effect: self.name.clone(),
+            message: format!("{what} [plugin {}]", self.origin.path.display()),
+        }
+    }
 }
 
 // SAFETY: `instance` is an opaque pointer into the plugin's static data, which the host never
@@ -59,11 +88,16 @@ pub(crate) fn adapt(raw: RawEffect, origin: Arc<Origin>) -> Arc<dyn Effect> {
         description.push(' ');
     }
     description.push_str(&format!("(Plugin '{}', {}.)", origin.plugin, origin.path.display()));
+    let own_params = raw.params.len();
+    let mut params = raw.params;
+    if let Some(scalar) = raw.scalar {
+        params.extend(scalar_params(scalar));
+    }
     let info = EffectInfo {
         name: raw.name.clone(),
         label: raw.label,
         description,
-        params: raw.params,
+        params,
         follows_light: raw.flags & abi::FLAG_FOLLOWS_LIGHT != 0,
         locality,
     };
@@ -74,6 +108,9 @@ pub(crate) fn adapt(raw: RawEffect, origin: Arc<Origin>) -> Arc<dyn Effect> {
         instance: raw.instance,
         needs_normals: raw.flags & abi::FLAG_NEEDS_NORMALS != 0,
         serial: (!thread_safe).then(|| Mutex::new(())),
+        own_params,
+        scalar: raw.scalar,
+        prepare: raw.prepare,
     };
     Arc::new(AdaptedEffect { info, callable: Arc::new(callable) })
 }
@@ -84,12 +121,26 @@ impl Effect for AdaptedEffect {
     }
 
     fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
-        let values = self
-            .info
-            .params
-            .iter()
-            .map(|d| encode(&d.kind, params.get(&d.name).unwrap_or(&d.default)))
-            .collect::<Vec<f64>>();
+        let own = &self.info.params[..self.callable.own_params];
+        let values =
+            own.iter().map(|d| encode(&d.kind, params.get(&d.name).unwrap_or(&d.default))).collect::<Vec<f64>>();
+        // Path values as C strings (a NUL inside a path cannot be passed: refused here).
+        let mut text_storage = Vec::new();
+        for d in own {
+            let text = match (&d.kind, params.get(&d.name).unwrap_or(&d.default)) {
+                (ParamKind::Path, ParamValue::Path(p)) => {
+                    Some(CString::new(p.as_str()).map_err(|_| EffectError::Failed {
+                        effect: self.info.name.clone(),
+                        message: format!("the path of parameter '{}' contains a NUL byte", d.name),
+                    })?)
+                }
+                _ => None,
+            };
+            text_storage.push(text);
+        }
+        let texts: Vec<*const c_char> =
+            text_storage.iter().map(|t| t.as_ref().map_or(std::ptr::null(), |t| t.as_ptr())).collect();
+        let range = self.callable.scalar.and_then(|_| crate::colour_map::scalar_choice(&self.info, params));
         let coefficient_planes: Vec<*const u8> = map.planes().iter().map(|p| p.as_ptr()).collect();
         let rgb_planes: Vec<*const u8> = map.albedo().iter().map(|p| p.as_ptr()).collect();
         let normal_planes: Vec<*const i16> = if self.callable.needs_normals {
@@ -130,14 +181,67 @@ impl Effect for AdaptedEffect {
             normal_plane_count: normal_planes.len(),
             normal_one: NORMAL_ONE,
         };
-        Ok(Box::new(PreparedPlugin {
+        let mut prepared = PreparedPlugin {
             callable: Arc::clone(&self.callable),
             map: Arc::clone(map),
             values,
             model,
             _planes: (coefficient_planes, rgb_planes, normal_planes),
-        }))
+            texts,
+            _text_storage: text_storage,
+            state: std::ptr::null(),
+            range,
+            non_finite: AtomicUsize::new(0),
+        };
+        if let Some((prepare, _)) = self.callable.prepare {
+            let mut error = [0u8; ERROR_CAPACITY];
+            let request = abi::PrepareRequest {
+                struct_size: size_of::<abi::PrepareRequest>(),
+                model: &prepared.model,
+                params: if prepared.values.is_empty() { std::ptr::null() } else { prepared.values.as_ptr() },
+                param_count: prepared.values.len(),
+                texts: prepared.texts_ptr(),
+                error: error.as_mut_ptr(),
+                error_capacity: error.len(),
+            };
+            let mut state = std::ptr::null();
+            let status = {
+                let _turn = self.callable.serial.as_ref().map(|m| m.lock().unwrap_or_else(|p| p.into_inner()));
+                // The call: `request` points into `prepared` and this frame, alive for it;
+                // `state` is a writable local. The plugin follows ABI 1.1 (it exports
+                // `prepare`, which 1.0 descriptors cannot) and does not unwind.
+                prepare(self.callable.instance, &request, &mut state)
+            };
+            if status != abi::STATUS_OK {
+                return Err(self.callable.failure(status, &error));
+            }
+            prepared.state = state;
+        }
+        Ok(Box::new(prepared))
     }
+}
+
+/// The host's parameters of a scalar effect: the colour map and the values at its two ends,
+/// with limits four spans beyond the plugin's range on either side.
+fn scalar_params(scalar: ScalarOutput) -> [ParamDesc; 3] {
+    let [map, low, high] = SCALAR_PARAMS;
+    let names: Vec<&str> = ColourMap::ALL.iter().map(|m| m.name()).collect();
+    let default = ColourMap::ALL.iter().position(|m| *m == scalar.colour_map).unwrap_or(0);
+    let span = scalar.max - scalar.min;
+    let (lo, hi, step) = (scalar.min - 4.0 * span, scalar.max + 4.0 * span, span / 100.0);
+    [
+        ParamDesc::choice(map, "Colour map", "How the effect's values are coloured.", &names, default),
+        ParamDesc::float(
+            low,
+            "Range from",
+            "The value shown in the first colour of the map.",
+            lo,
+            hi,
+            step,
+            scalar.min,
+        ),
+        ParamDesc::float(high, "Range to", "The value shown in the last colour of the map.", lo, hi, step, scalar.max),
+    ]
 }
 
 /// A parameter value as the ABI passes it (see `ptm_plugin_api::abi::PARAM_*`).
@@ -150,7 +254,7 @@ fn encode(kind: &ParamKind, value: &ParamValue) -> f64 {
             options.iter().position(|o| o == v).unwrap_or(0) as f64
         }
         (_, ParamValue::Colour([r, g, b])) => f64::from(u32::from(*r) << 16 | u32::from(*g) << 8 | u32::from(*b)),
-        // Plugins declare no path parameters; resolved values always match their kind.
+        // Paths travel as texts (`texts`); resolved values always match their kind.
         _ => 0.0,
     }
 }
@@ -163,11 +267,38 @@ struct PreparedPlugin {
     /// Points into `map` and `_planes`, both owned here and unchanged while this lives.
     model: abi::ModelView,
     _planes: (Vec<*const u8>, Vec<*const u8>, Vec<*const i16>),
+    /// Per own parameter: its path text or null; points into `_text_storage`.
+    texts: Vec<*const c_char>,
+    _text_storage: Vec<Option<CString>>,
+    /// What the plugin's prepare made (ABI 1.1), released on drop; null if nothing.
+    state: *const c_void,
+    /// Scalar effects: the colour map and range the values are shown with.
+    range: Option<(ColourMap, ScalarRange)>,
+    /// Values that were not finite since the last frame's report.
+    non_finite: AtomicUsize,
 }
 
-// SAFETY: the raw pointers in `model` and `_planes` point into the immutable planes of the
-// `Arc<ReflectanceMap>` held here and into the pointer vectors held here; nothing writes through
-// them, so sharing across threads is sound.
+impl PreparedPlugin {
+    /// The texts array for a request: null when no parameter is a path.
+    fn texts_ptr(&self) -> *const *const c_char {
+        if self.texts.iter().all(|t| t.is_null()) { std::ptr::null() } else { self.texts.as_ptr() }
+    }
+}
+
+impl Drop for PreparedPlugin {
+    fn drop(&mut self) {
+        if let (Some((_, Some(release))), false) = (self.callable.prepare, self.state.is_null()) {
+            // The state was made by this effect's prepare and is released once, here; no
+            // render with it can be running (they borrow `self`).
+            release(self.callable.instance, self.state);
+        }
+    }
+}
+
+// SAFETY: the raw pointers in `model`, `_planes` and `texts` point into the immutable planes of
+// the `Arc<ReflectanceMap>` held here and into vectors and strings held here; nothing writes
+// through them, so sharing across threads is sound. `state` belongs to the plugin, which is
+// given it only for effects it declared thread-safe or under the `serial` lock.
 unsafe impl Send for PreparedPlugin {}
 // SAFETY: as above.
 unsafe impl Sync for PreparedPlugin {}
@@ -212,6 +343,7 @@ impl Prepared for PreparedPlugin {
             light_weights: Some(host_light_weights),
         };
         let mut error = [0u8; ERROR_CAPACITY];
+        let mut scalars = if self.range.is_some() { vec![0.0f32; out.len() / 4] } else { Vec::new() };
         let request = abi::RenderRequest {
             struct_size: size_of::<abi::RenderRequest>(),
             model: &self.model,
@@ -233,6 +365,10 @@ impl Prepared for PreparedPlugin {
             error: error.as_mut_ptr(),
             error_capacity: error.len(),
             host: &host,
+            texts: self.texts_ptr(),
+            state: self.state,
+            scalar_out: if scalars.is_empty() { std::ptr::null_mut() } else { scalars.as_mut_ptr() },
+            scalar_len: scalars.len(),
         };
         let call = self.callable.render;
         let status = {
@@ -240,26 +376,33 @@ impl Prepared for PreparedPlugin {
             // its own panics, so calling it again is fine.
             let _turn = self.callable.serial.as_ref().map(|m| m.lock().unwrap_or_else(|p| p.into_inner()));
             // The call: `request` and everything it points to live on this stack frame or in
-            // `self` for its duration; `out` is exclusively borrowed. The plugin follows the ABI
-            // (version checked at load) and does not unwind (the export macro catches panics; an
-            // escaping panic from a hand-written plugin aborts rather than unwinding, Rust ≥ 1.81).
+            // `self` for its duration; `out` and `scalars` are exclusively borrowed. The plugin
+            // follows the ABI (version checked at load; a 1.0 plugin reads only the request's
+            // first fields, which are 1.0's) and does not unwind (the export macro catches
+            // panics; an escaping panic from a hand-written plugin aborts rather than
+            // unwinding, Rust ≥ 1.81).
             call(self.callable.instance, &request)
         };
-        if status == abi::STATUS_OK {
-            return Ok(());
+        if status != abi::STATUS_OK {
+            return Err(self.callable.failure(status, &error));
         }
-        let len = error.iter().position(|&b| b == 0).unwrap_or(error.len());
-        let message = String::from_utf8_lossy(&error[..len]);
-        let message = if message.trim().is_empty() { "no message".into() } else { message };
-        let what = match status {
-            abi::STATUS_ERROR => format!("{message}"),
-            abi::STATUS_PANICKED => format!("the plugin {message}"),
-            abi::STATUS_BAD_REQUEST => format!("the plugin refused the render request: {message}"),
-            other => format!("the plugin returned the unknown status {other}: {message}"),
-        };
-        Err(EffectError::Failed {
-            effect: self.callable.name.clone(),
-            message: format!("{what} [plugin {}]", self.callable.origin.path.display()),
+        if let Some((colour_map, range)) = self.range {
+            let bad = colour_map.fill(&scalars, range, out);
+            if bad > 0 {
+                self.non_finite.fetch_add(bad, Ordering::Relaxed);
+            }
+        }
+        Ok(())
+    }
+
+    fn take_warning(&self) -> Option<String> {
+        let bad = self.non_finite.swap(0, Ordering::Relaxed);
+        (bad > 0).then(|| {
+            format!(
+                "effect '{}' computed {bad} value(s) that are not numbers (NaN or infinite), shown in magenta [plugin {}]",
+                self.callable.name,
+                self.callable.origin.path.display()
+            )
         })
     }
 }

@@ -38,6 +38,38 @@ pub(crate) struct RawEffect {
     pub(crate) flags: u32,
     pub(crate) instance: *const c_void,
     pub(crate) render: RenderFn,
+    /// ABI 1.1: scalar output, coloured by the host; `None` for colour output.
+    pub(crate) scalar: Option<ScalarOutput>,
+    /// ABI 1.1: the prepare step and its release, if the effect has them.
+    pub(crate) prepare: Option<(abi::PrepareFn, Option<abi::ReleaseFn>)>,
+}
+
+/// How a scalar effect's values are coloured by default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct ScalarOutput {
+    pub(crate) min: f32,
+    pub(crate) max: f32,
+    pub(crate) colour_map: crate::colour_map::ColourMap,
+}
+
+/// The parameters the host adds to a scalar effect (so a plugin may not declare them).
+pub(crate) use crate::colour_map::SCALAR_PARAMS;
+
+/// Reads a structure of which the plugin filled `size` bytes: the fields past them (added by a
+/// later minor version than the plugin's) are zero, which every structure of the ABI defines
+/// as "absent" (null pointers, no function, 0 values).
+///
+/// # Safety
+/// `ptr` must point at `size` readable bytes, and `T` must be a `#[repr(C)]` structure of the
+/// ABI, for which all-zero bytes are a valid value.
+unsafe fn read_prefix<T>(ptr: *const T, size: usize) -> T {
+    let mut out = std::mem::MaybeUninit::<T>::zeroed();
+    // SAFETY: at most `size_of::<T>()` bytes are copied from `size` readable bytes into `out`,
+    // which is zeroed beyond; all-zero is a valid `T` by the caller's promise.
+    unsafe {
+        std::ptr::copy_nonoverlapping(ptr.cast::<u8>(), out.as_mut_ptr().cast::<u8>(), size.min(size_of::<T>()));
+        out.assume_init()
+    }
 }
 
 /// Parameter kinds with their upper limits on integers: the ABI carries values as f64, and
@@ -45,6 +77,8 @@ pub(crate) struct RawEffect {
 const INT_LIMIT: f64 = i32::MAX as f64;
 /// Float limits larger than this are a mistake, not a range.
 const FLOAT_LIMIT: f64 = 1e12;
+/// The longest default path a plugin may declare, in bytes.
+const MAX_PATH_LEN: usize = 4096;
 
 /// Reads a NUL-terminated UTF-8 string of at most `max` bytes without scanning further.
 ///
@@ -160,14 +194,15 @@ unsafe fn read_effect(ptr: *const EffectDescriptor, index: usize) -> Result<RawE
     let mut place = format!("effect {index}");
     // SAFETY: non-null by the caller's promise; the size is read before the other fields.
     let size = unsafe { (*ptr).struct_size };
-    if size < size_of::<EffectDescriptor>() {
+    if size < abi::EFFECT_DESCRIPTOR_1_0_SIZE {
         return Err(problem(
             place,
-            format!("its struct_size is {size}, ABI 1.0 needs at least {}", size_of::<EffectDescriptor>()),
+            format!("its struct_size is {size}, ABI 1.0 needs at least {}", abi::EFFECT_DESCRIPTOR_1_0_SIZE),
         ));
     }
-    // SAFETY: the 1.0 fields are present.
-    let e = unsafe { &*ptr };
+    // SAFETY: `size` ≥ the 1.0 size bytes are there (the plugin's own struct); later fields
+    // read as zero: absent.
+    let e = unsafe { read_prefix(ptr, size) };
     // SAFETY: the effect's strings, valid by the caller's promise.
     let name = unsafe { bounded_str(e.name, abi::MAX_NAME_LEN, &place, "effect name") }?;
     check_name(&name, &place, "effect name")?;
@@ -201,7 +236,32 @@ unsafe fn read_effect(ptr: *const EffectDescriptor, index: usize) -> Result<RawE
         }
         params.push(param);
     }
-    Ok(RawEffect { name, label, description, params, flags: e.flags, instance: e.instance, render })
+    let scalar = match e.output {
+        abi::OUTPUT_RGBA => None,
+        abi::OUTPUT_SCALAR => {
+            use crate::colour_map::ColourMap;
+            let colour_map = match e.colour_map {
+                abi::COLOUR_MAP_VIRIDIS => ColourMap::Viridis,
+                abi::COLOUR_MAP_COOL_WARM => ColourMap::CoolWarm,
+                abi::COLOUR_MAP_GREY => ColourMap::Grey,
+                other => return Err(problem(place, format!("unknown colour map {other}"))),
+            };
+            let (min, max) = (e.scalar_min, e.scalar_max);
+            if !(min.is_finite() && max.is_finite() && min < max && (max - min) < FLOAT_LIMIT as f32) {
+                return Err(problem(place, format!("the scalar range {min} to {max} must be finite with min < max")));
+            }
+            if let Some(taken) = params.iter().find(|p| SCALAR_PARAMS.contains(&p.name.as_str())) {
+                return Err(problem(
+                    place,
+                    format!("the parameter name '{}' is the host's for scalar output", taken.name),
+                ));
+            }
+            Some(ScalarOutput { min, max, colour_map })
+        }
+        other => return Err(problem(place, format!("unknown output kind {other}"))),
+    };
+    let prepare = e.prepare.map(|p| (p, e.release));
+    Ok(RawEffect { name, label, description, params, flags: e.flags, instance: e.instance, render, scalar, prepare })
 }
 
 /// # Safety
@@ -209,14 +269,14 @@ unsafe fn read_effect(ptr: *const EffectDescriptor, index: usize) -> Result<RawE
 unsafe fn read_param(ptr: *const ParamDescriptor, place: &str) -> Result<ParamDesc, Problem> {
     // SAFETY: non-null by the caller's promise; the size is read before the other fields.
     let size = unsafe { (*ptr).struct_size };
-    if size < size_of::<ParamDescriptor>() {
+    if size < abi::PARAM_DESCRIPTOR_1_0_SIZE {
         return Err(problem(
             place,
-            format!("its struct_size is {size}, ABI 1.0 needs at least {}", size_of::<ParamDescriptor>()),
+            format!("its struct_size is {size}, ABI 1.0 needs at least {}", abi::PARAM_DESCRIPTOR_1_0_SIZE),
         ));
     }
-    // SAFETY: the 1.0 fields are present.
-    let p = unsafe { &*ptr };
+    // SAFETY: `size` ≥ the 1.0 size bytes are there; later fields read as zero: absent.
+    let p = unsafe { read_prefix(ptr, size) };
     // SAFETY: the parameter's strings, valid by the caller's promise.
     let name = unsafe { bounded_str(p.name, abi::MAX_NAME_LEN, place, "parameter name") }?;
     check_name(&name, place, "parameter name")?;
@@ -277,6 +337,7 @@ unsafe fn read_param(ptr: *const ParamDescriptor, place: &str) -> Result<ParamDe
             ParamKind::Choice { options }
         }
         abi::PARAM_COLOUR => ParamKind::Colour,
+        abi::PARAM_PATH => ParamKind::Path,
         other => return Err(problem(place, format!("unknown parameter kind {other}"))),
     };
     let default = match &kind {
@@ -295,6 +356,15 @@ unsafe fn read_param(ptr: *const ParamDescriptor, place: &str) -> Result<ParamDe
         ParamKind::Colour if integral(p.default) && (0.0..=f64::from(0xFF_FFFFu32)).contains(&p.default) => {
             let packed = p.default as u32;
             crate::ParamValue::Colour([(packed >> 16) as u8, (packed >> 8) as u8, packed as u8])
+        }
+        ParamKind::Path => {
+            let text = if p.default_text.is_null() {
+                String::new()
+            } else {
+                // SAFETY: a string of the descriptor, valid by the caller's promise.
+                unsafe { bounded_str(p.default_text, MAX_PATH_LEN, place, "default path") }?
+            };
+            crate::ParamValue::Path(text)
         }
         _ => return Err(problem(place, format!("the default {} is not a valid value of the parameter", p.default))),
     };
@@ -322,6 +392,7 @@ mod tests {
             default: 1.0,
             options: std::ptr::null(),
             option_count: 0,
+            default_text: std::ptr::null(),
         }
     }
 
@@ -336,6 +407,12 @@ mod tests {
             flags: abi::FLAG_POINTWISE,
             instance: std::ptr::null(),
             render: Some(no_render),
+            output: abi::OUTPUT_RGBA,
+            scalar_min: 0.0,
+            scalar_max: 0.0,
+            colour_map: 0,
+            prepare: None,
+            release: None,
         }
     }
 
@@ -457,6 +534,63 @@ mod tests {
         );
         fails_with("0 options", with_param(|p| p.kind = abi::PARAM_CHOICE));
         fails_with("unknown parameter kind", with_param(|p| p.kind = 17));
+    }
+
+    #[test]
+    fn descriptors_of_abi_1_0_read_with_the_1_1_fields_absent() {
+        let plugin = read_with(|_, e, p| {
+            e.param_count = 1;
+            e.struct_size = abi::EFFECT_DESCRIPTOR_1_0_SIZE;
+            p.struct_size = abi::PARAM_DESCRIPTOR_1_0_SIZE;
+            // Past the 1.0 size: never read, whatever it holds.
+            e.output = 77;
+            e.prepare = Some(no_prepare);
+        })
+        .unwrap();
+        assert_eq!(plugin.effects[0].scalar, None);
+        assert!(plugin.effects[0].prepare.is_none());
+        fails_with("struct_size", |_, e, _| e.struct_size = abi::EFFECT_DESCRIPTOR_1_0_SIZE - 8);
+    }
+
+    #[test]
+    fn scalar_output_is_checked() {
+        let plugin = read_with(|_, e, _| {
+            e.output = abi::OUTPUT_SCALAR;
+            e.scalar_max = 90.0;
+            e.colour_map = abi::COLOUR_MAP_COOL_WARM;
+        })
+        .unwrap();
+        let scalar = plugin.effects[0].scalar.unwrap();
+        assert_eq!((scalar.min, scalar.max, scalar.colour_map), (0.0, 90.0, crate::colour_map::ColourMap::CoolWarm));
+        fails_with("unknown output kind", |_, e, _| e.output = 9);
+        fails_with("unknown colour map", |_, e, _| {
+            e.output = abi::OUTPUT_SCALAR;
+            e.scalar_max = 1.0;
+            e.colour_map = 9;
+        });
+        fails_with("min < max", |_, e, _| e.output = abi::OUTPUT_SCALAR);
+        fails_with("the host's for scalar output", |_, e, p| {
+            e.output = abi::OUTPUT_SCALAR;
+            e.scalar_max = 1.0;
+            e.param_count = 1;
+            p.name = c"range-min".as_ptr();
+        });
+    }
+
+    extern "C" fn no_prepare(_: *const c_void, _: *const abi::PrepareRequest, _: *mut *const c_void) -> abi::Status {
+        abi::STATUS_OK
+    }
+
+    #[test]
+    fn path_parameters_read_their_default_text() {
+        let plugin = read_with(|_, e, p| {
+            e.param_count = 1;
+            p.kind = abi::PARAM_PATH;
+            p.default_text = c"tables/gain.txt".as_ptr();
+        })
+        .unwrap();
+        assert_eq!(plugin.effects[0].params[0].kind, ParamKind::Path);
+        assert_eq!(plugin.effects[0].params[0].default, crate::ParamValue::Path("tables/gain.txt".into()));
     }
 
     #[test]

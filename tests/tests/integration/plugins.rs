@@ -13,15 +13,16 @@ use ptm_transforms::plugin_host::{self, PluginError, PluginEvent, PluginWatcher}
 use ptm_transforms::{EffectError, EffectRegistry, Frame, Locality, ParamValue, Params, Region, Renderer};
 
 /// The example plugins with the effect each provides.
-const EXAMPLES: [(&str, &str); 4] = [
+const EXAMPLES: [(&str, &str); 5] = [
     ("ptm-plugin-template", "exposure"),
     ("ptm-plugin-cavity", "cavity"),
     ("ptm-plugin-light-sensitivity", "light-sensitivity"),
     ("ptm-plugin-raking-pair", "raking-pair"),
+    ("ptm-plugin-slope", "slope"),
 ];
 
 /// The broken fixture plugins.
-const FIXTURES: [&str; 7] = [
+const FIXTURES: [&str; 9] = [
     "ptm-fixture-not-a-plugin",
     "ptm-fixture-abi-major",
     "ptm-fixture-abi-minor",
@@ -29,6 +30,8 @@ const FIXTURES: [&str; 7] = [
     "ptm-fixture-render-error",
     "ptm-fixture-render-panic",
     "ptm-fixture-abi-1-0",
+    "ptm-fixture-scalar-nan",
+    "ptm-fixture-prepare-path",
 ];
 
 /// Builds every plugin of the workspace once per test process (cargo test does not build
@@ -594,4 +597,122 @@ fn ptm_plugin_new_writes_a_crate_that_builds_alone_loads_and_reloads_when_rebuil
     let swapped = plugin_host::swap(&registry, &lib, &["slope-check".into()], effects).unwrap();
     let second = render(&swapped, "slope-check", &map, &Params::default(), &frame).unwrap();
     assert_ne!(first, second, "the edit halves the brightness");
+}
+
+/// Writes a generated `size` × `size` LRGB map as an uncompressed PTM, for command-line tests
+/// that need more rows than the small fixtures (several bands, several threads).
+fn large_ptm(dir: &Path, size: u32) -> PathBuf {
+    let map = ptm_core::synthetic::noise(size, size, ptm_core::Basis::Ptm, ptm_core::Layout::Lrgb, 3).unwrap();
+    let path = dir.join("large.ptm");
+    let registry = ptm_io::Registry::with_builtins();
+    let format = registry.writers().map(|w| w.name()).find(|n| n.contains("LRGB") && !n.contains("JPEG")).unwrap();
+    registry.save(&map, &path, format, &ptm_io::WriteOptions::default()).unwrap();
+    path
+}
+
+#[test]
+fn a_plugin_panic_prints_one_line_not_one_per_thread() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = large_ptm(dir.path(), 512);
+    let output = Command::new(ptm_tests::ptm_binary())
+        .arg("render")
+        .arg(&input)
+        .args(["--effect", "fixture-render-panic", "--plugin"])
+        .arg(library("ptm-fixture-render-panic"))
+        .arg("-o")
+        .arg(dir.path().join("out.png"))
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "one line, not one per worker thread:\n{stderr}");
+    assert!(
+        lines[0].contains("panicked") && lines[0].contains("index out of bounds") && lines[0].contains("src/lib.rs"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_scalar_plugin_is_coloured_by_the_host_with_a_legend_and_counts_non_finite_values() {
+    let mut registry = registry_with("ptm-plugin-slope");
+    plugin_host::load_into(&mut registry, &library("ptm-fixture-scalar-nan")).unwrap();
+    let info = registry.lookup("slope").unwrap().info().clone();
+    let names: Vec<&str> = info.params.iter().map(|p| p.name.as_str()).collect();
+    assert_eq!(names, ["measure", "colour-map", "range-min", "range-max"], "the host adds the colour map and range");
+    assert!(!info.follows_light);
+    let map = dome();
+    let frame = Frame { light: Light::new(0.3, 0.1), region: Region::full(&map) };
+    let renderer =
+        Renderer::new(registry.lookup("slope").unwrap().clone(), Arc::clone(&map), &Params::default()).unwrap();
+    let rgba = renderer.render(&frame).unwrap();
+    assert!(renderer.take_warning().is_none(), "every slope is finite");
+    // The flat rim has slope 0: the first viridis colour; the dome's flanks are steeper.
+    let viridis = ptm_transforms::colour_map::ColourMap::Viridis;
+    assert_eq!(&rgba[..3], &viridis.colour(0.0));
+    assert!(rgba.chunks(4).any(|p| p[..3] != rgba[..3]), "the dome shows");
+    // The user's colour map and range reach the colouring; the legend is the viewer's key.
+    let mut params = Params::default();
+    params.set("colour-map", ParamValue::Choice("grey".into()));
+    params.set("range-max", ParamValue::Float(90.0));
+    let grey = render(&registry, "slope", &map, &params, &frame).unwrap();
+    assert_eq!(&grey[..4], &[0, 0, 0, 255]);
+    let legend = ptm_transforms::colour_map::legend_for(&info, &params).unwrap();
+    assert_eq!((legend.colour_map.name(), legend.range.max), ("grey", 90.0));
+    assert!(ptm_transforms::colour_map::legend_for(registry.lookup("directional").unwrap().info(), &params).is_none());
+
+    // NaN values: drawn magenta, counted once per frame, not an error.
+    let renderer =
+        Renderer::new(registry.lookup("fixture-scalar-nan").unwrap().clone(), Arc::clone(&map), &Params::default())
+            .unwrap();
+    let rgba = renderer.render(&frame).unwrap();
+    let magenta = rgba.chunks(4).filter(|p| p[..3] == ptm_transforms::colour_map::NON_FINITE_COLOUR).count();
+    assert_eq!(magenta, map.pixel_count() / 2);
+    let warning = renderer.take_warning().unwrap();
+    assert!(warning.contains(&format!("{magenta} value(s)")) && warning.contains("fixture-scalar-nan"), "{warning}");
+    assert!(renderer.take_warning().is_none(), "reported once per frame");
+
+    // And on the command line: exit 0, one warning line.
+    let dir = tempfile::tempdir().unwrap();
+    let output = Command::new(ptm_tests::ptm_binary())
+        .arg("render")
+        .arg(fixture("encoded-8x5/LRGB.ptm"))
+        .args(["--effect", "fixture-scalar-nan", "--plugin"])
+        .arg(library("ptm-fixture-scalar-nan"))
+        .arg("-o")
+        .arg(dir.path().join("nan.png"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert_eq!(stderr.matches("ptm: warning:").count(), 1, "{stderr}");
+    assert!(stderr.contains("20 value(s) that are not numbers"), "{stderr}");
+}
+
+#[test]
+fn prepare_runs_once_per_parameter_change_and_paths_reach_the_plugin() {
+    let registry = registry_with("ptm-fixture-prepare-path");
+    let map = dome();
+    let dir = tempfile::tempdir().unwrap();
+    let table = dir.path().join("gain.txt");
+    std::fs::write(&table, "2.0").unwrap();
+    let mut params = Params::default();
+    params.set("gain-file", ParamValue::Path(table.display().to_string()));
+    let renderer =
+        Renderer::new(registry.lookup("fixture-prepare-path").unwrap().clone(), Arc::clone(&map), &params).unwrap();
+    let frame = Frame { light: Light::new(0.2, 0.2), region: Region::full(&map) };
+    let doubled = renderer.render(&frame).unwrap();
+    let plain = render(&registry, "directional", &map, &Params::default(), &frame).unwrap();
+    for (d, p) in doubled.iter().zip(&plain).step_by(4) {
+        assert!(d.abs_diff((u16::from(*p) * 2).min(255) as u8) <= 2, "{d} vs 2 × {p}");
+    }
+    // The file was read in prepare: changing it does not change frames of the same values.
+    std::fs::write(&table, "0.5").unwrap();
+    assert_eq!(renderer.render(&frame).unwrap(), doubled);
+    // A missing file is an error of the parameter change, naming the path.
+    params.set("gain-file", ParamValue::Path(dir.path().join("absent.txt").display().to_string()));
+    let err =
+        Renderer::new(registry.lookup("fixture-prepare-path").unwrap().clone(), Arc::clone(&map), &params).unwrap_err();
+    assert!(err.to_string().contains("absent.txt"), "{err}");
 }

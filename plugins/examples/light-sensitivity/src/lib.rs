@@ -12,7 +12,7 @@
 //! more dot product. Near the rim of the light disc the host pulls sample lights onto the rim,
 //! so the difference uses the distance between the lights actually sampled.
 
-use ptm_plugin_api::{EffectSpec, ParamSpec, PluginEffect, RenderInput, Weights, to_byte};
+use ptm_plugin_api::{EffectSpec, FoldedWeights, ParamSpec, PluginEffect, RenderInput, to_byte};
 
 /// The light-sensitivity effect.
 pub struct LightSensitivity;
@@ -45,12 +45,10 @@ impl PluginEffect for LightSensitivity {
         let gain = input.float("gain");
         let relative = input.choice("measure") == 1;
         let grey = input.choice("palette") == 1;
-        input.fill_pointwise(out, |index| {
-            let gu = input.brightness(index, &d_du);
-            let gv = input.brightness(index, &d_dv);
+        input.fill_brightness_lights(out, [&d_du, &d_dv, input.weights()], |_, [gu, gv, brightness]| {
             let mut amount = (gu * gu + gv * gv).sqrt() / 255.0;
             if relative {
-                amount *= 255.0 / input.brightness(index, input.weights()).max(1.0);
+                amount *= 255.0 / brightness.max(1.0);
             }
             let t = (amount * gain).clamp(0.0, 1.0);
             if grey {
@@ -72,7 +70,7 @@ fn on_disc([u, v]: [f32; 2]) -> [f32; 2] {
 
 /// Weights whose value at a pixel is the derivative of its brightness along the line from
 /// light `a` to light `b`.
-fn derivative(input: &RenderInput<'_>, a: [f32; 2], b: [f32; 2]) -> Result<Weights, String> {
+fn derivative(input: &RenderInput<'_>, a: [f32; 2], b: [f32; 2]) -> Result<FoldedWeights, String> {
     let (a, b) = (on_disc(a), on_disc(b));
     let distance = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
     let wa = input.weights_for(a[0], a[1])?;

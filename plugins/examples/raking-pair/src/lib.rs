@@ -32,9 +32,7 @@ impl PluginEffect for RakingPair {
         let gain = input.float("gain") / 255.0;
         let tint = |name: &str| input.colour(name).map(|c| f32::from(c) * gain);
         let (first_tint, second_tint) = (tint("first"), tint("second"));
-        input.fill_pointwise(out, |index| {
-            let a = input.relit_rgb(index, &first_weights);
-            let b = input.relit_rgb(index, &second_weights);
+        input.fill_relit_lights(out, [&first_weights, &second_weights], |_, [a, b]| {
             let [r, g, b] = [0, 1, 2].map(|c| to_byte(a[c] * first_tint[c] + b[c] * second_tint[c]));
             [r, g, b, 255]
         });
