@@ -70,7 +70,8 @@ impl ColourMap {
         let i = (x as usize).min(stops.len() - 2);
         let f = x - i as f32;
         let (a, b) = (stops[i], stops[i + 1]);
-        [0, 1, 2].map(|c| (f32::from(a[c]) + (f32::from(b[c]) - f32::from(a[c])) * f).round() as u8)
+        let mix = |c: usize| (f32::from(a[c]) + (f32::from(b[c]) - f32::from(a[c])) * f + 0.5) as u8;
+        [mix(0), mix(1), mix(2)]
     }
 
     /// Maps `values` (one per pixel) from `range` onto RGBA8 in `out` (four bytes per value)

@@ -481,6 +481,9 @@ pub struct RenderInput<'a> {
 
 impl<'a> std::ops::Deref for RenderInput<'a> {
     type Target = PrepareInput<'a>;
+    // Inlined into the author's crate, where the pixel loops are instantiated: a call per
+    // field access there keeps the loops from vectorising (the template ran 7× slower).
+    #[inline(always)]
     fn deref(&self) -> &PrepareInput<'a> {
         &self.base
     }
@@ -704,13 +707,8 @@ impl<'a> RenderInput<'a> {
     /// `pixel` included, is compiled for AVX2 where the processor has it, so an effect built on
     /// this costs what the same code built into the host costs (`cargo bench -p ptm-transforms
     /// --bench plugin_overhead`).
-    pub fn fill_relit(
-        &self,
-        out: &mut [u8],
-        weights: &FoldedWeights,
-        mut pixel: impl FnMut(usize, [f32; 3]) -> [u8; 4],
-    ) {
-        let pixel = |i, [rgb]: [[f32; 3]; 1]| pixel(i, rgb);
+    pub fn fill_relit(&self, out: &mut [u8], weights: &FoldedWeights, pixel: impl FnMut(usize, [f32; 3]) -> [u8; 4]) {
+        let pixel = OneLight(pixel);
         crate::simd::dispatch(FillRelit { input: self, out, weights: [weights], brightness: false, pixel });
     }
 
@@ -724,6 +722,7 @@ impl<'a> RenderInput<'a> {
         weights: [&FoldedWeights; N],
         pixel: impl FnMut(usize, [[f32; 3]; N]) -> [u8; 4],
     ) {
+        let pixel = Lights(pixel);
         crate::simd::dispatch(FillRelit { input: self, out, weights, brightness: false, pixel });
     }
 
@@ -734,9 +733,9 @@ impl<'a> RenderInput<'a> {
         &self,
         out: &mut [u8],
         weights: [&FoldedWeights; N],
-        mut pixel: impl FnMut(usize, [f32; N]) -> [u8; 4],
+        pixel: impl FnMut(usize, [f32; N]) -> [u8; 4],
     ) {
-        let pixel = |i, rgb: [[f32; 3]; N]| pixel(i, rgb.map(|c| c[0]));
+        let pixel = Brightness(pixel);
         crate::simd::dispatch(FillRelit { input: self, out, weights, brightness: true, pixel });
     }
 
@@ -780,11 +779,50 @@ struct FillRelit<'i, 'a, 'o, F, const N: usize> {
     pixel: F,
 }
 
+/// The author's per-pixel closure as [`FillRelit`] calls it. The adapters below own the
+/// closure: one reached through a `&mut` (a wrapping closure, or a borrowed one) kept LLVM
+/// from vectorising the pixel loop across pixels, and the template ran 3 to 7 times slower.
+trait PixelFn<const N: usize> {
+    fn call(&mut self, index: usize, lights: [[f32; 3]; N]) -> [u8; 4];
+}
+
+/// `fill_relit`: one light, its colour.
+struct OneLight<F>(F);
+impl<F: FnMut(usize, [f32; 3]) -> [u8; 4]> PixelFn<1> for OneLight<F> {
+    #[inline(always)]
+    fn call(&mut self, index: usize, [rgb]: [[f32; 3]; 1]) -> [u8; 4] {
+        (self.0)(index, rgb)
+    }
+}
+
+/// `fill_relit_lights`: the colour under each light.
+struct Lights<F>(F);
+impl<F: FnMut(usize, [[f32; 3]; N]) -> [u8; 4], const N: usize> PixelFn<N> for Lights<F> {
+    #[inline(always)]
+    fn call(&mut self, index: usize, lights: [[f32; 3]; N]) -> [u8; 4] {
+        (self.0)(index, lights)
+    }
+}
+
+/// `fill_brightness_lights`: the brightness under each light (the first of the three values).
+struct Brightness<F>(F);
+impl<F: FnMut(usize, [f32; N]) -> [u8; 4], const N: usize> PixelFn<N> for Brightness<F> {
+    #[inline(always)]
+    fn call(&mut self, index: usize, lights: [[f32; 3]; N]) -> [u8; 4] {
+        // A loop, not `array::map`: that is a call per pixel in the author's crate.
+        let mut brightness = [0.0; N];
+        for (b, [first, _, _]) in brightness.iter_mut().zip(lights) {
+            *b = first;
+        }
+        (self.0)(index, brightness)
+    }
+}
+
 /// Output pixels relit together: their values stay in L1 between the relighting and the
 /// effect's own loop.
 const SPAN: usize = 256;
 
-impl<F: FnMut(usize, [[f32; 3]; N]) -> [u8; 4], const N: usize> crate::simd::PixelLoop for FillRelit<'_, '_, '_, F, N> {
+impl<F: PixelFn<N>, const N: usize> crate::simd::PixelLoop for FillRelit<'_, '_, '_, F, N> {
     #[inline(always)]
     fn run(self) {
         let Self { input, out, weights, brightness, mut pixel } = self;
@@ -802,8 +840,23 @@ impl<F: FnMut(usize, [[f32; 3]; N]) -> [u8; 4], const N: usize> crate::simd::Pix
                     input.relit_span(w, (first, step, count), brightness, &mut gather, light);
                 }
                 // Whole `[u8; 4]` stores: they compile to vector stores, a byte copy per pixel does not.
-                for (i, px) in span.as_chunks_mut::<4>().0.iter_mut().enumerate() {
-                    *px = pixel(first + i * step, std::array::from_fn(|l| [rgb[l][0][i], rgb[l][1][i], rgb[l][2][i]]));
+                let pixels = span.as_chunks_mut::<4>().0.iter_mut().enumerate();
+                if let [[r, g, b]] = rgb.as_slice() {
+                    // One light: this shape (three flat arrays) is the one LLVM vectorises across
+                    // pixels; the general one below compiles to one pixel at a time.
+                    for (i, px) in pixels {
+                        let mut values = [[0.0; 3]; N];
+                        values[0] = [r[i], g[i], b[i]];
+                        *px = pixel.call(first + i * step, values);
+                    }
+                } else {
+                    for (i, px) in pixels {
+                        let mut values = [[0.0; 3]; N];
+                        for (v, [r, g, b]) in values.iter_mut().zip(&rgb) {
+                            *v = [r[i], g[i], b[i]];
+                        }
+                        *px = pixel.call(first + i * step, values);
+                    }
                 }
             }
         }

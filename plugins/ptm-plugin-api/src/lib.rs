@@ -7,10 +7,18 @@
 //! in an effect becomes an error message in the host, never a crash. The author writes no
 //! `unsafe`.
 //!
+//! A render call sees a [`RenderInput`] (the map, the light as [`FoldedWeights`], the region,
+//! the parameter values); ABI 1.1 adds [`PluginEffect::prepare`] (work per parameter change,
+//! read back as [`RenderInput::state`] through a [`PrepareInput`]), scalar output
+//! ([`EffectSpec::scalar`], [`PluginEffect::render_scalar`], coloured by the host through a
+//! [`ColourMap`]), path parameters and several lights per span
+//! ([`RenderInput::fill_relit_lights`]). [`testing::TestModel`] runs an effect without the host.
+//!
 //! The ABI itself is in [`abi`]: plain C types, a version function the host calls first, and
 //! `struct_size` fields so that structures can grow in later minor versions. Nothing of the
-//! Rust ABI crosses the boundary, so a plugin need not be built with the host's compiler. See
-//! docs/plugins.md for the author's guide.
+//! Rust ABI crosses the boundary, so a plugin need not be built with the host's compiler
+//! version (the crate itself needs Rust 1.95). See docs/plugins.md for the author's guide; a
+//! new plugin starts with `ptm plugin new NAME`.
 //!
 //! ```
 //! use ptm_plugin_api::{EffectSpec, ParamSpec, PluginEffect, RenderInput, to_byte};

@@ -94,7 +94,7 @@ fn new(args: NewArgs) -> Result<()> {
     println!("next:");
     println!("  cd {} && cargo test && cargo build --release", dir.display());
     println!("  ptm plugin check target/release/{library}");
-    println!("  ptm-viewer FILE --plugin target/release/{library}   (rebuilds are reloaded while it runs)");
+    println!("  ptm-viewer FILE --plugin target/release/{library}");
     Ok(())
 }
 

@@ -7,6 +7,11 @@
 //! UTF-8, names unique also against the effects already registered, sane ranges); a library is
 //! never unloaded, because its code may be called for as long as the process lives.
 //!
+//! Before the loader sees a file, `elf` checks that it is a regular file whose ELF headers and
+//! segments lie inside it (a truncated library would crash `dlopen`), and [`resolve`] makes a
+//! bare name mean the file in the current directory. [`PluginWatcher`] reloads rebuilt
+//! libraries (hot reload) and [`swap`] puts their effects in a registry.
+//!
 //! A plugin is native code running with the user's rights: the checks catch mistakes, not
 //! malice. The host loads only the paths the user names (`--plugin`, `--plugin-dir`,
 //! `PTM_PLUGIN_PATH`, the viewer's menu).

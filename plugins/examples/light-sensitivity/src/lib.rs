@@ -86,8 +86,9 @@ pub fn heat(t: f32) -> [u8; 4] {
     let x = t.clamp(0.0, 1.0) * (STOPS.len() - 1) as f32;
     let i = (x as usize).min(STOPS.len() - 2);
     let f = x - i as f32;
-    let [r, g, b] = [0, 1, 2].map(|c| to_byte(STOPS[i][c] + (STOPS[i + 1][c] - STOPS[i][c]) * f));
-    [r, g, b, 255]
+    // Written out, not `[0, 1, 2].map(…)`: that is a call per pixel in the render loop.
+    let mix = |c: usize| to_byte(STOPS[i][c] + (STOPS[i + 1][c] - STOPS[i][c]) * f);
+    [mix(0), mix(1), mix(2), 255]
 }
 
 ptm_plugin_api::export_plugin!(

@@ -33,8 +33,10 @@ impl PluginEffect for RakingPair {
         let tint = |name: &str| input.colour(name).map(|c| f32::from(c) * gain);
         let (first_tint, second_tint) = (tint("first"), tint("second"));
         input.fill_relit_lights(out, [&first_weights, &second_weights], |_, [a, b]| {
-            let [r, g, b] = [0, 1, 2].map(|c| to_byte(a[c] * first_tint[c] + b[c] * second_tint[c]));
-            [r, g, b, 255]
+            // Written out, not `[0, 1, 2].map(…)`: that is a call per pixel, which keeps the
+            // loop from vectorising.
+            let mix = |c: usize| to_byte(a[c] * first_tint[c] + b[c] * second_tint[c]);
+            [mix(0), mix(1), mix(2), 255]
         });
         Ok(())
     }
