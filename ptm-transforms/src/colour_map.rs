@@ -24,6 +24,9 @@ pub enum ColourMap {
     Grey,
 }
 
+/// Colours per map in the table [`ColourMap::fill`] looks values up in.
+pub const FILL_LEVELS: usize = 1024;
+
 /// The colour shown where a value is not finite (NaN or infinite): magenta, in no map.
 pub const NON_FINITE_COLOUR: [u8; 3] = [255, 0, 255];
 
@@ -76,18 +79,30 @@ impl ColourMap {
 
     /// Maps `values` (one per pixel) from `range` onto RGBA8 in `out` (four bytes per value)
     /// and returns how many values were not finite (drawn in [`NON_FINITE_COLOUR`]).
+    ///
+    /// The map is sampled once per call into a table of [`FILL_LEVELS`] colours, so each pixel
+    /// costs a multiply and a lookup (the colours differ from [`Self::colour`] by less than one
+    /// level of 8-bit colour).
     pub fn fill(self, values: &[f32], range: ScalarRange, out: &mut [u8]) -> usize {
+        let top = (FILL_LEVELS - 1) as f32;
+        let table: Vec<[u8; 4]> = (0..FILL_LEVELS)
+            .map(|i| {
+                let [r, g, b] = self.colour(i as f32 / top);
+                [r, g, b, 255]
+            })
+            .collect();
         let span = range.max - range.min;
-        let scale = if span != 0.0 { 1.0 / span } else { 0.0 };
+        let scale = if span != 0.0 { top / span } else { 0.0 };
+        let [r, g, b] = NON_FINITE_COLOUR;
         let mut non_finite = 0;
         for (v, px) in values.iter().zip(out.as_chunks_mut::<4>().0) {
-            let [r, g, b] = if v.is_finite() {
-                self.colour((v - range.min) * scale)
+            *px = if v.is_finite() {
+                // Clamped before the conversion, so the index is always inside the table.
+                table[((v - range.min) * scale).clamp(0.0, top).round_ties_even() as usize]
             } else {
                 non_finite += 1;
-                NON_FINITE_COLOUR
+                [r, g, b, 255]
             };
-            *px = [r, g, b, 255];
         }
         non_finite
     }

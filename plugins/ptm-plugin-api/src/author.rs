@@ -113,7 +113,7 @@ pub struct EffectSpec {
     pub thread_safe: bool,
     /// Whether the output changes when the light moves.
     pub follows_light: bool,
-    /// Whether [`RenderInput::normal`] is needed (the host computes normals only then).
+    /// Whether [`PrepareInput::normal`] is needed (the host computes normals only then).
     pub needs_normals: bool,
     /// Colours, or one number per pixel.
     pub output: Output,
@@ -412,7 +412,7 @@ impl FoldedWeights {
     }
 }
 
-/// How a map's stored bytes become coefficient values ([`RenderInput::coefficients`]).
+/// How a map's stored bytes become coefficient values ([`PrepareInput::coefficients`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quantisation {
     /// HP PTM: value = (byte − bias) · scale.
@@ -421,7 +421,7 @@ pub enum Quantisation {
     Unit,
 }
 
-/// One pixel's coefficient values for one channel ([`RenderInput::coefficients`]); derefs to
+/// One pixel's coefficient values for one channel ([`PrepareInput::coefficients`]); derefs to
 /// a slice of `terms` values.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Coefficients {
@@ -700,7 +700,7 @@ impl<'a> RenderInput<'a> {
 
     /// Fills `out` for a pointwise effect that starts from the relit colour: calls
     /// `pixel(index, rgb)` for every output pixel of this call's rows, in output order, with
-    /// the pixel's map index and its relit colour under `weights` (as [`Self::relit_rgb`]
+    /// the pixel's map index and its relit colour under `weights` (as [`PrepareInput::relit_rgb`]
     /// gives it), and stores the RGBA it returns.
     ///
     /// The relighting runs a span of pixels at a time in vectorised loops, and the whole loop,
@@ -715,7 +715,7 @@ impl<'a> RenderInput<'a> {
     /// [`Self::fill_relit`] under `N` lights at once: `pixel(index, [rgb_0, …, rgb_N−1])`
     /// receives the pixel's relit colour under each of `weights`, computed in the same
     /// vectorised span loops. For effects that compare lights (a raking pair, the change
-    /// between two lights): much faster than calling [`Self::relit_rgb`] per pixel and light.
+    /// between two lights): much faster than calling [`PrepareInput::relit_rgb`] per pixel and light.
     pub fn fill_relit_lights<const N: usize>(
         &self,
         out: &mut [u8],
@@ -727,7 +727,7 @@ impl<'a> RenderInput<'a> {
     }
 
     /// Like [`Self::fill_relit_lights`], with each pixel's brightness under each light (as
-    /// [`Self::brightness`] gives it) instead of its colour: for analyses of how the surface
+    /// [`PrepareInput::brightness`] gives it) instead of its colour: for analyses of how the surface
     /// responds to light, where colour does not matter.
     pub fn fill_brightness_lights<const N: usize>(
         &self,
@@ -865,7 +865,7 @@ impl<F: PixelFn<N>, const N: usize> crate::simd::PixelLoop for FillRelit<'_, '_,
 
 impl RenderInput<'_> {
     /// The relit colour of `count` ≤ [`SPAN`] pixels `step` apart from map index `first` into
-    /// `rgb[0..3][..count]`: the per-span form of [`Self::relit_rgb`], in plain loops over whole
+    /// `rgb[0..3][..count]`: the per-span form of [`PrepareInput::relit_rgb`], in plain loops over whole
     /// slices so that they vectorise (the same shape as the host's built-in kernels, which this
     /// dependency-free crate cannot call).
     #[inline(always)]

@@ -25,7 +25,7 @@ mod elf;
 mod validate;
 mod watch;
 
-pub use watch::{PluginEvent, PluginWatcher};
+pub use watch::{DEFAULT_PATIENCE, DEFAULT_SETTLE, PluginEvent, PluginWatcher};
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
