@@ -170,7 +170,9 @@ fn check(args: CheckArgs) -> Result<()> {
     let effects = plugin.effects.clone();
     // Registered beside the built-ins as `ptm render` would, so that a taken name shows here.
     plugin_host::register(&mut EffectRegistry::with_builtins(), plugin)?;
-    print!("{}", super::effects::listing(&listed));
+    // The listing marks a registry's first effect as the default; here the registry is only
+    // the plugin's, so that mark would be wrong.
+    print!("{}", super::effects::listing(&listed).replacen(", the default)", ")", 1));
     let map = Arc::new(ptm_core::synthetic::noise(args.size, args.size, Basis::Ptm, Layout::Lrgb, 7)?);
     println!("timing on a generated {0} × {0} LRGB map (median of 5 frames after one warm-up):", args.size);
     for effect in effects {
