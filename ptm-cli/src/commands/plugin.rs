@@ -2,6 +2,7 @@
 //! check LIB` loads a library as the host will and prints its effects, their descriptors and a
 //! timing on a generated map: an author's first check.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -90,11 +91,13 @@ fn new(args: NewArgs) -> Result<()> {
         std::fs::write(&path, text).with_context(|| format!("{}: cannot write", path.display()))?;
     }
     let library = format!("{}{}{}", std::env::consts::DLL_PREFIX, name.replace('-', "_"), std::env::consts::DLL_SUFFIX);
-    println!("wrote the plugin crate {name} in {}", dir.display());
-    println!("next:");
-    println!("  cd {} && cargo test && cargo build --release", dir.display());
-    println!("  ptm plugin check target/release/{library}");
-    println!("  ptm-viewer FILE --plugin target/release/{library}");
+    // Written with `?`, not `println!`, which panics on a closed pipe.
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "wrote the plugin crate {name} in {}", dir.display())?;
+    writeln!(out, "next:")?;
+    writeln!(out, "  cd {} && cargo test && cargo build --release", dir.display())?;
+    writeln!(out, "  ptm plugin check target/release/{library}")?;
+    writeln!(out, "  ptm-viewer FILE --plugin target/release/{library}")?;
     Ok(())
 }
 
@@ -155,13 +158,16 @@ fn label(name: &str) -> String {
 
 fn check(args: CheckArgs) -> Result<()> {
     let plugin = plugin_host::load(&args.library)?;
-    println!(
+    // Written with `?`, not `println!`, which panics on a closed pipe.
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
         "{}: plugin '{}' version {}, {} effect(s)",
         plugin.path.display(),
         plugin.name,
         plugin.version,
         plugin.effects.len()
-    );
+    )?;
     let path = plugin.path.clone();
     let mut listed = EffectRegistry::new();
     for effect in &plugin.effects {
@@ -172,9 +178,9 @@ fn check(args: CheckArgs) -> Result<()> {
     plugin_host::register(&mut EffectRegistry::with_builtins(), plugin)?;
     // The listing marks a registry's first effect as the default; here the registry is only
     // the plugin's, so that mark would be wrong.
-    print!("{}", super::effects::listing(&listed).replacen(", the default)", ")", 1));
+    write!(out, "{}", super::effects::listing(&listed).replacen(", the default)", ")", 1))?;
     let map = Arc::new(ptm_core::synthetic::noise(args.size, args.size, Basis::Ptm, Layout::Lrgb, 7)?);
-    println!("timing on a generated {0} × {0} LRGB map (median of 5 frames after one warm-up):", args.size);
+    writeln!(out, "timing on a generated {0} × {0} LRGB map (median of 5 frames after one warm-up):", args.size)?;
     for effect in effects {
         let name = effect.info().name.clone();
         let renderer = Renderer::new(effect, Arc::clone(&map), &Params::default())
@@ -187,13 +193,18 @@ fn check(args: CheckArgs) -> Result<()> {
             let rgba = renderer.render(&frame)?;
             times.push(start.elapsed().as_secs_f64());
             if rgba.chunks_exact(4).all(|p| p == &rgba[..4]) && i == 0 {
-                println!("  {name}: note: the output is one flat colour on this map");
+                writeln!(out, "  {name}: note: the output is one flat colour on this map")?;
             }
         }
         times.remove(0);
         times.sort_by(f64::total_cmp);
         let median = times[times.len() / 2];
-        println!("  {name}: {:.2} ms per frame, {:.0} Mpixel/s", median * 1e3, map.pixel_count() as f64 / median / 1e6);
+        writeln!(
+            out,
+            "  {name}: {:.2} ms per frame, {:.0} Mpixel/s",
+            median * 1e3,
+            map.pixel_count() as f64 / median / 1e6
+        )?;
     }
     Ok(())
 }
