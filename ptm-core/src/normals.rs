@@ -3,11 +3,18 @@
 //! PTM: the light direction that maximises the biquadratic (the paper's eqs. 16–17), with the
 //! robust handling of docs/formats.md §2.3: degenerate and near-flat pixels point up, and when
 //! the polynomial has no maximum inside the unit disc the maximum on the unit circle is used.
-//! That circle maximum is found here by sampling the circle and refining the best bracket by
-//! golden-section search, which needs no quartic solver and finds the global maximum because a
-//! degree-2 trigonometric polynomial has at most two maxima. RGB maps average the three
-//! channel normals. HSH: photometric stereo with three synthetic lights at 45° elevation, as
-//! RTIViewer, Relight and OpenLIME do (docs/formats.md §3.3).
+//! A degree-2 trigonometric polynomial has at most two maxima on the circle, so sampling it at
+//! 32 angles brackets the global one; the reference ([`ptm_normal`]) refines that bracket by
+//! golden-section search. RGB maps average the three channel normals. HSH: photometric stereo
+//! with three synthetic lights at 45° elevation, as RTIViewer, Relight and OpenLIME do
+//! (docs/formats.md §3.3).
+//!
+//! [`NormalMap::compute`] solves blocks of 64 pixels with every step a plain loop over the
+//! block, so that it runs as vector code: the interior maximum as selects in double precision
+//! (the reference's operations in its order, so its decisions are the reference's), then the
+//! pixels that need the circle packed together and solved in single precision (the same 32
+//! samples, then a fixed number of Newton steps instead of the golden section). Bands of
+//! blocks run in parallel.
 
 use crate::{Basis, Light, MAX_TERMS, ReflectanceMap};
 
@@ -44,32 +51,47 @@ impl NormalMap {
         Self { width, height, planes }
     }
 
-    /// Computes the normals of a map (all rows; in parallel with the `parallel` feature).
+    /// Computes the normals of a map: in bands of pixels (in parallel with the `parallel`
+    /// feature), each band in blocks whose loops are vector code (AVX2 when the processor has
+    /// it). The results agree with [`NormalMap::compute_reference`] within 0.5° on every pixel
+    /// (tested on real files, generated maps and random bytes).
     pub fn compute(map: &ReflectanceMap) -> Self {
         let (width, height) = (map.width(), map.height());
-        let w = width as usize;
         let n = map.pixel_count();
         let mut planes = [vec![0i16; n], vec![0i16; n], vec![0i16; n]];
-        let solver = PixelNormals::new(map);
+        let solver = BlockSolver::new(map);
         let [px, py, pz] = &mut planes;
-        let rows = px.chunks_mut(w).zip(py.chunks_mut(w)).zip(pz.chunks_mut(w)).enumerate();
-        type RowPlanes<'p> = ((&'p mut [i16], &'p mut [i16]), &'p mut [i16]);
-        let do_row = |(y, ((rx, ry), rz)): (usize, RowPlanes<'_>)| {
-            for x in 0..w {
-                let q = quantise(solver.normal(y * w + x));
-                rx[x] = q[0];
-                ry[x] = q[1];
-                rz[x] = q[2];
-            }
+        let do_band = |(b, ((bx, by), bz)): (usize, ((&mut [i16], &mut [i16]), &mut [i16]))| {
+            BandRun { solver: &solver, start: b * BAND, out: [bx, by, bz] }.run();
         };
         #[cfg(feature = "parallel")]
         {
             use rayon::prelude::*;
-            rows.par_bridge().for_each(do_row);
+            px.par_chunks_mut(BAND)
+                .zip(py.par_chunks_mut(BAND))
+                .zip(pz.par_chunks_mut(BAND))
+                .enumerate()
+                .for_each(do_band);
         }
         #[cfg(not(feature = "parallel"))]
-        rows.for_each(do_row);
+        px.chunks_mut(BAND).zip(py.chunks_mut(BAND)).zip(pz.chunks_mut(BAND)).enumerate().for_each(do_band);
         Self { width, height, planes }
+    }
+
+    /// The normals by the reference solver, one pixel at a time in double precision, with the
+    /// circle maximum by golden-section search ([`ptm_normal`]): the specification that
+    /// [`NormalMap::compute`] is tested against. About 50 times slower; not for rendering.
+    #[doc(hidden)]
+    pub fn compute_reference(map: &ReflectanceMap) -> Self {
+        let solver = PixelNormals::new(map);
+        let n = map.pixel_count();
+        let mut planes = [Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n)];
+        for i in 0..n {
+            for (p, c) in planes.iter_mut().zip(quantise(solver.normal(i))) {
+                p.push(c);
+            }
+        }
+        Self { width: map.width(), height: map.height(), planes }
     }
 
     /// Pixels per row.
@@ -113,7 +135,8 @@ fn quantise(v: [f64; 3]) -> [i16; 3] {
     v.map(|c| (c.clamp(-1.0, 1.0) * f64::from(NORMAL_ONE)).round() as i16)
 }
 
-/// Per-pixel normal solver for one map, with the per-term byte → value maps hoisted.
+/// The reference solver: one pixel at a time, in double precision, with the per-term byte →
+/// value maps hoisted.
 struct PixelNormals<'a> {
     map: &'a ReflectanceMap,
     affine: Vec<crate::Affine>,
@@ -170,6 +193,364 @@ impl<'a> PixelNormals<'a> {
                 if n[2] <= 0.0 { [0.0, 0.0, 1.0] } else { normalise(n) }
             }
         }
+    }
+}
+
+/// Pixels solved together: the structure-of-arrays buffers of one block stay in L1, and every
+/// step is a plain loop over the block that the compiler turns into vector code.
+const BLOCK: usize = 64;
+
+/// Pixels per parallel band (a multiple of [`BLOCK`]): large enough that scheduling costs
+/// nothing, small enough that two cores share a 4096² map evenly.
+const BAND: usize = BLOCK * 1024;
+
+/// The circle is sampled at this many angles before the refinement, as the reference does, so
+/// that both pick the same one of two maxima.
+const CIRCLE_SAMPLES: usize = 32;
+
+/// Newton steps after the coarse sampling: from within one sample step of the maximum, the
+/// error falls below 1e-6 rad after four (measured against the golden-section reference).
+const NEWTON_STEPS: usize = 5;
+
+/// The per-map constants of the block solver: per-channel byte → value maps, and for HSH the
+/// photometric-stereo matrices.
+struct BlockSolver<'a> {
+    map: &'a ReflectanceMap,
+    /// `affine[channel][term]`.
+    affine: Vec<Vec<crate::Affine>>,
+    photometric: Option<Photometric>,
+}
+
+/// HSH normal recovery: the weights of the three synthetic lights and the inverse of the
+/// matrix of their directions.
+struct Photometric {
+    weights: [[f64; MAX_TERMS]; 3],
+    inverse: [[f64; 3]; 3],
+}
+
+/// The sample angles of the circle: cos, sin and their double-angle values.
+struct CircleTable {
+    cos: [f32; CIRCLE_SAMPLES],
+    sin: [f32; CIRCLE_SAMPLES],
+    cos2: [f32; CIRCLE_SAMPLES / 2],
+    sin2: [f32; CIRCLE_SAMPLES / 2],
+}
+
+fn circle_table() -> &'static CircleTable {
+    static TABLE: std::sync::OnceLock<CircleTable> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let step = std::f64::consts::TAU / CIRCLE_SAMPLES as f64;
+        let angle = |k: usize| k as f64 * step;
+        CircleTable {
+            cos: std::array::from_fn(|k| angle(k).cos() as f32),
+            sin: std::array::from_fn(|k| angle(k).sin() as f32),
+            cos2: std::array::from_fn(|k| (2.0 * angle(k)).cos() as f32),
+            sin2: std::array::from_fn(|k| (2.0 * angle(k)).sin() as f32),
+        }
+    })
+}
+
+/// One block's working set. Structure of arrays: `a[k][i]` is coefficient k of pixel i.
+struct Block {
+    a: [[f64; BLOCK]; 6],
+    n: [[f64; BLOCK]; 3],
+    sum: [[f64; BLOCK]; 3],
+    on_circle: [bool; BLOCK],
+}
+
+impl<'a> BlockSolver<'a> {
+    fn new(map: &'a ReflectanceMap) -> Self {
+        let terms = map.basis().term_count();
+        let channels = map.layout().coefficient_channels();
+        let affine = (0..channels).map(|_| (0..terms).map(|k| map.quantisation().affine(k)).collect()).collect();
+        let photometric = match map.basis() {
+            Basis::Ptm => None,
+            Basis::Hsh { .. } => {
+                let lights = synthetic_lights();
+                let weights = lights.map(|l| {
+                    let w = map.basis().weights(l);
+                    std::array::from_fn(|k| w.as_slice().get(k).map_or(0.0, |&v| f64::from(v)))
+                });
+                Some(Photometric { weights, inverse: invert3(lights.map(|l| l.direction().map(f64::from))) })
+            }
+        };
+        Self { map, affine, photometric }
+    }
+
+    /// Solves map pixels `start..start + out[c].len()` into the three output planes.
+    #[inline(always)]
+    fn band(&self, start: usize, out: [&mut [i16]; 3]) {
+        let [ox, oy, oz] = out;
+        let mut block =
+            Block { a: [[0.0; BLOCK]; 6], n: [[0.0; BLOCK]; 3], sum: [[0.0; BLOCK]; 3], on_circle: [false; BLOCK] };
+        let blocks = ox.chunks_mut(BLOCK).zip(oy.chunks_mut(BLOCK)).zip(oz.chunks_mut(BLOCK));
+        for (b, ((bx, by), bz)) in blocks.enumerate() {
+            let first = start + b * BLOCK;
+            let len = bx.len();
+            match &self.photometric {
+                None => self.ptm_block(&mut block, first, len),
+                Some(p) => self.hsh_block(p, &mut block, first, len),
+            }
+            let [sx, sy, sz] = &block.sum;
+            for i in 0..len {
+                let q = quantise_fast([sx[i], sy[i], sz[i]]);
+                bx[i] = q[0];
+                by[i] = q[1];
+                bz[i] = q[2];
+            }
+        }
+    }
+
+    /// PTM: each channel's normal (interior maximum, else the circle maximum), summed over the
+    /// channels and normalised, into `block.sum`.
+    #[inline(always)]
+    fn ptm_block(&self, block: &mut Block, first: usize, len: usize) {
+        for s in &mut block.sum {
+            s[..len].fill(0.0);
+        }
+        for (ch, affine) in self.affine.iter().enumerate() {
+            for (k, (a, af)) in block.a.iter_mut().zip(affine).enumerate() {
+                let plane = &self.map.plane(ch, k)[first..first + len];
+                for (o, &byte) in a[..len].iter_mut().zip(plane) {
+                    *o = f64::from(af.apply(byte)) / 255.0;
+                }
+            }
+            interior(block, len);
+            circle(block, len);
+            for (s, n) in block.sum.iter_mut().zip(&block.n) {
+                for (s, n) in s[..len].iter_mut().zip(&n[..len]) {
+                    *s += n;
+                }
+            }
+        }
+        let [sx, sy, sz] = &mut block.sum;
+        for i in 0..len {
+            [sx[i], sy[i], sz[i]] = normalise([sx[i], sy[i], sz[i]]);
+        }
+    }
+
+    /// HSH: photometric stereo with the three synthetic lights, into `block.sum`.
+    #[inline(always)]
+    fn hsh_block(&self, p: &Photometric, block: &mut Block, first: usize, len: usize) {
+        // f_j = Σ over channels of Σ_k weight_jk · coefficient_k, accumulated in `block.n`.
+        for f in &mut block.n {
+            f[..len].fill(0.0);
+        }
+        for (ch, affine) in self.affine.iter().enumerate() {
+            let mut acc = [[0.0f64; BLOCK]; 3];
+            for (k, af) in affine.iter().enumerate() {
+                let plane = &self.map.plane(ch, k)[first..first + len];
+                let c = &mut block.a[0];
+                for (o, &byte) in c[..len].iter_mut().zip(plane) {
+                    *o = f64::from(af.apply(byte));
+                }
+                for (acc, w) in acc.iter_mut().zip(&p.weights) {
+                    let w = w[k];
+                    for (s, c) in acc[..len].iter_mut().zip(&c[..len]) {
+                        *s += w * c;
+                    }
+                }
+            }
+            for (f, acc) in block.n.iter_mut().zip(&acc) {
+                for (f, s) in f[..len].iter_mut().zip(&acc[..len]) {
+                    *f += s;
+                }
+            }
+        }
+        let [fx, fy, fz] = &block.n;
+        let [sx, sy, sz] = &mut block.sum;
+        for i in 0..len {
+            let n = mat_vec(&p.inverse, [fx[i], fy[i], fz[i]]);
+            [sx[i], sy[i], sz[i]] = if n[2] <= 0.0 { [0.0, 0.0, 1.0] } else { normalise(n) };
+        }
+    }
+}
+
+/// The interior maximum of every pixel of the block ([`ptm_normal`]'s first part, the same
+/// operations in the same order, as selects instead of branches), into `block.n`; pixels
+/// without one are flagged in `block.on_circle`.
+#[inline(always)]
+fn interior(block: &mut Block, len: usize) {
+    let [a0, a1, a2, a3, a4, _] = &block.a;
+    let [nx, ny, nz] = &mut block.n;
+    for i in 0..len {
+        let (a0, a1, a2, a3, a4) = (a0[i], a1[i], a2[i], a3[i], a4[i]);
+        let flat =
+            a0.abs() < EPSILON && a1.abs() < EPSILON && a2.abs() < EPSILON && a3.abs() < EPSILON && a4.abs() < EPSILON;
+        let det = 4.0 * a0 * a1 - a2 * a2;
+        let (lu0, lv0) = (safe_div(-a3, 2.0 * a0), safe_div(-a4, 2.0 * a1));
+        let (lu1, lv1) = ((a2 * a4 - 2.0 * a1 * a3) / det, (a2 * a3 - 2.0 * a0 * a4) / det);
+        let degenerate = det.abs() < EPSILON;
+        let uncoupled = a2.abs() < EPSILON;
+        let lu = if degenerate {
+            0.0
+        } else if uncoupled {
+            lu0
+        } else {
+            lu1
+        };
+        let lv = if degenerate {
+            0.0
+        } else if uncoupled {
+            lv0
+        } else {
+            lv1
+        };
+        let is_maximum = det > EPSILON && a0 < -EPSILON;
+        let inside = lu * lu + lv * lv <= 1.0 - EPSILON && lu.is_finite() && lv.is_finite();
+        let lw = (1.0 - lu * lu - lv * lv).max(0.0).sqrt();
+        let n = normalise([lu, lv, lw]);
+        [nx[i], ny[i], nz[i]] = if flat { [0.0, 0.0, 1.0] } else { n };
+        block.on_circle[i] = !flat && !(is_maximum && inside);
+    }
+}
+
+/// The circle maximum of the flagged pixels of the block, into `block.n`. The flagged pixels
+/// are packed together first, so that the vector loops do only their work.
+#[inline(always)]
+fn circle(block: &mut Block, len: usize) {
+    let mut index = [0usize; BLOCK];
+    let mut m = 0;
+    for (i, &c) in block.on_circle[..len].iter().enumerate() {
+        index[m] = i;
+        m += usize::from(c);
+    }
+    if m == 0 {
+        return;
+    }
+    // f(θ) = a0 cos²θ + a1 sin²θ + a2 cosθ sinθ + a3 cosθ + a4 sinθ
+    //      = const + b cos2θ + c sin2θ + d cosθ + e sinθ.
+    let mut q = [[0.0f32; BLOCK]; 4];
+    for (j, &i) in index[..m].iter().enumerate() {
+        let a = block.a.map(|a| a[i]);
+        q[0][j] = (0.5 * (a[0] - a[1])) as f32;
+        q[1][j] = (0.5 * a[2]) as f32;
+        q[2][j] = a[3] as f32;
+        q[3][j] = a[4] as f32;
+    }
+    let mut u = [0.0f32; BLOCK];
+    let mut v = [0.0f32; BLOCK];
+    circle_maxima(&q, m, &mut u, &mut v);
+    let [nx, ny, nz] = &mut block.n;
+    for (j, &i) in index[..m].iter().enumerate() {
+        let (u, v) = (f64::from(u[j]), f64::from(v[j]));
+        let lw = (1.0 - u * u - v * v).max(0.0).sqrt();
+        [nx[i], ny[i], nz[i]] = normalise([u, v, lw]);
+    }
+}
+
+/// The maximum on the unit circle of b cos2θ + c sin2θ + d cosθ + e sinθ for `m` pixels
+/// (`q = [b, c, d, e]`), as the unit vector (u, v): the best of [`CIRCLE_SAMPLES`] angles,
+/// refined by [`NEWTON_STEPS`] Newton steps kept within one sample step of it.
+#[inline(always)]
+fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_out: &mut [f32; BLOCK]) {
+    let t = circle_table();
+    let [b, c, d, e] = q;
+    let half = CIRCLE_SAMPLES / 2;
+    let step = std::f32::consts::TAU / CIRCLE_SAMPLES as f32;
+    let mut best = [f32::NEG_INFINITY; BLOCK];
+    let mut best_k = [0u32; BLOCK];
+    // θ and θ + π share the even part p and flip the odd part o; samples are taken in angle
+    // order and the later of two equal values wins, as in the reference.
+    for k in 0..half {
+        let (c2, s2, ck, sk) = (t.cos2[k], t.sin2[k], t.cos[k], t.sin[k]);
+        for j in 0..m {
+            let p = b[j] * c2 + c[j] * s2;
+            let o = d[j] * ck + e[j] * sk;
+            let f = p + o;
+            if f >= best[j] {
+                best[j] = f;
+                best_k[j] = k as u32;
+            }
+        }
+    }
+    for k in 0..half {
+        let (c2, s2, ck, sk) = (t.cos2[k], t.sin2[k], t.cos[k], t.sin[k]);
+        for j in 0..m {
+            let p = b[j] * c2 + c[j] * s2;
+            let o = d[j] * ck + e[j] * sk;
+            let f = p - o;
+            if f >= best[j] {
+                best[j] = f;
+                best_k[j] = (k + half) as u32;
+            }
+        }
+    }
+    for j in 0..m {
+        let k = best_k[j] as usize % CIRCLE_SAMPLES;
+        u_out[j] = t.cos[k];
+        v_out[j] = t.sin[k];
+    }
+    // Newton on the offset s from the best sample, with cos s and sin s by their Taylor series
+    // (|s| ≤ one step, 0.2 rad: error below 1e-8), s kept within one step of the sample.
+    for j in 0..m {
+        let (u0, v0) = (u_out[j], v_out[j]);
+        let (b, c, d, e) = (b[j], c[j], d[j], e[j]);
+        let mut s = 0.0f32;
+        let mut u = u0;
+        let mut v = v0;
+        for _ in 0..NEWTON_STEPS {
+            let (c2, s2) = (u * u - v * v, 2.0 * u * v);
+            let d1 = 2.0 * (c * c2 - b * s2) + e * u - d * v;
+            let d2 = -4.0 * (b * c2 + c * s2) - d * u - e * v;
+            // Where the function is not concave, move one quarter step uphill instead.
+            let delta = if d2 < -1e-6 { -d1 / d2 } else { 0.25 * step * d1.signum() };
+            s = (s + delta).clamp(-step, step);
+            let s2 = s * s;
+            let cs = 1.0 - s2 * (0.5 - s2 * (1.0 / 24.0 - s2 / 720.0));
+            let sn = s * (1.0 - s2 * (1.0 / 6.0 - s2 * (1.0 / 120.0 - s2 / 5040.0)));
+            u = u0 * cs - v0 * sn;
+            v = v0 * cs + u0 * sn;
+        }
+        // Never worse than the best sample.
+        let value = |u: f32, v: f32| b * (u * u - v * v) + c * 2.0 * u * v + d * u + e * v;
+        if value(u, v) >= value(u0, v0) {
+            let len = (u * u + v * v).sqrt();
+            u_out[j] = u / len;
+            v_out[j] = v / len;
+        }
+    }
+}
+
+/// [`quantise`] with the rounding written out (half away from zero) so that it vectorises:
+/// `round` is a library call per lane on x86-64.
+#[inline(always)]
+fn quantise_fast(v: [f64; 3]) -> [i16; 3] {
+    v.map(|c| {
+        let x = c.clamp(-1.0, 1.0) * f64::from(NORMAL_ONE);
+        // The largest double below one half: x + it truncates to round(x) for |x| < 2^52.
+        (x + 0.499_999_999_999_999_94f64.copysign(x)) as i16
+    })
+}
+
+/// Runs one band in a context compiled for AVX2 when the processor has it.
+struct BandRun<'s, 'a, 'o> {
+    solver: &'s BlockSolver<'a>,
+    start: usize,
+    out: [&'o mut [i16]; 3],
+}
+
+impl BandRun<'_, '_, '_> {
+    #[inline(always)]
+    fn go(self) {
+        self.solver.band(self.start, self.out);
+    }
+
+    fn run(self) {
+        #[cfg(target_arch = "x86_64")]
+        pulp::Arch::new().dispatch(self);
+        #[cfg(not(target_arch = "x86_64"))]
+        self.go();
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::WithSimd for BandRun<'_, '_, '_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.go();
     }
 }
 
@@ -265,9 +646,11 @@ fn mat_vec(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
 mod tests {
     use super::*;
 
+    /// The angle between two vectors of any length (quantised normals are not exactly unit).
     fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
         let d: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
-        d.clamp(-1.0, 1.0).acos().to_degrees()
+        let c = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+        (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt().atan2(d).to_degrees()
     }
 
     /// Fits the Lambertian reflectance of normal n (L = 255 · max(0, n·l)) near the normal by
@@ -321,6 +704,130 @@ mod tests {
                 let s: f64 = row.iter().zip(&inv).map(|(a, inv_row)| a * inv_row[j]).sum();
                 assert!((s - if i == j { 1.0 } else { 0.0 }).abs() < 1e-9);
             }
+        }
+    }
+
+    /// Whether the reference's choice between two circle maxima is decided by rounding: two
+    /// of its 32 samples at least two steps apart (so around different maxima) within 1e-5 of
+    /// the function's range. Either answer is then right, and they may differ by any angle.
+    fn circle_tie(a: &[f64; 6]) -> bool {
+        let a = a.map(|v| v / 255.0);
+        let f: Vec<f64> = (0..32)
+            .map(|k| {
+                let (v, u) = (f64::from(k) * std::f64::consts::TAU / 32.0).sin_cos();
+                a[0] * u * u + a[1] * v * v + a[2] * u * v + a[3] * u + a[4] * v
+            })
+            .collect();
+        let (lo, hi) = f.iter().fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+        let best = (0..32).max_by(|&i, &j| f[i].total_cmp(&f[j])).unwrap_or(0);
+        (0..32).any(|k| {
+            let d = (k + 32 - best) % 32;
+            (2..=30).contains(&d) && f[best] - f[k] <= 1e-5 * (hi - lo)
+        })
+    }
+
+    /// Compares the fast solver with the reference on every pixel: within 0.5°, except where
+    /// a PTM channel's circle maximum is a tie (counted; must be rare). Returns the worst angle.
+    fn assert_agrees_with_reference(map: &ReflectanceMap) -> f64 {
+        let fast = NormalMap::compute(map);
+        let reference = NormalMap::compute_reference(map);
+        let terms = map.basis().term_count();
+        let mut worst = 0f64;
+        let mut ties = 0;
+        for i in 0..map.pixel_count() {
+            let (f, r) = (fast.get(i).map(f64::from), reference.get(i).map(f64::from));
+            let angle = angle_deg(f, r);
+            if angle <= 0.5 {
+                worst = worst.max(angle);
+                continue;
+            }
+            let tie = map.basis() == Basis::Ptm
+                && (0..map.layout().coefficient_channels()).any(|ch| {
+                    let a: [f64; 6] =
+                        std::array::from_fn(|k| f64::from(map.quantisation().affine(k).apply(map.plane(ch, k)[i])));
+                    circle_tie(&a)
+                });
+            assert!(tie, "pixel {i} of {terms}-term map: fast {f:?}, reference {r:?}, {angle:.3}°");
+            ties += 1;
+        }
+        assert!(ties * 10_000 <= map.pixel_count(), "{ties} ties in {} pixels", map.pixel_count());
+        worst
+    }
+
+    #[test]
+    fn fast_solver_agrees_with_reference_on_random_bytes() {
+        for (basis, layout, seed) in [
+            (Basis::Ptm, crate::Layout::Lrgb, 1),
+            (Basis::Ptm, crate::Layout::Rgb, 2),
+            (Basis::Ptm, crate::Layout::Lum, 3),
+            (Basis::Hsh { order: 2 }, crate::Layout::Rgb, 4),
+            (Basis::Hsh { order: 3 }, crate::Layout::Lrgb, 5),
+            (Basis::Hsh { order: 4 }, crate::Layout::Rgb, 6),
+        ] {
+            // 300 × 217: not a multiple of the block or band size.
+            let map = crate::synthetic::noise(300, 217, basis, layout, seed).unwrap();
+            assert_agrees_with_reference(&map);
+        }
+    }
+
+    #[test]
+    fn fast_solver_agrees_with_reference_on_wide_quantisation() {
+        // Scales that put most pixels far outside the disc or make them saddles, and a map
+        // where most pixels are flat or degenerate (every byte near the bias).
+        let mut rng = crate::synthetic::SeededRng::new(9);
+        let n = 256 * 256;
+        for (scale, spread) in [(8.0f32, 255u8), (0.01, 255), (1e-3, 3)] {
+            let coefficients = (0..6)
+                .map(|_| {
+                    let mut p = vec![0u8; n];
+                    rng.fill(&mut p);
+                    p.iter_mut().for_each(|b| *b = 128u8.wrapping_add(*b % spread.max(1)).wrapping_sub(spread / 2));
+                    p
+                })
+                .collect();
+            let map = ReflectanceMap::new(crate::MapParts {
+                width: 256,
+                height: 256,
+                basis: Basis::Ptm,
+                layout: crate::Layout::Lum,
+                quantisation: crate::Quantisation::ptm(vec![scale; 6], vec![128.0; 6]),
+                coefficients,
+                albedo: Vec::new(),
+                source: crate::SourceInfo::default(),
+            })
+            .unwrap();
+            assert_agrees_with_reference(&map);
+        }
+    }
+
+    #[test]
+    fn fast_solver_agrees_with_reference_on_a_sphere() {
+        let truth = |x: u32, y: u32| {
+            let u = (x as f32 - 60.0) / 64.0;
+            let v = (60.0 - y as f32) / 64.0;
+            let z = (1.0 - u * u - v * v).max(0.0).sqrt();
+            let l = (u * u + v * v + z * z).sqrt();
+            [u / l, v / l, z / l]
+        };
+        let map = crate::synthetic::from_normals(121, 121, truth, |_, _| [200, 180, 160]).unwrap();
+        let worst = assert_agrees_with_reference(&map);
+        // Interior maxima take the reference's operations (the same bits); the rim pixels take
+        // the circle, solved in single precision: 0.012° measured.
+        assert!(worst < 0.05, "{worst}°");
+    }
+
+    #[test]
+    fn fast_rounding_is_round_half_away_from_zero() {
+        let mut rng = crate::synthetic::SeededRng::new(3);
+        let mut values: Vec<f64> = (0..100_000).map(|_| f64::from(rng.unit()) * 2.0 - 1.0).collect();
+        // Exact halves of a step, and their neighbours.
+        for k in -32767..=32767 {
+            let half = (f64::from(k) + 0.5) / f64::from(NORMAL_ONE);
+            values.extend([half, half.next_up(), half.next_down()]);
+        }
+        values.extend([0.0, -0.0, 1.0, -1.0, 1.5, -7.0]);
+        for v in values {
+            assert_eq!(quantise_fast([v; 3]), quantise([v; 3]), "{v}");
         }
     }
 }

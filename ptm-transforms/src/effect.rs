@@ -139,4 +139,10 @@ pub trait Prepared: Send + Sync {
     /// `frame.region.output_width()` pixels, alpha 255. For [`Locality::Neighbourhood`]
     /// effects `rows` is always all output rows.
     fn render(&self, frame: &Frame, rows: Range<u32>, out: &mut [u8]) -> Result<(), EffectError>;
+
+    /// Bytes held by the preparation beyond the map (blurred planes, environment colours):
+    /// the host keeps recent preparations for reuse within a budget of these.
+    fn bytes_in_memory(&self) -> usize {
+        0
+    }
 }

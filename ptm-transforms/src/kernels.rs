@@ -259,6 +259,11 @@ impl PairedPlanes {
         Self { pairs, scale, terms }
     }
 
+    /// Bytes held.
+    pub fn bytes_in_memory(&self) -> usize {
+        self.pairs.iter().map(|p| p.len() * 2).sum::<usize>() + self.scale.len() * 4
+    }
+
     /// The integer weights of row `y` under the light weights `weights`:
     /// Σ_k weight_k · value_k = unit · Σ_k q_k · W_k.
     #[inline(always)]
@@ -404,7 +409,7 @@ const PLAIN: u8 = 0;
 const DETAIL: u8 = 1;
 const SHADE: u8 = 2;
 
-/// Relighting of an LRGB span in one pass, for bases of `K` ≤ 6 terms:
+/// Relighting of an LRGB span in one pass, for bases of `K` terms:
 /// `colour_c · L / 255` with L = constant + Σ_k byte_k · factor_k, and with the per-pixel
 /// `values` mixed in as `MODE` says ([`PerPixel`]). Keeping L in a register instead of a buffer
 /// between loops is what brings the PTM case to the memory limit.
@@ -444,9 +449,30 @@ fn relight_lrgb<const K: usize, const MODE: u8>(
     }
 }
 
+/// Relighting of an RGB span in one pass, for bases of `K` terms: channel c is
+/// constant_c + Σ_k byte_{c,k} · factor_{c,k}, with `planes` channel-major (c · K + k), and the
+/// three sums go straight to the pixel store.
+#[inline(always)]
+fn relight_rgb<const K: usize>(planes: &[&[u8]], folded: [(&[f32], f32); 3], out: &mut [u8]) {
+    let n = out.len() / 4;
+    let planes: [[&[u8]; K]; 3] = std::array::from_fn(|c| std::array::from_fn(|k| &planes[c * K + k][..n]));
+    let factors: [[f32; K]; 3] = folded.map(|(f, _)| std::array::from_fn(|k| f[k]));
+    let constants = folded.map(|(_, c)| c);
+    for (i, px) in pixels(out)[..n].iter_mut().enumerate() {
+        let mut v = constants;
+        for c in 0..3 {
+            for k in 0..K {
+                v[c] += f32::from(planes[c][k][i]) * factors[c][k];
+            }
+        }
+        *px = rgba(v[0], v[1], v[2]);
+    }
+}
+
 /// Per-span working memory: gather buffers and channel values, on the stack of the caller.
 pub struct Scratch {
-    gather: [[u8; CHUNK]; MAX_TERMS],
+    /// Room for every plane of an RGB map of sixteen terms.
+    gather: [[u8; CHUNK]; 3 * MAX_TERMS],
     colour: [[u8; CHUNK]; 3],
     /// One value row per coefficient channel (the lit intensities, 0..255 scale).
     pub lit: [[f32; CHUNK]; 3],
@@ -454,11 +480,17 @@ pub struct Scratch {
 
 impl Default for Scratch {
     fn default() -> Self {
-        Self { gather: [[0; CHUNK]; MAX_TERMS], colour: [[0; CHUNK]; 3], lit: [[0.0; CHUNK]; 3] }
+        Self { gather: [[0; CHUNK]; 3 * MAX_TERMS], colour: [[0; CHUNK]; 3], lit: [[0.0; CHUNK]; 3] }
     }
 }
 
 impl Scratch {
+    /// The gather buffers of the coefficient planes, for kernels with their own one-pass loop.
+    #[inline(always)]
+    pub fn gather_mut(&mut self) -> &mut [[u8; CHUNK]; 3 * MAX_TERMS] {
+        &mut self.gather
+    }
+
     /// Evaluates every coefficient channel of `map` under `weights` over the span into
     /// `self.lit[channel][..span.len]`.
     #[inline(always)]
@@ -474,16 +506,50 @@ impl Scratch {
     }
 
     /// Relights the span under `weights` and writes it as colour: [`Self::light`] then
-    /// [`Self::store_lit`], in one pass where the layout allows (LRGB with 1, 4 or 6 terms).
+    /// [`Self::store_lit`], in one pass where the layout allows (LRGB and RGB with 1, 4, 6, 9
+    /// or 16 terms: every PTM and HSH map).
     #[inline(always)]
     pub fn relight(&mut self, map: &ReflectanceMap, weights: &FoldedWeights, span: Span, out: &mut [u8]) {
-        if !self.relight_lrgb(map, weights, PerPixel::Nothing, span, out) {
+        if !self.relight_lrgb(map, weights, PerPixel::Nothing, span, out)
+            && !self.relight_rgb(map, [weights; 3], span, out)
+        {
             self.light(map, weights, span);
             self.store_lit(map, span, out);
         }
     }
 
-    /// The one-pass relighting of an LRGB span with 1, 4 or 6 terms, with `per_pixel` (values
+    /// The one-pass relighting of an RGB span, each channel under its own folded weights
+    /// (`weights[c]`: the file's scale and bias may differ per channel); false (nothing written)
+    /// for other layouts and term counts.
+    #[inline(always)]
+    pub fn relight_rgb(
+        &mut self,
+        map: &ReflectanceMap,
+        weights: [&FoldedWeights; 3],
+        span: Span,
+        out: &mut [u8],
+    ) -> bool {
+        let terms = map.basis().term_count();
+        if map.layout() != Layout::Rgb || !matches!(terms, 1 | 4 | 6 | 9 | 16) {
+            return false;
+        }
+        let mut planes: [&[u8]; 3 * MAX_TERMS] = [&[]; 3 * MAX_TERMS];
+        for (i, (p, buf)) in planes.iter_mut().zip(self.gather.iter_mut()).take(3 * terms).enumerate() {
+            *p = span.read(map.plane(i / terms, i % terms), buf);
+        }
+        let planes = &planes[..3 * terms];
+        let folded = weights.map(|w| (w.factors(), w.constant));
+        match terms {
+            1 => relight_rgb::<1>(planes, folded, out),
+            4 => relight_rgb::<4>(planes, folded, out),
+            6 => relight_rgb::<6>(planes, folded, out),
+            9 => relight_rgb::<9>(planes, folded, out),
+            _ => relight_rgb::<16>(planes, folded, out),
+        }
+        true
+    }
+
+    /// The one-pass relighting of an LRGB span with 1, 4, 6, 9 or 16 terms, with `per_pixel` (values
     /// for each pixel of the span) mixed in; false (nothing written) for other maps, which take
     /// the general path.
     #[inline(always)]
@@ -496,7 +562,7 @@ impl Scratch {
         out: &mut [u8],
     ) -> bool {
         let terms = map.basis().term_count();
-        if map.layout() != Layout::Lrgb || !matches!(terms, 1 | 4 | 6) {
+        if map.layout() != Layout::Lrgb || !matches!(terms, 1 | 4 | 6 | 9 | 16) {
             return false;
         }
         let Self { gather, colour, .. } = self;
@@ -513,13 +579,19 @@ impl Scratch {
         match (terms, per_pixel) {
             (1, PerPixel::Nothing) => relight_lrgb::<1, PLAIN>(lum, (&[], no_mix), colour, out),
             (4, PerPixel::Nothing) => relight_lrgb::<4, PLAIN>(lum, (&[], no_mix), colour, out),
-            (_, PerPixel::Nothing) => relight_lrgb::<6, PLAIN>(lum, (&[], no_mix), colour, out),
+            (6, PerPixel::Nothing) => relight_lrgb::<6, PLAIN>(lum, (&[], no_mix), colour, out),
+            (9, PerPixel::Nothing) => relight_lrgb::<9, PLAIN>(lum, (&[], no_mix), colour, out),
+            (_, PerPixel::Nothing) => relight_lrgb::<16, PLAIN>(lum, (&[], no_mix), colour, out),
             (1, PerPixel::Detail(d, mix)) => relight_lrgb::<1, DETAIL>(lum, (d, mix), colour, out),
             (4, PerPixel::Detail(d, mix)) => relight_lrgb::<4, DETAIL>(lum, (d, mix), colour, out),
-            (_, PerPixel::Detail(d, mix)) => relight_lrgb::<6, DETAIL>(lum, (d, mix), colour, out),
+            (6, PerPixel::Detail(d, mix)) => relight_lrgb::<6, DETAIL>(lum, (d, mix), colour, out),
+            (9, PerPixel::Detail(d, mix)) => relight_lrgb::<9, DETAIL>(lum, (d, mix), colour, out),
+            (_, PerPixel::Detail(d, mix)) => relight_lrgb::<16, DETAIL>(lum, (d, mix), colour, out),
             (1, PerPixel::Shade(s)) => relight_lrgb::<1, SHADE>(lum, (s, no_mix), colour, out),
             (4, PerPixel::Shade(s)) => relight_lrgb::<4, SHADE>(lum, (s, no_mix), colour, out),
-            (_, PerPixel::Shade(s)) => relight_lrgb::<6, SHADE>(lum, (s, no_mix), colour, out),
+            (6, PerPixel::Shade(s)) => relight_lrgb::<6, SHADE>(lum, (s, no_mix), colour, out),
+            (9, PerPixel::Shade(s)) => relight_lrgb::<9, SHADE>(lum, (s, no_mix), colour, out),
+            (_, PerPixel::Shade(s)) => relight_lrgb::<16, SHADE>(lum, (s, no_mix), colour, out),
         }
         true
     }

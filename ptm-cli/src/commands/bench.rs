@@ -1,22 +1,29 @@
-//! `ptm bench [FILE] [--size N] [--threads T]`: times every effect and compares it with a
-//! streaming baseline measured in the same run.
+//! `ptm bench [FILE] [--size N] [--layout L] [--basis B] [--threads T]`: times the normal
+//! solver and every effect, and compares them with a streaming baseline measured in the same
+//! run.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use ptm_core::{Basis, Layout, ReflectanceMap};
+use ptm_core::{Basis, Layout, NormalMap, ReflectanceMap};
 use ptm_transforms::{EffectRegistry, Frame, LightPath, Params, Region, Renderer, baseline};
 
 /// Arguments of `ptm bench`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// A file to time the effects on; without it, a generated N × N LRGB map.
+    /// A file to time the effects on; without it, a generated N × N map of random bytes.
     file: Option<PathBuf>,
     /// The side of the generated map.
     #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u32).range(16..=16384))]
     size: u32,
+    /// The layout of the generated map.
+    #[arg(long, default_value = "lrgb", value_parser = ["lrgb", "rgb", "lum"])]
+    layout: String,
+    /// The basis of the generated map: the PTM biquadratic or HSH of order 2 to 4.
+    #[arg(long, default_value = "ptm", value_parser = ["ptm", "hsh2", "hsh3", "hsh4"])]
+    basis: String,
     /// Worker threads (default: one per core).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
     threads: Option<u32>,
@@ -37,7 +44,20 @@ pub fn run(args: Args) -> Result<()> {
     let pool = pool.build().context("cannot start the worker threads")?;
     let map = match &args.file {
         Some(path) => super::open_map(path)?,
-        None => ptm_core::synthetic::noise(args.size, args.size, Basis::Ptm, Layout::Lrgb, 7)?,
+        None => {
+            let layout = match args.layout.as_str() {
+                "rgb" => Layout::Rgb,
+                "lum" => Layout::Lum,
+                _ => Layout::Lrgb,
+            };
+            let basis = match args.basis.as_str() {
+                "hsh2" => Basis::Hsh { order: 2 },
+                "hsh3" => Basis::Hsh { order: 3 },
+                "hsh4" => Basis::Hsh { order: 4 },
+                _ => Basis::Ptm,
+            };
+            ptm_core::synthetic::noise(args.size, args.size, basis, layout, 7)?
+        }
     };
     let map = Arc::new(map);
     let min_time = Duration::from_secs_f64(args.seconds.clamp(0.01, 600.0));
@@ -93,6 +113,15 @@ fn table(map: &Arc<ReflectanceMap>, min_time: Duration, only: Option<&str>, thre
         );
     };
     row(&format!("baseline ({bytes} B/px)"), &base, None, None);
+    // The normals are computed once per map and cached on it: this is the preparation that
+    // specular, environment, diffuse gain, normal-usm and the normals view share.
+    if only.is_none_or(|o| "normals (prepare)".contains(o)) {
+        let times = time_frames(min_time, |_| {
+            std::hint::black_box(NormalMap::compute(map));
+            Ok(())
+        })?;
+        row("normals (prepare)", &times, None, Some(median(&times)));
+    }
     let registry = EffectRegistry::with_builtins();
     let path = LightPath::lissajous_seed();
     let region = Region::full(map);

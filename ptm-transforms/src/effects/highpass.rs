@@ -161,6 +161,10 @@ impl Prepared for Sharpened {
         render_spans(map.width(), &frame.region, rows, out, kernel);
         Ok(())
     }
+
+    fn bytes_in_memory(&self) -> usize {
+        self.highpass.channels.iter().map(PairedPlanes::bytes_in_memory).sum()
+    }
 }
 
 struct SharpenKernel<'a> {

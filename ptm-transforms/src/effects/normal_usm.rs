@@ -112,6 +112,10 @@ impl Prepared for PreparedNormalUsm {
         render_spans(map.width(), &frame.region, rows, out, kernel);
         Ok(())
     }
+
+    fn bytes_in_memory(&self) -> usize {
+        self.sharp.iter().map(|p| p.len() * 2).sum()
+    }
 }
 
 struct NormalUsmKernel<'a> {

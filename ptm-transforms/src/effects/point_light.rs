@@ -4,10 +4,10 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use ptm_core::{Affine, Basis, Light, ReflectanceMap};
+use ptm_core::{Affine, Basis, Layout, Light, ReflectanceMap};
 
 use super::shared::{AMBIENT, ambient_param};
-use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, render_spans};
+use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, pixels, render_spans, rgba};
 use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared};
 
 const HEIGHT: &str = "height";
@@ -77,6 +77,7 @@ impl Prepared for PreparedPoint {
             step: frame.region.step as f32,
             scratch: Scratch::default(),
             bytes: [[0; CHUNK]; 6],
+            colour: [[0; CHUNK]; 3],
             dir: [[0.0; CHUNK]; 3],
         };
         render_spans(map.width(), &frame.region, rows, out, kernel);
@@ -93,6 +94,7 @@ struct PointKernel<'a> {
     step: f32,
     scratch: Scratch,
     bytes: [[u8; CHUNK]; 6],
+    colour: [[u8; CHUNK]; 3],
     dir: [[f32; CHUNK]; 3],
 }
 
@@ -115,6 +117,24 @@ impl SpanKernel for PointKernel<'_> {
         if map.basis() != Basis::Ptm {
             self.span_any_basis(span);
             self.scratch.store_lit(map, span, px);
+            return;
+        }
+        if map.layout() == Layout::Lrgb {
+            // One pass: the lighting and the colour store per pixel.
+            let mut a: [&[u8]; 6] = [&[]; 6];
+            for ((a, b), k) in a.iter_mut().zip(self.bytes.iter_mut()).zip(0..6) {
+                *a = span.read(map.plane(0, k), b);
+            }
+            let a: [&[u8]; 6] = a.map(|p| &p[..n]);
+            let (u, v, f) = (&self.dir[0][..n], &self.dir[1][..n], &self.dir[2][..n]);
+            let [r, g, b] = Scratch::colour(&mut self.colour, map, span).map(|c| &c[..n]);
+            for (i, p) in pixels(px)[..n].iter_mut().enumerate() {
+                let c: [f32; 6] = std::array::from_fn(|k| affine[k].apply(a[k][i]));
+                let (u, v) = (u[i], v[i]);
+                let lit = c[0] * u * u + c[1] * v * v + c[2] * u * v + c[3] * u + c[4] * v + c[5];
+                let l = (f[i] * lit + ambient * c[5]) * (1.0 / 255.0);
+                *p = rgba(f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l);
+            }
             return;
         }
         for ch in 0..map.layout().coefficient_channels() {

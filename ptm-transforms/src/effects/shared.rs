@@ -71,26 +71,21 @@ pub fn phong_params(kd: f32, ks: f32, exponent: f32) -> Vec<ParamDesc> {
     ]
 }
 
-/// Entries of the (N·H)^n table; with linear interpolation the error stays below 10⁻⁴ for n ≤ 150.
-const POWER_TABLE: usize = 2048;
-
 /// The Phong/Blinn terms of the seed's eq. (1) with the diffuse term taken from the PTM
 /// lighting: out = L · (k_d · colour / 255 + k_s · (N·H)^n).
 pub struct Phong {
-    kd: f32,
-    ks: f32,
-    /// (i / (POWER_TABLE − 1))^n, one spare entry for the interpolation.
-    power: Vec<f32>,
+    /// k_d.
+    pub kd: f32,
+    /// k_s.
+    pub ks: f32,
+    /// n.
+    pub exponent: f32,
 }
 
 impl Phong {
-    /// From resolved parameters (see [`phong_params`]); built once per parameter change.
+    /// From resolved parameters (see [`phong_params`]).
     pub fn new(params: &Params) -> Self {
-        let n = params.float(EXPONENT);
-        let last = (POWER_TABLE - 1) as f32;
-        let mut power: Vec<f32> = (0..POWER_TABLE).map(|i| (i as f32 / last).powf(n)).collect();
-        power.push(1.0);
-        Self { kd: params.float(KD), ks: params.float(KS), power }
+        Self { kd: params.float(KD), ks: params.float(KS), exponent: params.float(EXPONENT) }
     }
 
     /// The Blinn half vector between the light and the viewer on +z.
@@ -106,13 +101,8 @@ impl Phong {
     pub fn highlights(&self, normals: &[[f32; CHUNK]; 3], h: [f32; 3], highlight: &mut [f32]) {
         let n = highlight.len();
         let (nx, ny, nz) = (&normals[0][..n], &normals[1][..n], &normals[2][..n]);
-        let last = (POWER_TABLE - 1) as f32;
         for (i, s) in highlight.iter_mut().enumerate() {
-            let d = (nx[i] * h[0] + ny[i] * h[1] + nz[i] * h[2]).clamp(0.0, 1.0) * last;
-            let k = d as usize;
-            let frac = d - k as f32;
-            let (a, b) = (self.power[k.min(POWER_TABLE - 1)], self.power[(k + 1).min(POWER_TABLE)]);
-            *s = a + (b - a) * frac;
+            *s = unit_power(nx[i] * h[0] + ny[i] * h[1] + nz[i] * h[2], self.exponent);
         }
     }
 
@@ -122,5 +112,62 @@ impl Phong {
     #[inline(always)]
     pub fn shade(&self, diffuse: f32, colour: f32, highlight_light: f32, highlight: f32, env: f32) -> f32 {
         env * (self.kd * diffuse * colour * (1.0 / 255.0) + self.ks * highlight * highlight_light)
+    }
+}
+
+/// clamp(d, 0, 1)^n for n ≥ 1, as 2^(n · log2 d) with both functions by short series, so that
+/// it is vector code (a table of powers needs a gather per pixel, and `powf` is a library call
+/// per lane). The relative error is below 2·10⁻⁵ for n ≤ 150 (tested against `powf`): under
+/// 0.01 of a level on a 255 highlight.
+#[inline(always)]
+pub fn unit_power(d: f32, n: f32) -> f32 {
+    use std::f32::consts::{FRAC_1_SQRT_2, LN_2, LOG2_E, SQRT_2};
+    let positive = d > 0.0;
+    // d = m · 2^e with m in [√½, √2): log2 m = 2 log2(e) · atanh((m − 1) / (m + 1)), and
+    // |t| ≤ 0.172 makes the series' fifth term below 10⁻⁸.
+    let d = d.clamp(1e-30, 1.0);
+    let bits = d.to_bits();
+    let mut e = ((bits >> 23) as i32 - 127) as f32;
+    let mut m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
+    if m > SQRT_2 {
+        m *= 0.5;
+        e += 1.0;
+    }
+    let t = (m - 1.0) / (m + 1.0);
+    let t2 = t * t;
+    let series = 1.0 + t2 * (1.0 / 3.0 + t2 * (1.0 / 5.0 + t2 * (1.0 / 7.0 + t2 * (1.0 / 9.0))));
+    let log2 = e + 2.0 * LOG2_E * t * series;
+    // 2^x for x in [−126, 0]: x = i + f with i = trunc(x) and f in (−1, 0]; 2^f = 2^(f + ½) / √2
+    // with |f + ½| ≤ ½, where six terms of the exponential series are within 1.2·10⁻⁷.
+    let x = (n * log2).max(-126.0);
+    let i = x as i32;
+    let y = (x - i as f32 + 0.5) * LN_2;
+    let p = 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0))))));
+    let scale = f32::from_bits(((i + 127) as u32) << 23);
+    if positive { p * FRAC_1_SQRT_2 * scale } else { 0.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_power_matches_powf() {
+        for n in [1.0f32, 2.0, 7.5, 30.0, 75.0, 149.0, 150.0] {
+            let mut worst = 0f32;
+            for k in 0..=200_000 {
+                let d = k as f32 / 200_000.0;
+                let want = f64::from(d).powf(f64::from(n)) as f32;
+                let got = unit_power(d, n);
+                let err = (got - want).abs();
+                assert!(err <= 2e-5 * want + 1e-12, "{d}^{n}: {got} vs {want}");
+                worst = worst.max(err);
+            }
+            // Half a level of a 255 highlight is 2·10⁻³.
+            assert!(worst * 255.0 < 0.01, "n {n}: worst {worst}");
+        }
+        assert_eq!(unit_power(-0.3, 5.0), 0.0);
+        assert_eq!(unit_power(f32::NAN, 5.0), 0.0);
+        assert!((unit_power(1.7, 5.0) - 1.0).abs() < 1e-6);
     }
 }

@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use ptm_core::{FoldedWeights, ReflectanceMap};
 
-use super::shared::{Phong, ambient_param, lit_weights, phong_params};
-use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, read_normals, render_spans, to_byte};
+use super::shared::{Phong, ambient_param, lit_weights, phong_params, unit_power};
+use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, pixels, read_normals, render_spans, rgba, to_byte};
 use crate::{Effect, EffectError, EffectInfo, Frame, Locality, Params, Prepared};
 
 /// I = L · (k_d · colour / 255 + k_s · (N·H)^n), with L the PTM lighting (ambient included),
@@ -79,6 +79,10 @@ impl Prepared for PhongPrepared {
         render_spans(map.width(), &frame.region, rows, out, kernel);
         Ok(())
     }
+
+    fn bytes_in_memory(&self) -> usize {
+        self.env.as_ref().map_or(0, |planes| planes.iter().map(Vec::len).sum())
+    }
 }
 
 struct PhongKernel<'a> {
@@ -102,6 +106,9 @@ impl SpanKernel for PhongKernel<'_> {
     #[inline(always)]
     fn span(&mut self, span: Span, px: &mut [u8]) {
         let map = self.map;
+        if self.span_lrgb(span, px) {
+            return;
+        }
         let n = span.len;
         let channels = map.layout().coefficient_channels();
         self.scratch.light(map, &self.weights, span);
@@ -129,5 +136,84 @@ impl SpanKernel for PhongKernel<'_> {
             }
             p.copy_from_slice(&o);
         }
+    }
+}
+
+impl PhongKernel<'_> {
+    /// The one-pass loop for LRGB maps of 1, 4 or 6 terms: lighting sum, normal, highlight,
+    /// environment and store per pixel with nothing written in between. False (nothing done)
+    /// for other maps.
+    #[inline(always)]
+    fn span_lrgb(&mut self, span: Span, px: &mut [u8]) -> bool {
+        let map = self.map;
+        let terms = map.basis().term_count();
+        if map.layout() != ptm_core::Layout::Lrgb || !matches!(terms, 1 | 4 | 6) {
+            return false;
+        }
+        let mut planes: [&[u8]; 6] = [&[]; 6];
+        for ((p, buf), k) in planes.iter_mut().zip(self.scratch.gather_mut()).zip(0..terms) {
+            *p = span.read(map.plane(0, k), buf);
+        }
+        let [gx, gy, gz] = &mut self.gather;
+        let np = self.normal_planes;
+        let normals = [span.read(np[0], gx), span.read(np[1], gy), span.read(np[2], gz)];
+        let colour = Scratch::colour(&mut self.colour, map, span);
+        let lum = (&planes[..terms], self.weights.factors(), self.weights.constant);
+        let (phong, h) = (self.phong, self.h);
+        match (terms, self.env) {
+            (1, None) => phong_lrgb::<1, false>(lum, normals, h, phong, colour, [&[]; 3], px),
+            (4, None) => phong_lrgb::<4, false>(lum, normals, h, phong, colour, [&[]; 3], px),
+            (_, None) => phong_lrgb::<6, false>(lum, normals, h, phong, colour, [&[]; 3], px),
+            (_, Some(planes)) => {
+                let [r, g, b] = &mut self.env_buf;
+                let env = [span.read(&planes[0], r), span.read(&planes[1], g), span.read(&planes[2], b)];
+                match terms {
+                    1 => phong_lrgb::<1, true>(lum, normals, h, phong, colour, env, px),
+                    4 => phong_lrgb::<4, true>(lum, normals, h, phong, colour, env, px),
+                    _ => phong_lrgb::<6, true>(lum, normals, h, phong, colour, env, px),
+                }
+            }
+        }
+        true
+    }
+}
+
+/// [`Phong::shade`] for an LRGB span of `K` terms in one pass, times the environment planes
+/// when `ENV`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn phong_lrgb<const K: usize, const ENV: bool>(
+    (planes, factors, constant): (&[&[u8]], &[f32], f32),
+    normals: [&[i16]; 3],
+    h: [f32; 3],
+    phong: &Phong,
+    colour: [&[u8]; 3],
+    env: [&[u8]; 3],
+    out: &mut [u8],
+) {
+    let n = out.len() / 4;
+    let planes: [&[u8]; K] = std::array::from_fn(|k| &planes[k][..n]);
+    let factors: [f32; K] = std::array::from_fn(|k| factors[k]);
+    let [nx, ny, nz] = normals.map(|p| &p[..n]);
+    let [r, g, b] = colour.map(|c| &c[..n]);
+    let env = if ENV { env.map(|e| &e[..n]) } else { [&[][..]; 3] };
+    // The Q15 scale of the normals folded into the half vector.
+    let h = h.map(|c| c * (1.0 / ptm_core::NORMAL_ONE));
+    let (kd, ks, exponent) = (phong.kd * (1.0 / 255.0), phong.ks, phong.exponent);
+    for (i, p) in pixels(out)[..n].iter_mut().enumerate() {
+        let mut l = constant;
+        for k in 0..K {
+            l += f32::from(planes[k][i]) * factors[k];
+        }
+        let d = f32::from(nx[i]) * h[0] + f32::from(ny[i]) * h[1] + f32::from(nz[i]) * h[2];
+        let highlight = ks * unit_power(d, exponent) * l;
+        let diffuse = kd * l;
+        let c = [r[i], g[i], b[i]].map(|c| diffuse * f32::from(c) + highlight);
+        *p = if ENV {
+            let e = [env[0][i], env[1][i], env[2][i]].map(|e| f32::from(e) * (1.0 / 255.0));
+            rgba(c[0] * e[0], c[1] * e[1], c[2] * e[2])
+        } else {
+            rgba(c[0], c[1], c[2])
+        };
     }
 }
