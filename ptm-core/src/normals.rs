@@ -61,7 +61,8 @@ impl NormalMap {
         let mut planes = [vec![0i16; n], vec![0i16; n], vec![0i16; n]];
         let solver = BlockSolver::new(map);
         let [px, py, pz] = &mut planes;
-        let do_band = |(b, ((bx, by), bz)): (usize, ((&mut [i16], &mut [i16]), &mut [i16]))| {
+        type BandPlanes<'p> = ((&'p mut [i16], &'p mut [i16]), &'p mut [i16]);
+        let do_band = |(b, ((bx, by), bz)): (usize, BandPlanes<'_>)| {
             BandRun { solver: &solver, start: b * BAND, out: [bx, by, bz] }.run();
         };
         #[cfg(feature = "parallel")]
@@ -323,9 +324,12 @@ impl<'a> BlockSolver<'a> {
                 }
             }
         }
-        let [sx, sy, sz] = &mut block.sum;
-        for i in 0..len {
-            [sx[i], sy[i], sz[i]] = normalise([sx[i], sy[i], sz[i]]);
+        // One channel's normal is a unit vector already; RGB's mean of three is normalised.
+        if self.affine.len() > 1 {
+            let [sx, sy, sz] = &mut block.sum;
+            for i in 0..len {
+                [sx[i], sy[i], sz[i]] = normalise_fast([sx[i], sy[i], sz[i]]);
+            }
         }
     }
 
@@ -361,7 +365,7 @@ impl<'a> BlockSolver<'a> {
         let [sx, sy, sz] = &mut block.sum;
         for i in 0..len {
             let n = mat_vec(&p.inverse, [fx[i], fy[i], fz[i]]);
-            [sx[i], sy[i], sz[i]] = if n[2] <= 0.0 { [0.0, 0.0, 1.0] } else { normalise(n) };
+            [sx[i], sy[i], sz[i]] = if n[2] <= 0.0 { [0.0, 0.0, 1.0] } else { normalise_fast(n) };
         }
     }
 }
@@ -378,30 +382,23 @@ fn interior(block: &mut Block, len: usize) {
         let flat =
             a0.abs() < EPSILON && a1.abs() < EPSILON && a2.abs() < EPSILON && a3.abs() < EPSILON && a4.abs() < EPSILON;
         let det = 4.0 * a0 * a1 - a2 * a2;
-        let (lu0, lv0) = (safe_div(-a3, 2.0 * a0), safe_div(-a4, 2.0 * a1));
-        let (lu1, lv1) = ((a2 * a4 - 2.0 * a1 * a3) / det, (a2 * a3 - 2.0 * a0 * a4) / det);
         let degenerate = det.abs() < EPSILON;
         let uncoupled = a2.abs() < EPSILON;
-        let lu = if degenerate {
-            0.0
-        } else if uncoupled {
-            lu0
-        } else {
-            lu1
-        };
-        let lv = if degenerate {
-            0.0
-        } else if uncoupled {
-            lv0
-        } else {
-            lv1
-        };
+        // One division per coordinate: the numerator and denominator of the branch taken.
+        let (nu, du) = if uncoupled { (-a3, 2.0 * a0) } else { (a2 * a4 - 2.0 * a1 * a3, det) };
+        let (nv, dv) = if uncoupled { (-a4, 2.0 * a1) } else { (a2 * a3 - 2.0 * a0 * a4, det) };
+        let (qu, qv) = (nu / du, nv / dv);
+        // `safe_div`: a vanishing denominator of the uncoupled case gives 0.
+        let lu = if degenerate || (uncoupled && du.abs() < 1e-12) { 0.0 } else { qu };
+        let lv = if degenerate || (uncoupled && dv.abs() < 1e-12) { 0.0 } else { qv };
         let is_maximum = det > EPSILON && a0 < -EPSILON;
         let inside = lu * lu + lv * lv <= 1.0 - EPSILON && lu.is_finite() && lv.is_finite();
+        // Inside the disc (lu, lv, lw) is a unit vector up to rounding: the reference's
+        // normalisation changes it by a few units in the last place, which no Q15 value sees.
         let lw = (1.0 - lu * lu - lv * lv).max(0.0).sqrt();
-        let n = normalise([lu, lv, lw]);
+        let n = [lu, lv, lw];
         [nx[i], ny[i], nz[i]] = if flat { [0.0, 0.0, 1.0] } else { n };
-        block.on_circle[i] = !flat && !(is_maximum && inside);
+        block.on_circle[i] = !(flat || is_maximum && inside);
     }
 }
 
@@ -422,7 +419,7 @@ fn circle(block: &mut Block, len: usize) {
     //      = const + b cos2θ + c sin2θ + d cosθ + e sinθ.
     let mut q = [[0.0f32; BLOCK]; 4];
     for (j, &i) in index[..m].iter().enumerate() {
-        let a = block.a.map(|a| a[i]);
+        let a: [f64; 6] = std::array::from_fn(|k| block.a[k][i]);
         q[0][j] = (0.5 * (a[0] - a[1])) as f32;
         q[1][j] = (0.5 * a[2]) as f32;
         q[2][j] = a[3] as f32;
@@ -433,9 +430,9 @@ fn circle(block: &mut Block, len: usize) {
     circle_maxima(&q, m, &mut u, &mut v);
     let [nx, ny, nz] = &mut block.n;
     for (j, &i) in index[..m].iter().enumerate() {
+        // (u, v) is a unit vector: lw is 0 up to rounding, as in the reference.
         let (u, v) = (f64::from(u[j]), f64::from(v[j]));
-        let lw = (1.0 - u * u - v * v).max(0.0).sqrt();
-        [nx[i], ny[i], nz[i]] = normalise([u, v, lw]);
+        [nx[i], ny[i], nz[i]] = [u, v, (1.0 - u * u - v * v).max(0.0).sqrt()];
     }
 }
 
@@ -497,8 +494,8 @@ fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_ou
             let delta = if d2 < -1e-6 { -d1 / d2 } else { 0.25 * step * d1.signum() };
             s = (s + delta).clamp(-step, step);
             let s2 = s * s;
-            let cs = 1.0 - s2 * (0.5 - s2 * (1.0 / 24.0 - s2 / 720.0));
-            let sn = s * (1.0 - s2 * (1.0 / 6.0 - s2 * (1.0 / 120.0 - s2 / 5040.0)));
+            let cs = 1.0 - s2 * (0.5 - s2 * (1.0 / 24.0 - s2 * (1.0 / 720.0)));
+            let sn = s * (1.0 - s2 * (1.0 / 6.0 - s2 * (1.0 / 120.0 - s2 * (1.0 / 5040.0))));
             u = u0 * cs - v0 * sn;
             v = v0 * cs + u0 * sn;
         }
@@ -512,6 +509,14 @@ fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_ou
     }
 }
 
+/// [`normalise`] with one division: the same vector up to a unit in the last place.
+#[inline(always)]
+fn normalise_fast([x, y, z]: [f64; 3]) -> [f64; 3] {
+    let len = (x * x + y * y + z * z).sqrt();
+    let inv = 1.0 / len;
+    if len > 1e-12 && len.is_finite() { [x * inv, y * inv, z * inv] } else { [0.0, 0.0, 1.0] }
+}
+
 /// [`quantise`] with the rounding written out (half away from zero) so that it vectorises:
 /// `round` is a library call per lane on x86-64.
 #[inline(always)]
@@ -519,7 +524,8 @@ fn quantise_fast(v: [f64; 3]) -> [i16; 3] {
     v.map(|c| {
         let x = c.clamp(-1.0, 1.0) * f64::from(NORMAL_ONE);
         // The largest double below one half: x + it truncates to round(x) for |x| < 2^52.
-        (x + 0.499_999_999_999_999_94f64.copysign(x)) as i16
+        // Through i32, whose conversion is one vector instruction (|x| ≤ 32767).
+        (x + 0.499_999_999_999_999_94f64.copysign(x)) as i32 as i16
     })
 }
 
@@ -828,6 +834,42 @@ mod tests {
         values.extend([0.0, -0.0, 1.0, -1.0, 1.5, -7.0]);
         for v in values {
             assert_eq!(quantise_fast([v; 3]), quantise([v; 3]), "{v}");
+        }
+    }
+
+    /// Speed of the fast solver on one thread (run with `--release --ignored --nocapture`;
+    /// `ptm bench` and the criterion bench are the measurements of record).
+    #[test]
+    #[ignore]
+    fn fast_solver_speed() {
+        for (basis, layout) in [(Basis::Ptm, crate::Layout::Lrgb), (Basis::Hsh { order: 3 }, crate::Layout::Lrgb)] {
+            let map = crate::synthetic::noise(2048, 2048, basis, layout, 7).unwrap();
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+            // Processor time of the process (Linux), which a loaded machine distorts less than
+            // the wall clock; in clock ticks of 10 ms.
+            let cpu = || {
+                let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+                let fields: Vec<f64> =
+                    stat.rsplit(')').next().unwrap_or("").split(' ').filter_map(|f| f.parse().ok()).collect();
+                fields.get(10).copied().unwrap_or(0.0) / 100.0
+            };
+            let mut best = f64::MAX;
+            let c = cpu();
+            for _ in 0..5 {
+                let t = std::time::Instant::now();
+                pool.install(|| std::hint::black_box(NormalMap::compute(&map)));
+                best = best.min(t.elapsed().as_secs_f64());
+            }
+            let mp = map.pixel_count() as f64 / 1e6;
+            let fast_cpu = 5.0 * mp / (cpu() - c);
+            let c = cpu();
+            pool.install(|| std::hint::black_box(NormalMap::compute_reference(&map)));
+            let reference_cpu = mp / (cpu() - c);
+            println!(
+                "{basis:?} {layout:?}: {:.1} Mpixel/s wall, {fast_cpu:.1} per processor second, {:.1}× the reference",
+                mp / best,
+                fast_cpu / reference_cpu
+            );
         }
     }
 }

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use ptm_core::{Affine, Basis, FoldedWeights, Layout, ReflectanceMap};
 
 use super::shared::{AMBIENT, ambient_param, lit_weights};
-use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, pixels, read_normals, render_spans, rgba};
+use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, read_normals, render_spans};
 use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared};
 
 /// The gain parameter.
@@ -90,7 +90,6 @@ impl Prepared for PreparedGain {
             gather: [[0; CHUNK]; 3],
             normals: [[0.0; CHUNK]; 3],
             bytes: [[0; CHUNK]; 3],
-            colour: [[0; CHUNK]; 3],
         };
         render_spans(map.width(), &frame.region, rows, out, kernel);
         Ok(())
@@ -109,7 +108,6 @@ struct GainKernel<'a> {
     gather: [[i16; CHUNK]; 3],
     normals: [[f32; CHUNK]; 3],
     bytes: [[u8; CHUNK]; 3],
-    colour: [[u8; CHUNK]; 3],
 }
 
 impl SpanKernel for GainKernel<'_> {
@@ -118,34 +116,6 @@ impl SpanKernel for GainKernel<'_> {
         let map = self.map;
         let n = span.len;
         let (g1, ambient, (lu, lv), affine) = (self.g1, self.ambient, self.light, self.affine);
-        if map.layout() == Layout::Lrgb {
-            // One pass: lighting sum, curvature term and colour store per pixel.
-            let mut planes: [&[u8]; 6] = [&[]; 6];
-            for ((p, buf), k) in planes.iter_mut().zip(self.scratch.gather_mut()).zip(0..6) {
-                *p = span.read(map.plane(0, k), buf);
-            }
-            let planes = planes.map(|p| &p[..n]);
-            let [gx, gy, _] = &mut self.gather;
-            let (nx, ny) = (span.read(self.normal_planes[0], gx), span.read(self.normal_planes[1], gy));
-            let (nx, ny) = (&nx[..n], &ny[..n]);
-            let [r, g, b] = Scratch::colour(&mut self.colour, map, span).map(|c| &c[..n]);
-            let factors: [f32; 6] = std::array::from_fn(|k| self.weights.factors()[k]);
-            let constant = self.weights.constant;
-            let unit = 1.0 / ptm_core::NORMAL_ONE;
-            for (i, p) in pixels(px)[..n].iter_mut().enumerate() {
-                let mut l = constant;
-                for k in 0..6 {
-                    l += f32::from(planes[k][i]) * factors[k];
-                }
-                let [c0, c1, c2] = [0, 1, 2].map(|k| affine[k].apply(planes[k][i]));
-                let q = |du: f32, dv: f32| c0 * du * du + c1 * dv * dv + c2 * du * dv;
-                let (x, y) = (f32::from(nx[i]) * unit, f32::from(ny[i]) * unit);
-                l += g1 * (q(lu - x, lv - y) + ambient * q(x, y));
-                let l = l * (1.0 / 255.0);
-                *p = rgba(f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l);
-            }
-            return;
-        }
         self.scratch.light(map, &self.weights, span);
         read_normals(self.normal_planes, span, &mut self.gather, &mut self.normals);
         let (nx, ny) = (&self.normals[0][..n], &self.normals[1][..n]);

@@ -411,6 +411,23 @@ fn recovered_normals_of_a_tilted_plane_are_within_two_degrees() {
     }
 }
 
+/// The fast normal solver against the reference one (one pixel at a time, golden-section
+/// circle maximum) on every real file: within 0.5° on every pixel.
+#[test]
+fn fast_normals_agree_with_the_reference_on_the_fixtures() {
+    for path in ptm_tests::ptm_fixtures() {
+        let map = ptm_io::open(&path).expect("fixture reads").map;
+        let (fast, reference) = (ptm_core::NormalMap::compute(&map), ptm_core::NormalMap::compute_reference(&map));
+        for i in 0..map.pixel_count() {
+            let (a, b) = (fast.get(i), reference.get(i));
+            let dot: f32 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            let cross = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+            let angle = cross.iter().map(|c| c * c).sum::<f32>().sqrt().atan2(dot).to_degrees();
+            assert!(angle <= 0.5, "{} pixel {i}: {a:?} vs {b:?} ({angle}°)", path.display());
+        }
+    }
+}
+
 #[test]
 fn effects_that_follow_the_light_change_when_it_moves() {
     let registry = EffectRegistry::with_builtins();
@@ -497,9 +514,33 @@ fn hsh_maps_are_lit_or_refused_with_a_reason() {
             }
         }
     }
-    // Directional HSH against the core's reference evaluation.
-    let out = render("directional", &map, &Params::default(), Light::new(0.3, 0.2));
-    assert_close("directional HSH", &map, &out, |x, y| map.evaluate(x, y, Light::new(0.3, 0.2)));
+    // Directional HSH against the core's reference evaluation, for every order and layout (the
+    // one-pass loops of 1, 4, 9 and 16 terms), full and reduced.
+    for order in 1..=4 {
+        for layout in [Layout::Lrgb, Layout::Rgb, Layout::Lum] {
+            let map = Arc::new(synthetic::noise(300, 5, Basis::Hsh { order }, layout, 3).unwrap());
+            let light = Light::new(0.3, 0.2);
+            let out = render("directional", &map, &Params::default(), light);
+            assert_close("directional HSH", &map, &out, |x, y| map.evaluate(x, y, light));
+            let renderer =
+                Renderer::new(registry.lookup("directional").unwrap().clone(), Arc::clone(&map), &Params::default())
+                    .unwrap();
+            let region = Region { x: 1, y: 0, width: 299, height: 5, step: 2 };
+            let reduced = renderer.render(&Frame { light, region }).unwrap();
+            let w = region.output_width();
+            for (j, row) in reduced.chunks_exact(w as usize * 4).enumerate() {
+                for (i, px) in row.chunks_exact(4).enumerate() {
+                    let want = map.evaluate(1 + 2 * i as u32, 2 * j as u32, light);
+                    for c in 0..3 {
+                        assert!(
+                            (f32::from(px[c]) - clamp_byte(want[c])).abs() <= 1.0,
+                            "order {order} {layout:?} ({i},{j})"
+                        );
+                    }
+                }
+            }
+        }
+    }
 }
 
 #[test]
