@@ -145,4 +145,10 @@ pub trait Prepared: Send + Sync {
     fn take_warning(&self) -> Option<String> {
         None
     }
+
+    /// Bytes held by the preparation beyond the map (blurred planes, environment colours):
+    /// the host keeps recent preparations for reuse within a budget of these.
+    fn bytes_in_memory(&self) -> usize {
+        0
+    }
 }
