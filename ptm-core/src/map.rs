@@ -102,7 +102,7 @@ impl Quantisation {
     pub fn per_plane(convention: QuantConvention, channels: usize, scale: Vec<f32>, bias: Vec<f32>) -> Self {
         let channels = channels.max(1);
         let terms = scale.len() / channels;
-        let shared = scale.len() % channels == 0
+        let shared = scale.len().is_multiple_of(channels)
             && bias.len() == scale.len()
             && (1..channels)
                 .all(|c| scale[c * terms..][..terms] == scale[..terms] && bias[c * terms..][..terms] == bias[..terms]);

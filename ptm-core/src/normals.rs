@@ -113,6 +113,9 @@ fn quantise(v: [f64; 3]) -> [i16; 3] {
     v.map(|c| (c.clamp(-1.0, 1.0) * f64::from(NORMAL_ONE)).round() as i16)
 }
 
+/// The weights of the three coefficient channels under one light.
+type ChannelWeights = [crate::Weights; 3];
+
 /// Per-pixel normal solver for one map, with the per-term byte → value maps hoisted.
 struct PixelNormals<'a> {
     map: &'a ReflectanceMap,
@@ -120,7 +123,7 @@ struct PixelNormals<'a> {
     affine: Vec<crate::Affine>,
     /// For HSH: the inverse of the matrix of the three synthetic light directions, and the
     /// basis weights of those lights.
-    photometric: Option<([[f64; 3]; 3], [[crate::Weights; 3]; 3])>,
+    photometric: Option<([[f64; 3]; 3], [ChannelWeights; 3])>,
 }
 
 impl<'a> PixelNormals<'a> {

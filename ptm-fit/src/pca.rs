@@ -54,6 +54,9 @@ impl Default for PcaOptions {
     }
 }
 
+/// Photographs (by index among those used) and their factors, summing to 1.
+type Blend = Vec<(usize, f32)>;
+
 /// The most pixels whose vectors enter the covariance; larger images are sampled evenly.
 const COVARIANCE_PIXELS: usize = 1 << 16;
 
@@ -77,7 +80,7 @@ pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitErr
     }
     let lights: Vec<[f32; 3]> = used.iter().map(|&i| capture.photos()[i].light.direction()).collect();
     // The sample lights and, for each, its blend of the used photographs.
-    let (samples, resample): (Vec<[f32; 3]>, Option<Vec<Vec<(usize, f32)>>>) = match options.kind {
+    let (samples, resample): (Vec<[f32; 3]>, Option<Vec<Blend>>) = match options.kind {
         PcaKind::Rbf { .. } => (lights.clone(), None),
         PcaKind::Bilinear { resolution } => {
             let grid = octahedral_grid(resolution);
@@ -232,7 +235,7 @@ pub fn octahedral_grid(resolution: u32) -> Vec<[f32; 3]> {
 
 /// The photographs' blend for one grid light: a normalised Gaussian of the distance to each
 /// photograph's light, of width `width` (the nearest photograph alone if none is near).
-fn gaussian_blend(lights: &[[f32; 3]], target: [f32; 3], width: f32) -> Vec<(usize, f32)> {
+fn gaussian_blend(lights: &[[f32; 3]], target: [f32; 3], width: f32) -> Blend {
     let d2 = |l: &[f32; 3]| l.iter().zip(target).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
     let w: Vec<f32> = lights.iter().map(|l| (-d2(l) / (width * width)).exp()).collect();
     let total: f32 = w.iter().sum();

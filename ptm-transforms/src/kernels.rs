@@ -464,12 +464,11 @@ impl Scratch {
     #[inline(always)]
     pub fn light(&mut self, map: &ReflectanceMap, weights: &[FoldedWeights; 3], span: Span) {
         let terms = map.basis().term_count();
-        for ch in 0..map.layout().coefficient_channels() {
+        for (ch, w) in weights.iter().enumerate().take(map.layout().coefficient_channels()) {
             let mut planes: [&[u8]; MAX_TERMS] = [&[]; MAX_TERMS];
             for ((p, buf), k) in planes.iter_mut().zip(self.gather.iter_mut()).zip(0..terms) {
                 *p = span.read(map.plane(ch, k), buf);
             }
-            let w = &weights[ch];
             weighted_sum(&planes[..terms], w.factors(), w.constant, &mut self.lit[ch][..span.len]);
         }
     }

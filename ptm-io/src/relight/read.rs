@@ -158,7 +158,7 @@ fn sample_count(info: &RelightInfo) -> Result<usize, ReadErrorKind> {
     match info.kind.as_str() {
         "rbf" => {
             let lights = info.lights.as_deref().unwrap_or_default();
-            if lights.is_empty() || lights.len() % 3 != 0 {
+            if lights.is_empty() || !lights.len().is_multiple_of(3) {
                 return Err(corrupt(format!(
                     "info.json: an rbf map needs \"lights\" as x, y, z triples; found {} numbers",
                     lights.len()

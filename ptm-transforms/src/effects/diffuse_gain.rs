@@ -120,13 +120,12 @@ impl SpanKernel for GainKernel<'_> {
         self.scratch.light(map, &self.weights, span);
         read_normals(self.normal_planes, span, &mut self.gather, &mut self.normals);
         let (nx, ny) = (&self.normals[0][..n], &self.normals[1][..n]);
-        for ch in 0..map.layout().coefficient_channels() {
+        for (ch, &[f0, f1, f2]) in affine.iter().enumerate().take(map.layout().coefficient_channels()) {
             let [b0, b1, b2] = &mut self.bytes;
             let a0 = span.read(map.plane(ch, 0), b0);
             let a1 = span.read(map.plane(ch, 1), b1);
             let a2 = span.read(map.plane(ch, 2), b2);
             for (i, l) in self.scratch.lit[ch][..n].iter_mut().enumerate() {
-                let [f0, f1, f2] = affine[ch];
                 let (c0, c1, c2) = (f0.apply(a0[i]), f1.apply(a1[i]), f2.apply(a2[i]));
                 let q = |du: f32, dv: f32| c0 * du * du + c1 * dv * dv + c2 * du * dv;
                 *l += g1 * (q(lu - nx[i], lv - ny[i]) + ambient * q(nx[i], ny[i]));

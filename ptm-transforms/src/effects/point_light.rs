@@ -129,7 +129,7 @@ impl SpanKernel for PointKernel<'_> {
             self.scratch.store_lit(map, span, px);
             return;
         }
-        for ch in 0..map.layout().coefficient_channels() {
+        for (ch, affine) in affine.iter().enumerate().take(map.layout().coefficient_channels()) {
             let mut a: [&[u8]; 6] = [&[]; 6];
             for ((a, b), k) in a.iter_mut().zip(self.bytes.iter_mut()).zip(0..6) {
                 *a = span.read(map.plane(ch, k), b);
@@ -137,7 +137,7 @@ impl SpanKernel for PointKernel<'_> {
             let a: [&[u8]; 6] = a.map(|p| &p[..n]);
             let (u, v, f) = (&self.dir[0][..n], &self.dir[1][..n], &self.dir[2][..n]);
             for (i, l) in self.scratch.lit[ch][..n].iter_mut().enumerate() {
-                let c: [f32; 6] = std::array::from_fn(|k| affine[ch][k].apply(a[k][i]));
+                let c: [f32; 6] = std::array::from_fn(|k| affine[k].apply(a[k][i]));
                 let (u, v) = (u[i], v[i]);
                 let lit = c[0] * u * u + c[1] * v * v + c[2] * u * v + c[3] * u + c[4] * v + c[5];
                 *l = f[i] * lit + ambient * c[5];

@@ -466,6 +466,35 @@ fn effects_on_pca_maps_work_or_say_why() {
     }
 }
 
+/// A glossy generated capture: Lambert plus a Blinn–Phong highlight (exponent 40) on a bumpy
+/// surface, under `lights` lights: what PTM and HSH cannot hold and PCA bases are chosen for.
+fn glossy_capture(lights: usize) -> Capture {
+    let (w, h) = (24u32, 16u32);
+    let photos = ptm_fit::synthetic::spread_lights(lights, 0.3)
+        .into_iter()
+        .enumerate()
+        .map(|(k, light)| {
+            let [lx, ly, lz] = light.direction();
+            let (hx, hy, hz) = (lx, ly, lz + 1.0);
+            let hl = (hx * hx + hy * hy + hz * hz).sqrt();
+            let mut pixels = Vec::with_capacity((w * h * 3) as usize);
+            for y in 0..h {
+                for x in 0..w {
+                    let (u, v) = (0.3 * (x as f32 * 0.5).sin(), 0.3 * (y as f32 * 0.4).cos());
+                    let n = [u, v, (1.0 - u * u - v * v).sqrt()];
+                    let diffuse = (n[0] * lx + n[1] * ly + n[2] * lz).max(0.0);
+                    let spec = ((n[0] * hx + n[1] * hy + n[2] * hz) / hl).max(0.0).powi(40);
+                    for albedo in [160.0, 120.0, 90.0] {
+                        pixels.push((albedo * diffuse + 90.0 * spec).round().clamp(0.0, 255.0) as u8);
+                    }
+                }
+            }
+            ptm_fit::Photo { name: format!("glossy_{k:03}.png"), light, pixels }
+        })
+        .collect();
+    Capture::new(w, h, photos).unwrap()
+}
+
 /// Held-out PSNR of the four bases on `capture` with every `step`-th photograph left out.
 fn held_out_psnr(capture: &Capture, step: usize, planes: usize) -> [(String, f64); 4] {
     let held: Vec<usize> = (0..capture.photos().len()).step_by(step).collect();
@@ -501,7 +530,9 @@ fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
     // The real capture (12 photographs) and a generated one (48); the figures are printed for
     // docs/rti-formats.md (run with --nocapture).
     let real = Capture::load(&fixture("ptmfitter-8x5/reference_8x5.lp"), None).unwrap();
-    for (name, capture, step) in [("ptmfitter-8x5", real, 4), ("generated", generated_capture(48), 6)] {
+    let captures =
+        [("ptmfitter-8x5", real, 4), ("generated", generated_capture(48), 6), ("glossy", glossy_capture(80), 8)];
+    for (name, capture, step) in captures {
         let scores = held_out_psnr(&capture, step, 6);
         eprintln!("held-out PSNR on {name}: {scores:?}");
         for (basis, psnr) in &scores {
