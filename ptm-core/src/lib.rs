@@ -1,14 +1,16 @@
 //! # ptm-core: the data model of ptm
 //!
 //! A [`ReflectanceMap`] holds W × H per-pixel reflectance functions: coefficients of a
-//! [`Basis`] (HP's PTM biquadratic or hemispherical harmonics), in a [`Layout`] (LRGB,
-//! RGB or LUM). Coefficients stay quantised, as the bytes and per-term scale and bias that the
-//! file holds ([`Quantisation`]), one plane per coefficient with rows top-down, so that a
-//! 4096² LRGB map takes 150 MB as on disk and per-pixel loops read contiguous bytes.
+//! [`Basis`] (HP's PTM biquadratic, hemispherical or spherical harmonics, or a basis sampled at
+//! light directions — Relight's RBF and bilinear PCA maps, whose weights live with the map as a
+//! [`SampledBasis`]), in a [`Layout`] (LRGB, RGB or LUM). Coefficients stay quantised, as the
+//! bytes and the scale and bias that the file holds, per term or per plane ([`Quantisation`]),
+//! one plane per coefficient with rows top-down, so that a 4096² LRGB map takes 150 MB as on
+//! disk and per-pixel loops read contiguous bytes.
 //!
 //! A [`Light`] is a direction (lu, lv) with lw derived. Evaluating a map under a light is a dot
-//! product with [`Basis::weights`]; [`Quantisation::fold`] folds scale and bias into those
-//! weights once per frame. [`ReflectanceMap::normals`] recovers surface normals once and caches
+//! product with its weights per colour channel ([`ReflectanceMap::weights`]);
+//! [`Quantisation::fold`] folds each channel's scale and bias into those weights once per frame. [`ReflectanceMap::normals`] recovers surface normals once and caches
 //! them.
 //!
 //! This crate does no I/O, draws nothing and knows no effects: readers live in `ptm-io`,

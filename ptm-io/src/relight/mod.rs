@@ -3,8 +3,9 @@
 //! planes. OpenLIME shows these directories in the browser.
 //!
 //! Read and written: types `ptm` (colour spaces `rgb` and `lrgb`; "lptm" is taken as `ptm` +
-//! `lrgb`) and `hsh` (`rgb`, and `lrgb`). Refused with a message: `sh`, `rbf`, `bilinear`, `dmd`
-//! and the `ycc`, `mrgb`, `mycc` colour spaces.
+//! `lrgb`), `hsh` and `sh` (`rgb`, and `lrgb`), and the PCA types `rbf` and `bilinear` (`mrgb`;
+//! `mycc` is read and written as `mrgb`). Refused with the reason: `dmd`, `neural` and the `ycc`
+//! colour space.
 //!
 //! A plane's value is 255 · (byte / 255 − bias) · scale on the 0..255 scale (Relight's
 //! `Material::dequantize`), one scale and bias per plane, and the model keeps them per plane
@@ -12,10 +13,10 @@
 //! `lrgb` is taken as raw bytes, as Relight's own renderer does (docs/rti-formats.md gives
 //! OpenLIME's different reading).
 //!
-//! Reading ([`read`]) makes no file-system assumption: [`read_with`] takes the bytes of
+//! Reading (`read.rs`) makes no file-system assumption: [`read_with`] takes the bytes of
 //! `info.json` and a function that hands over any named file, so the browser build can pass
 //! files held in memory; the directory reader reads only regular files, each with a size cap.
-//! Writing ([`write`]): [`encode`] returns the files to write as names and bytes, and the
+//! Writing (`write.rs`): [`encode`] returns the files to write as names and bytes, and the
 //! directory writer builds the new directory beside the old one and swaps it in whole.
 
 mod info;

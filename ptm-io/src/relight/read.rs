@@ -448,7 +448,7 @@ impl FormatReader for RelightReader {
     }
 
     fn signatures(&self) -> Vec<String> {
-        vec!["a Relight directory: info.json (type ptm or hsh) with plane_N.jpg".into()]
+        vec!["a Relight directory: info.json (type ptm, hsh, sh, rbf or bilinear) with plane_N.jpg".into()]
     }
 
     /// Takes an `info.json` opened as a file, so that its directory is read instead.

@@ -568,7 +568,7 @@ fn write_bench_maps() {
     let side = 4096;
     let registry = Registry::with_builtins();
     let rgb = ptm_core::synthetic::noise(side, side, Basis::Ptm, Layout::Rgb, 5).unwrap();
-    registry.save(&rgb, &dir.join("rgb-4096.ptm"), "rgb", &WriteOptions::default()).unwrap();
+    registry.save(&rgb, dir.join("rgb-4096.ptm"), "rgb", &WriteOptions::default()).unwrap();
     // PCA maps of 9 planes over 50 sample lights (rbf) or an 8 × 8 grid (bilinear), from a small
     // fitted map's weights: the render cost depends on the plane count, not on the weights.
     let capture = generated_capture(50);
@@ -596,6 +596,6 @@ fn write_bench_maps() {
             source: SourceInfo::default(),
         };
         let map = ReflectanceMap::new_sampled(parts, small.sampled().unwrap().clone()).unwrap();
-        registry.save(&map, &dir.join(format!("{name}-4096")), "relight", &WriteOptions::default()).unwrap();
+        registry.save(&map, dir.join(format!("{name}-4096")), "relight", &WriteOptions::default()).unwrap();
     }
 }
