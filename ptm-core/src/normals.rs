@@ -136,6 +136,9 @@ fn quantise(v: [f64; 3]) -> [i16; 3] {
     v.map(|c| (c.clamp(-1.0, 1.0) * f64::from(NORMAL_ONE)).round() as i16)
 }
 
+/// The weights of the three coefficient channels under one light.
+type ChannelWeights = [crate::Weights; 3];
+
 /// The reference solver: one pixel at a time, in double precision, with the per-term byte →
 /// value maps hoisted.
 struct PixelNormals<'a> {
@@ -144,7 +147,7 @@ struct PixelNormals<'a> {
     affine: Vec<crate::Affine>,
     /// For HSH: the inverse of the matrix of the three synthetic light directions, and the
     /// basis weights of those lights.
-    photometric: Option<([[f64; 3]; 3], [[crate::Weights; 3]; 3])>,
+    photometric: Option<([[f64; 3]; 3], [ChannelWeights; 3])>,
 }
 
 impl<'a> PixelNormals<'a> {
