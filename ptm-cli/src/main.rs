@@ -21,12 +21,17 @@ enum Command {
     Info(commands::info::Args),
     /// Relight a file with an effect and write a PNG.
     Render(commands::render::Args),
-    /// Write the recovered surface normals as a PNG, (n + 1) / 2 as RGB.
+    /// Write the recovered surface normals: PNG (8/16-bit, OpenGL or DirectX) or 32-bit float TIFF.
     Normals(commands::normals::Args),
+    /// The surface from a map: albedo, and the height integrated from the normals (PNG, PLY, OBJ).
+    Surface(commands::surface::Args),
     /// Convert between formats that have writers.
     Convert(commands::convert::Args),
     /// Build a PTM (or an HSH .rti) from photographs and a light file.
     Fit(commands::fit::Args),
+    /// Light files from photographs: `ptm lights detect` finds each light from the highlight on
+    /// a reflective sphere.
+    Lights(commands::lights::Args),
     /// List every effect with its parameters, ranges and defaults.
     Effects(commands::effects::Args),
     /// Time every effect against a streaming baseline (on FILE or a generated map).
@@ -39,8 +44,10 @@ fn main() -> ExitCode {
         Command::Info(args) => commands::info::run(args),
         Command::Render(args) => commands::render::run(args),
         Command::Normals(args) => commands::normals::run(args),
+        Command::Surface(args) => commands::surface::run(args),
         Command::Convert(args) => commands::convert::run(args),
         Command::Fit(args) => commands::fit::run(args),
+        Command::Lights(args) => commands::lights::run(args),
         Command::Effects(args) => commands::effects::run(args),
         Command::Bench(args) => commands::bench::run(args),
     };

@@ -46,6 +46,12 @@ impl Capture {
     /// before any long work: each image must exist and be a readable image of the same size as
     /// the first. `progress` is told (images decoded, images).
     pub fn load(light_file: &Path, progress: Option<Progress<'_>>) -> Result<Self, FitError> {
+        Self::load_within(light_file, u64::MAX, progress)
+    }
+
+    /// [`Capture::load`], refusing before anything is decoded when the decoded photographs and
+    /// the fit's working memory ([`Capture::memory_needed`]) would exceed `memory` bytes.
+    pub fn load_within(light_file: &Path, memory: u64, progress: Option<Progress<'_>>) -> Result<Self, FitError> {
         let lights = LightFile::read(light_file)?;
         let image_error = |entry: &crate::LightEntry, problem: String| FitError::Image {
             file: entry.path.display().to_string(),
@@ -78,6 +84,10 @@ impl Capture {
             }
         }
         let (width, height, _) = size.expect("a light file has at least one entry");
+        let needed = Self::memory_needed(width, height, lights.entries.len());
+        if needed > memory {
+            return Err(FitError::Memory { photos: lights.entries.len(), width, height, needed, budget: memory });
+        }
         let done = std::sync::atomic::AtomicU64::new(0);
         let total = lights.entries.len() as u64;
         let photos = lights
@@ -105,6 +115,15 @@ impl Capture {
         let mut capture = Self::new(width, height, photos)?;
         capture.warnings = lights.warnings;
         Ok(capture)
+    }
+
+    /// The bytes a fit of `photos` photographs of `width` × `height` needs: the decoded RGB
+    /// bytes, plus a quarter of them for the fit's float coefficients and the map (see
+    /// `fit.rs`), plus one photograph being decoded per core.
+    pub fn memory_needed(width: u32, height: u32, photos: usize) -> u64 {
+        let photo = u64::from(width) * u64::from(height) * 3;
+        let decoding = rayon::current_num_threads().min(photos) as u64;
+        photo * photos as u64 + photo * photos as u64 / 4 + photo * 2 * decoding
     }
 
     /// Pixels per row.

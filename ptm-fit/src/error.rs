@@ -101,7 +101,45 @@ pub enum FitError {
     /// The basis is not one that exists.
     #[error("unsupported basis {0}")]
     UnsupportedBasis(String),
+    /// The decoded photographs would not fit in the memory allowed.
+    #[error(
+        "the {photos} photographs of {width} × {height} need {} to decode and fit, but {} may be used; free memory, fit fewer or smaller photographs, or set the budget with --memory BYTES",
+        gigabytes(*needed),
+        gigabytes(*budget)
+    )]
+    Memory {
+        /// Photographs in the light file.
+        photos: usize,
+        /// Their width.
+        width: u32,
+        /// Their height.
+        height: u32,
+        /// Bytes needed.
+        needed: u64,
+        /// Bytes allowed.
+        budget: u64,
+    },
+    /// The lights could not be detected from the photographs.
+    #[error("{file}: {problem}")]
+    Detection {
+        /// The photograph (or "the photographs").
+        file: String,
+        /// What went wrong.
+        problem: String,
+    },
+    /// Photographs without a usable highlight, one message each.
+    #[error("{} photograph(s) have no usable highlight:\n  {}", .0.len(), .0.join("\n  "))]
+    Highlights(Vec<String>),
     /// The model refused the fitted parts (a bug if it happens).
     #[error("internal error building the map: {0}")]
     Model(#[from] ptm_core::ModelError),
+}
+
+/// Bytes as "1.23 GB" (10⁹) or "123.4 MB".
+fn gigabytes(bytes: u64) -> String {
+    if bytes >= 1_000_000_000 {
+        format!("{:.2} GB", bytes as f64 / 1e9)
+    } else {
+        format!("{:.1} MB", bytes as f64 / 1e6)
+    }
 }

@@ -25,6 +25,20 @@ pub struct FitOptions {
     pub held_out: Vec<usize>,
     /// How fitted values become bytes.
     pub rounding: Rounding,
+    /// Shadowed and saturated samples to leave out of each pixel's fit (none by default).
+    pub rejection: Option<Rejection>,
+}
+
+/// Which samples of a pixel are left out of its fit: those whose luminance (Rec. 601, 0..255)
+/// is below `dark` (shadows) or above `bright` (saturation, specular highlights). A pixel is
+/// refitted on the rest when at least terms + 2 samples remain, and keeps its fit on every
+/// sample otherwise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rejection {
+    /// Samples darker than this are left out.
+    pub dark: u8,
+    /// Samples brighter than this are left out.
+    pub bright: u8,
 }
 
 /// How a pixel's fitted coefficients are rounded to bytes.
@@ -43,7 +57,13 @@ pub enum Rounding {
 impl Default for FitOptions {
     /// An LRGB PTM from every photograph, as HP's fitter makes by default.
     fn default() -> Self {
-        Self { basis: Basis::Ptm, layout: Layout::Lrgb, held_out: Vec::new(), rounding: Rounding::default() }
+        Self {
+            basis: Basis::Ptm,
+            layout: Layout::Lrgb,
+            held_out: Vec::new(),
+            rounding: Rounding::default(),
+            rejection: None,
+        }
     }
 }
 
@@ -59,10 +79,16 @@ pub struct Fitted {
     pub kept_floats: bool,
     /// Warnings (e.g. poorly conditioned lights).
     pub warnings: Vec<String>,
+    /// With rejection: samples left out, pixels refitted on fewer samples, and pixels that
+    /// kept every sample because too few would have been left.
+    pub rejected: [u64; 3],
 }
 
-/// The design of the photographs that are not held out, and those photographs.
-pub(crate) fn prepare<'a>(capture: &'a Capture, options: &FitOptions) -> Result<(Design, Vec<&'a [u8]>), FitError> {
+/// The fitter of the photographs that are not held out, with its design.
+pub(crate) fn prepare<'a>(
+    capture: &'a Capture,
+    options: &FitOptions,
+) -> Result<(Design, Vec<&'a [u8]>, Vec<ptm_core::Light>), FitError> {
     if !matches!(options.layout, Layout::Lrgb | Layout::Rgb) {
         return Err(FitError::UnsupportedLayout(options.layout.name()));
     }
@@ -70,7 +96,7 @@ pub(crate) fn prepare<'a>(capture: &'a Capture, options: &FitOptions) -> Result<
         capture.photos().iter().enumerate().filter(|(i, _)| !options.held_out.contains(i)).map(|(_, p)| p).collect();
     let lights: Vec<_> = fitted.iter().map(|p| p.light).collect();
     let design = Design::new(options.basis, &lights)?;
-    Ok((design, fitted.iter().map(|p| p.pixels.as_slice()).collect()))
+    Ok((design, fitted.iter().map(|p| p.pixels.as_slice()).collect(), lights))
 }
 
 /// Rows per parallel task: about 16 K pixels.
@@ -105,8 +131,8 @@ fn bands_of<T>(planes: &mut [Vec<T>], band: usize) -> Vec<Vec<&mut [T]>> {
 
 /// Fits a capture; `progress` is told (rows done, rows to do).
 pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_>>) -> Result<Fitted, FitError> {
-    let (design, photos) = prepare(capture, options)?;
-    let fitter = Fitter { design: &design, layout: options.layout, photos };
+    let (design, photos, lights) = prepare(capture, options)?;
+    let fitter = Fitter::new(&design, options.layout, photos, options.rejection.map(|r| (r, lights.as_slice())));
     let (width, height) = (capture.width() as usize, capture.height() as usize);
     let pixels = capture.pixel_count();
     let terms = design.terms();
@@ -176,6 +202,7 @@ pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_
             },
         );
     let quantisation = choose_quantisation(options.basis, &ranges[..terms]);
+    let rejected = fitter.rejected();
 
     // Pass 2: the bytes, rounded to the nearest step.
     let mut coefficients = vec![vec![0u8; pixels]; sets * terms];
@@ -244,7 +271,7 @@ pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_
         albedo,
         source,
     })?;
-    Ok(Fitted { map, condition: design.condition(), kept_floats: keep_floats, warnings })
+    Ok(Fitted { map, condition: design.condition(), kept_floats: keep_floats, warnings, rejected })
 }
 
 /// Turns one pixel's fitted values into bytes.

@@ -11,9 +11,18 @@
 //! for that luminance, rgb_c = 255 · Σ_k o_kc L_k / Σ_k L_k². Both sums come from a_c without a
 //! second look at the photographs: Σ_k o_kc L_k = ℓᵀ(AᵀA)a_c and Σ_k L_k² = ℓᵀ(AᵀA)ℓ.
 
+//!
+//! With sample rejection ([`crate::Rejection`]), a pixel whose photographs include shadowed or
+//! saturated samples is refitted on the others exactly, without a second look at the kept ones:
+//! the full fit x = G⁻¹Aᵀo (G = AᵀA) gives Aᵀo = G x, so the fit on the kept set S is
+//! x_S = G_S⁻¹ (G x − Σ_{k∉S} a_k o_k) with G_S = G − Σ_{k∉S} a_k a_kᵀ, one small Cholesky
+//! solve per affected pixel. LRGB then splits with G_S in place of G.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use ptm_core::{Layout, MAX_TERMS};
 
-use crate::Design;
+use crate::{Design, Rejection};
 
 /// Pixels per block: a multiple of every vector width, small enough for L1.
 pub(crate) const BLOCK: usize = 64;
@@ -32,6 +41,10 @@ pub(crate) struct Block {
     pub colour: [[f32; BLOCK]; 3],
     /// LRGB only: the brightest luminance observed at each pixel.
     brightest: [f32; BLOCK],
+    /// With rejection: whether pixel x was refitted on a subset, and that subset's G_S
+    /// (terms × terms from x · MAX_TERMS²).
+    refitted: [bool; BLOCK],
+    subset_gram: Vec<f32>,
 }
 
 impl Block {
@@ -41,6 +54,8 @@ impl Block {
             coef: [[0.0; BLOCK]; 3 * MAX_TERMS],
             colour: [[0.0; BLOCK]; 3],
             brightest: [0.0; BLOCK],
+            refitted: [false; BLOCK],
+            subset_gram: vec![0.0; BLOCK * MAX_TERMS * MAX_TERMS],
         })
     }
 }
@@ -51,6 +66,41 @@ pub(crate) struct Fitter<'a> {
     pub layout: Layout,
     /// Interleaved RGB bytes of each fitted photograph, in the design's light order.
     pub photos: Vec<&'a [u8]>,
+    /// Shadowed and saturated samples left out per pixel, with the basis weights of each
+    /// fitted light (row k of A).
+    pub rejection: Option<(Rejection, Vec<[f32; MAX_TERMS]>)>,
+    /// Counts of the rejection: samples left out, pixels refitted, pixels kept on every sample
+    /// because too few lights were left.
+    pub rejected: [AtomicU64; 3],
+}
+
+impl<'a> Fitter<'a> {
+    /// A fitter of `photos` (in the design's light order) with `rejection` and the fitted lights.
+    pub(crate) fn new(
+        design: &'a Design,
+        layout: Layout,
+        photos: Vec<&'a [u8]>,
+        rejection: Option<(Rejection, &[ptm_core::Light])>,
+    ) -> Self {
+        let rejection = rejection.map(|(r, lights)| {
+            let rows = lights
+                .iter()
+                .map(|&l| {
+                    let mut row = [0.0; MAX_TERMS];
+                    let w = design.basis().weights(l);
+                    row[..design.terms()].copy_from_slice(&w.as_slice()[..design.terms()]);
+                    row
+                })
+                .collect();
+            (r, rows)
+        });
+        Self { design, layout, photos, rejection, rejected: Default::default() }
+    }
+
+    /// (samples left out, pixels refitted, pixels with too few lights left) so far.
+    pub(crate) fn rejected(&self) -> [u64; 3] {
+        self.rejected.each_ref().map(|c| c.load(Ordering::Relaxed))
+    }
 }
 
 impl Fitter<'_> {
@@ -75,8 +125,88 @@ impl Fitter<'_> {
             self.sweep::<1>(std::slice::from_ref(photo), k, start, len, block);
             k += 1;
         }
+        block.refitted = [false; BLOCK];
+        if let Some((rejection, rows)) = &self.rejection {
+            self.refit_without_rejected(rejection, rows, start, block);
+        }
         if lrgb {
             self.split_luminance(block);
+        }
+    }
+
+    /// Refits the pixels of the block that have rejected samples on their kept samples (see the
+    /// module notes).
+    fn refit_without_rejected(
+        &self,
+        rejection: &Rejection,
+        rows: &[[f32; MAX_TERMS]],
+        start: usize,
+        block: &mut Block,
+    ) {
+        let terms = self.design.terms();
+        let gram = self.design.gram();
+        let needed = terms + 2;
+        let mut rejected = Vec::with_capacity(self.photos.len());
+        let (mut samples, mut refitted, mut too_few) = (0, 0, 0);
+        for x in 0..block.len {
+            rejected.clear();
+            let mut brightest = 0.0f32;
+            for (k, photo) in self.photos.iter().enumerate() {
+                let p = &photo[(start + x) * 3..(start + x) * 3 + 3];
+                let y = LUMA[0] * f32::from(p[0]) + LUMA[1] * f32::from(p[1]) + LUMA[2] * f32::from(p[2]);
+                if y < f32::from(rejection.dark) || y > f32::from(rejection.bright) {
+                    rejected.push(k);
+                } else {
+                    brightest = brightest.max(y);
+                }
+            }
+            if rejected.is_empty() {
+                continue;
+            }
+            if self.photos.len() - rejected.len() < needed {
+                too_few += 1;
+                continue;
+            }
+            let g = &mut block.subset_gram[x * MAX_TERMS * MAX_TERMS..(x + 1) * MAX_TERMS * MAX_TERMS];
+            g[..terms * terms].copy_from_slice(&gram[..terms * terms]);
+            // Right-hand sides G x_c − Σ a_k o_kc, in f64: the subtraction cancels.
+            let mut rhs = [[0.0f64; MAX_TERMS]; 3];
+            for (c, r) in rhs.iter_mut().enumerate() {
+                for (i, v) in r[..terms].iter_mut().enumerate() {
+                    *v = (0..terms)
+                        .map(|j| f64::from(gram[i * terms + j]) * f64::from(block.coef[c * terms + j][x]))
+                        .sum();
+                }
+            }
+            for &k in &rejected {
+                let a = &rows[k];
+                let p = &self.photos[k][(start + x) * 3..(start + x) * 3 + 3];
+                for i in 0..terms {
+                    for j in 0..terms {
+                        g[i * terms + j] -= a[i] * a[j];
+                    }
+                    for (c, r) in rhs.iter_mut().enumerate() {
+                        r[i] -= f64::from(a[i]) * f64::from(p[c]);
+                    }
+                }
+            }
+            let Some(factor) = cholesky(&g[..terms * terms], terms) else {
+                too_few += 1;
+                continue;
+            };
+            for (c, r) in rhs.iter().enumerate() {
+                let solved = cholesky_solve(&factor, terms, r);
+                for j in 0..terms {
+                    block.coef[c * terms + j][x] = solved[j] as f32;
+                }
+            }
+            block.brightest[x] = brightest;
+            block.refitted[x] = true;
+            samples += rejected.len() as u64;
+            refitted += 1;
+        }
+        for (counter, n) in self.rejected.iter().zip([samples, refitted, too_few]) {
+            counter.fetch_add(n, Ordering::Relaxed);
         }
     }
 
@@ -111,8 +241,12 @@ impl Fitter<'_> {
     /// Turns the three channel fits into HP's normalised luminance and least-squares colour.
     fn split_luminance(&self, block: &mut Block) {
         let terms = self.design.terms();
-        let gram = self.design.gram();
         for x in 0..block.len {
+            let gram = if block.refitted[x] {
+                &block.subset_gram[x * MAX_TERMS * MAX_TERMS..x * MAX_TERMS * MAX_TERMS + terms * terms]
+            } else {
+                self.design.gram()
+            };
             let mut channel = [[0.0f32; MAX_TERMS]; 3];
             for (c, ch) in channel.iter_mut().enumerate() {
                 for (j, v) in ch[..terms].iter_mut().enumerate() {
@@ -157,6 +291,40 @@ impl Fitter<'_> {
             }
         }
     }
+}
+
+/// The lower Cholesky factor of a symmetric `n` × `n` matrix (row-major), or `None` when it is
+/// not safely positive definite (a pivot below 1e-9 of the largest diagonal entry).
+fn cholesky(m: &[f32], n: usize) -> Option<[f64; MAX_TERMS * MAX_TERMS]> {
+    let mut l = [0.0f64; MAX_TERMS * MAX_TERMS];
+    let scale = (0..n).map(|i| f64::from(m[i * n + i])).fold(0.0, f64::max);
+    for i in 0..n {
+        for j in 0..=i {
+            let sum: f64 = f64::from(m[i * n + j]) - (0..j).map(|k| l[i * n + k] * l[j * n + k]).sum::<f64>();
+            if i == j {
+                if sum <= 1e-9 * scale {
+                    return None;
+                }
+                l[i * n + i] = sum.sqrt();
+            } else {
+                l[i * n + j] = sum / l[j * n + j];
+            }
+        }
+    }
+    Some(l)
+}
+
+/// Solves L Lᵀ x = b for the factor of [`cholesky`].
+fn cholesky_solve(l: &[f64; MAX_TERMS * MAX_TERMS], n: usize, b: &[f64; MAX_TERMS]) -> [f64; MAX_TERMS] {
+    let mut y = [0.0f64; MAX_TERMS];
+    for i in 0..n {
+        y[i] = (b[i] - (0..i).map(|k| l[i * n + k] * y[k]).sum::<f64>()) / l[i * n + i];
+    }
+    let mut x = [0.0f64; MAX_TERMS];
+    for i in (0..n).rev() {
+        x[i] = (y[i] - (i + 1..n).map(|k| l[k * n + i] * x[k]).sum::<f64>()) / l[i * n + i];
+    }
+    x
 }
 
 /// Widens interleaved RGB bytes into three planes of floats; the tail past the pixels is zero.

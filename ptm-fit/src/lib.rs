@@ -10,6 +10,11 @@
 //! photographs, including ones left out of the fit; [`float_ceiling`] gives the best that the
 //! unquantised fit can do.
 //!
+//! Before the fit, [`lights::detect`] finds the light of each photograph from the highlight on a
+//! reflective sphere ([`lights::Sphere`], [`lights::Detection`]); after it, [`surface`] turns any
+//! map into normal maps, albedo and a height map ([`surface::HeightMap`]) with its mesh.
+//! [`synthetic::SphereScene`] generates captures of a relief and a glossy sphere with known lights.
+//!
 //! ```
 //! use ptm_core::{Light, synthetic::SeededRng};
 //! use ptm_fit::{Capture, FitOptions, Photo, assess, fit};
@@ -34,14 +39,15 @@ mod design;
 mod error;
 mod fit;
 mod kernel;
-mod lights;
+pub mod lights;
 mod quality;
+pub mod surface;
 pub mod synthetic;
 
 pub use capture::{Capture, Photo};
 pub use design::{Design, MAX_CONDITION, MIN_LIGHTS, WARN_CONDITION};
 pub use error::FitError;
-pub use fit::{FitOptions, Fitted, Rounding, choose_quantisation, fit};
+pub use fit::{FitOptions, Fitted, Rejection, Rounding, choose_quantisation, fit};
 pub use kernel::LUMA;
 pub use lights::{LightEntry, LightFile, UNIT_TOLERANCE};
 pub use quality::{ImageQuality, QualityReport, Summary, assess, float_ceiling, psnr};

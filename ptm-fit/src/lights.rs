@@ -7,10 +7,22 @@
 
 use std::path::{Path, PathBuf};
 
+mod detect;
+
+pub use detect::{
+    Camera, DetectOptions, DetectedLight, Detection, GreyPhoto, Highlight, Sphere, angle_between, contact_sheet,
+    detect, find_spheres, light_from_highlight,
+};
+
 use crate::FitError;
 
 /// How far from 1 a light vector's length may be before it is reported (and normalised).
 pub const UNIT_TOLERANCE: f64 = 1e-3;
+
+/// The largest light-vector component accepted. Light files hold unit vectors or, from some
+/// domes, positions in millimetres; a component past a million is a corrupt line (and
+/// `1e308 1e308 1e308` would overflow the length to infinity and be fitted as overhead).
+pub const MAX_COMPONENT: f64 = 1e6;
 
 /// One line of a light file.
 #[derive(Clone, Debug, PartialEq)]
@@ -83,6 +95,14 @@ impl LightFile {
                         error(line, format!("the light's {axis} component '{token}' is not a number"))
                     })?;
             }
+            if let Some(v) = direction.iter().find(|v| v.abs() > MAX_COMPONENT) {
+                return Err(error(
+                    line,
+                    format!(
+                        "the light vector of {name} has a component {v:e}: not a direction (components up to {MAX_COMPONENT:e} are accepted)"
+                    ),
+                ));
+            }
             let length = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
             if length < 1e-9 {
                 return Err(error(line, format!("the light vector of {name} is zero, so it has no direction")));
@@ -117,6 +137,17 @@ impl LightFile {
             return Err(error(text.lines().count().max(1), "the light file lists no lights".into()));
         }
         Ok(Self { entries, warnings })
+    }
+
+    /// The text of a light file in the fitter's format: the count line, then `name x y z` per
+    /// entry with 9 decimals (enough for 1e-9 of a unit vector).
+    pub fn to_text(&self) -> String {
+        let mut out = format!("{}\n", self.entries.len());
+        for e in &self.entries {
+            let [x, y, z] = e.direction;
+            out += &format!("{} {x:.9} {y:.9} {z:.9}\n", e.name);
+        }
+        out
     }
 }
 
@@ -153,6 +184,25 @@ mod tests {
         assert!(e.to_string().contains("below the surface"), "{e}");
         let e = LightFile::parse("a.png 0 0\n", "l.lp", Path::new("")).unwrap_err();
         assert!(e.to_string().starts_with("l.lp line 1: expected 'name x y z'"), "{e}");
+    }
+
+    #[test]
+    fn absurd_components_are_refused_with_the_line() {
+        let e = LightFile::parse("a.png 0 0 1\nb.png 1e308 1e308 1e308\n", "l.lp", Path::new("")).unwrap_err();
+        assert!(e.to_string().starts_with("l.lp line 2: the light vector of b.png has a component 1e308"), "{e}");
+        // Millimetre positions of a dome are still accepted (and normalised).
+        let f = LightFile::parse("a.png 300 0 400\n", "l.lp", Path::new("")).unwrap();
+        assert_eq!(f.entries[0].direction, [0.6, 0.0, 0.8]);
+    }
+
+    #[test]
+    fn text_reads_back() {
+        let f = LightFile::parse("my photo.jpg 0.6 0 0.8\nb.jpg 0 0 1\n", "l.lp", Path::new("")).unwrap();
+        let again = LightFile::parse(&f.to_text(), "l.lp", Path::new("")).unwrap();
+        assert_eq!(
+            f.entries.iter().map(|e| (&e.name, e.direction)).collect::<Vec<_>>(),
+            again.entries.iter().map(|e| (&e.name, e.direction)).collect::<Vec<_>>()
+        );
     }
 
     #[test]

@@ -131,8 +131,8 @@ pub fn assess(capture: &Capture, map: &ReflectanceMap, held_out: &[usize]) -> Qu
 /// Scores the unquantised least-squares fit of `options` (no bytes, no map; fitted band by band,
 /// so it needs no more memory than the fit).
 pub fn float_ceiling(capture: &Capture, options: &FitOptions) -> Result<QualityReport, FitError> {
-    let (design, photos) = prepare(capture, options)?;
-    let fitter = Fitter { design: &design, layout: options.layout, photos };
+    let (design, photos, lights) = prepare(capture, options)?;
+    let fitter = Fitter::new(&design, options.layout, photos, options.rejection.map(|r| (r, lights.as_slice())));
     let width = capture.width() as usize;
     let pixels = capture.pixel_count();
     let band = band_rows(capture.width()) * width;

@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use ptm_core::{Basis, Layout};
-use ptm_fit::{Capture, FitOptions, QualityReport, Rounding, assess, fit, float_ceiling};
+use ptm_fit::{Capture, FitOptions, QualityReport, Rejection, Rounding, assess, fit, float_ceiling};
 use ptm_io::{Registry, WriteOptions};
 
 /// Arguments of `ptm fit`.
@@ -27,9 +27,13 @@ pub struct Args {
     /// The basis: ptm (HP's biquadratic, 6 terms), hsh2 (4 terms) or hsh3 (9 terms).
     #[arg(long, default_value = "ptm", value_parser = parse_basis)]
     basis: Basis,
-    /// Worker threads (default: all cores).
+    /// Worker threads (default: all cores; at most 4 per core).
     #[arg(long)]
     threads: Option<usize>,
+    /// The memory the photographs and the fit may use, in bytes (suffixes K, M, G, T and KiB,
+    /// MiB, GiB, TiB); default: 80% of the memory available now.
+    #[arg(long, value_parser = parse_bytes, value_name = "BYTES")]
+    memory: Option<u64>,
     /// Photographs to leave out of the fit, by name or 1-based position in the light file
     /// (comma-separated or repeated); the report gives the error on them.
     #[arg(long = "leave-out", value_delimiter = ',', value_name = "IMAGE")]
@@ -41,6 +45,13 @@ pub struct Args {
     /// together so that its renders under the capture's lights move least (docs/fitting.md).
     #[arg(long)]
     nearest_rounding: bool,
+    /// Leave out of each pixel's fit the samples darker than L (luminance 0..255: shadows),
+    /// refitting on the rest when enough lights remain.
+    #[arg(long, value_name = "L")]
+    reject_dark: Option<u8>,
+    /// Leave out of each pixel's fit the samples brighter than H (saturation, highlights).
+    #[arg(long, value_name = "H")]
+    reject_bright: Option<u8>,
     /// Skip the quality report.
     #[arg(long)]
     no_report: bool,
@@ -62,6 +73,40 @@ fn parse_basis(text: &str) -> Result<Basis, String> {
         _ => Err(format!("'{text}' is not a basis: use ptm, hsh2 or hsh3")),
     }
 }
+
+/// Parses a byte count such as `600M`, `2.5G` or `1GiB`.
+fn parse_bytes(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
+    let (number, unit) = t.split_at(split);
+    let factor: f64 = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kb" => 1e3,
+        "m" | "mb" => 1e6,
+        "g" | "gb" => 1e9,
+        "t" | "tb" => 1e12,
+        "kib" => 1024.0,
+        "mib" => 1024f64.powi(2),
+        "gib" => 1024f64.powi(3),
+        "tib" => 1024f64.powi(4),
+        _ => return Err(format!("'{text}': expected bytes such as 600M, 2G or 1GiB")),
+    };
+    let value: f64 = number.parse().map_err(|_| format!("'{text}': expected bytes such as 600M, 2G or 1GiB"))?;
+    Ok((value * factor) as u64)
+}
+
+/// 80% of MemAvailable (Linux); without /proc/meminfo, no limit.
+fn default_memory() -> u64 {
+    let available = std::fs::read_to_string("/proc/meminfo").ok().and_then(|text| {
+        let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+        line.split_whitespace().nth(1)?.parse::<u64>().ok()
+    });
+    available.map_or(u64::MAX, |kib| kib * 1024 / 5 * 4)
+}
+
+/// Threads beyond this many per core only cost memory and start-up time (and 100 000 of them
+/// would not start at all).
+const MAX_THREADS_PER_CORE: usize = 4;
 
 /// The colour layout a format holds, and whether it fits the basis.
 fn layout_of(format: &str, basis: Basis) -> Result<Layout> {
@@ -91,9 +136,16 @@ fn bar(len: u64, what: &str) -> ProgressBar {
 
 /// Fits, writes and reports.
 pub fn run(args: Args) -> Result<()> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let limit = cores * MAX_THREADS_PER_CORE;
     match args.threads {
         Some(threads) => rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.max(1))
+            .num_threads(if threads > limit {
+                eprintln!("ptm: warning: --threads {threads} capped at {limit} ({MAX_THREADS_PER_CORE} per core)");
+                limit
+            } else {
+                threads.max(1)
+            })
             .build()
             .context("cannot start the worker threads")?
             .install(|| fit_and_write(&args)),
@@ -108,19 +160,36 @@ fn fit_and_write(args: &Args) -> Result<()> {
     // A missing writer is an error before the photographs are read, not after the fit.
     registry.writer(&format).map_err(|k| ptm_io::WriteError::new(args.output.display().to_string(), k))?;
 
+    // The output may not replace the light file or a photograph (checked before any work).
+    let light_file = ptm_fit::LightFile::read(&args.lights)?;
+    if super::same_file(&args.lights, &args.output) {
+        bail!("{}: the output is the light file; choose another name", args.output.display());
+    }
+    if let Some(e) = light_file.entries.iter().find(|e| super::same_file(&e.path, &args.output)) {
+        bail!(
+            "{}: the output is the photograph {} (light file line {}); choose another name",
+            args.output.display(),
+            e.path.display(),
+            e.line
+        );
+    }
+
     let loading = bar(0, "decoding");
     let report_loading = |done: u64, total: u64| {
         loading.set_length(total);
         loading.set_position(done);
     };
-    let capture = Capture::load(&args.lights, Some(&report_loading))?;
+    let memory = args.memory.unwrap_or_else(default_memory);
+    let capture = Capture::load_within(&args.lights, memory, Some(&report_loading))?;
     loading.finish_and_clear();
     for w in capture.warnings() {
         eprintln!("ptm: warning: {w}");
     }
     let held_out = capture.indices_of(&args.leave_out)?;
     let rounding = if args.nearest_rounding { Rounding::Nearest } else { Rounding::Lattice };
-    let options = FitOptions { basis: args.basis, layout, held_out, rounding };
+    let rejection = (args.reject_dark.is_some() || args.reject_bright.is_some())
+        .then(|| Rejection { dark: args.reject_dark.unwrap_or(0), bright: args.reject_bright.unwrap_or(255) });
+    let options = FitOptions { basis: args.basis, layout, held_out, rounding, rejection };
 
     let started = Instant::now();
     let fitting = bar(0, "fitting");
@@ -145,6 +214,13 @@ fn fit_and_write(args: &Args) -> Result<()> {
         fitted.condition
     );
 
+    if let Some(r) = options.rejection {
+        let [samples, refitted, too_few] = fitted.rejected;
+        eprintln!(
+            "rejected {samples} samples darker than {} or brighter than {}: {refitted} pixels refitted on the rest, {too_few} kept every sample (too few lights left)",
+            r.dark, r.bright
+        );
+    }
     let write_options = WriteOptions { jpeg_quality: args.quality, ..WriteOptions::default() };
     registry.save(&fitted.map, &args.output, &format, &write_options)?;
 
@@ -171,5 +247,19 @@ fn print_gap(report: &QualityReport, ceiling: &QualityReport) {
                 best.psnr - ours.psnr
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn byte_counts() {
+        assert_eq!(parse_bytes("600M"), Ok(600_000_000));
+        assert_eq!(parse_bytes("1GiB"), Ok(1 << 30));
+        assert_eq!(parse_bytes("2.5 G"), Ok(2_500_000_000));
+        assert_eq!(parse_bytes("123"), Ok(123));
+        assert!(parse_bytes("lots").is_err() && parse_bytes("5 parsecs").is_err());
     }
 }

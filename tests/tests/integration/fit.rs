@@ -232,7 +232,7 @@ fn synthetic_hsh_capture_fits_back_to_its_coefficients() {
         assert_eq!(clipped, 0, "the truth must not clip, or least squares cannot recover it");
         let fitted = fit(
             &capture,
-            &FitOptions { basis, layout: Layout::Rgb, rounding: Rounding::Nearest, held_out: Vec::new() },
+            &FitOptions { basis, layout: Layout::Rgb, rounding: Rounding::Nearest, ..FitOptions::default() },
             None,
         )
         .unwrap()
@@ -478,4 +478,135 @@ fn ptm_fit_refuses_bad_input_with_the_place() {
     ]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success() && stderr.contains("--format rti"), "{stderr}");
+}
+
+/// A copy of the fixture capture in a fresh directory, and its light file there.
+fn capture_copy() -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    for entry in std::fs::read_dir(fixture("ptmfitter-8x5")).unwrap() {
+        let path = entry.unwrap().path();
+        std::fs::copy(&path, dir.path().join(path.file_name().unwrap())).unwrap();
+    }
+    let lp = dir.path().join("reference_8x5.lp");
+    (dir, lp)
+}
+
+#[test]
+fn ptm_fit_never_overwrites_its_inputs() {
+    let (dir, lp) = capture_copy();
+    let photo = dir.path().join("IMG_0004.jpg");
+    let link = dir.path().join("link.lp");
+    std::os::unix::fs::symlink(&lp, &link).unwrap();
+    for (target, expected) in [
+        (&lp, "the output is the light file"),
+        (&link, "the output is the light file"),
+        (&photo, "the output is the photograph"),
+    ] {
+        let before = std::fs::read(target).unwrap();
+        let output = run_ptm(["fit".as_ref(), lp.as_os_str(), "-o".as_ref(), target.as_os_str()]);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success() && stderr.contains(expected), "{stderr}");
+        assert_eq!(std::fs::read(target).unwrap(), before, "{} was changed", target.display());
+    }
+}
+
+#[test]
+fn ptm_fit_refuses_absurd_lights_caps_threads_and_checks_memory_first() {
+    let (dir, lp) = capture_copy();
+    let out = dir.path().join("out.ptm");
+    // 1e308 is finite, but its length overflows: it must not become an overhead light.
+    let text = std::fs::read_to_string(&lp).unwrap();
+    let absurd = dir.path().join("absurd.lp");
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    lines[3] = "IMG_0002.jpg 1e308 1e308 1e308".into();
+    std::fs::write(&absurd, lines.join("\n")).unwrap();
+    let output = run_ptm(["fit".as_ref(), absurd.as_os_str(), "-o".as_ref(), out.as_os_str()]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success() && stderr.contains("absurd.lp line 4: the light vector of IMG_0002.jpg"),
+        "{stderr}"
+    );
+
+    // --threads 100000 is capped (and finishes).
+    let output = run_ptm([
+        "fit".as_ref(),
+        lp.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+        "--threads".as_ref(),
+        "100000".as_ref(),
+        "--no-report".as_ref(),
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success() && stderr.contains("--threads 100000 capped at"), "{stderr}");
+
+    // A budget below what 12 photographs of 8 × 5 need is refused before decoding, naming both
+    // figures and the option.
+    std::fs::remove_file(&out).unwrap();
+    let output =
+        run_ptm(["fit".as_ref(), lp.as_os_str(), "-o".as_ref(), out.as_os_str(), "--memory".as_ref(), "1K".as_ref()]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "{stderr}");
+    assert!(stderr.contains("the 12 photographs of 8 × 5 need") && stderr.contains("--memory"), "{stderr}");
+    assert!(!out.exists());
+    let needed = Capture::memory_needed(8, 5, 12);
+    assert!(needed >= 12 * 8 * 5 * 3, "{needed}");
+}
+
+#[test]
+fn rejecting_a_black_photograph_is_leaving_it_out() {
+    // Photograph 4 is black everywhere: --reject-dark removes it from every pixel's fit, which
+    // must give the fit without it (the per-pixel refit is exact, not an approximation).
+    let capture = fixture_capture();
+    let mut photos = capture.photos().to_vec();
+    photos[4].pixels.iter_mut().for_each(|v| *v = 0);
+    let darkened = Capture::new(capture.width(), capture.height(), photos.clone()).unwrap();
+    let without: Vec<Photo> = photos.iter().enumerate().filter(|(i, _)| *i != 4).map(|(_, p)| p.clone()).collect();
+    let without = Capture::new(capture.width(), capture.height(), without).unwrap();
+    for layout in [Layout::Rgb, Layout::Lrgb] {
+        let rejecting = FitOptions {
+            layout,
+            rejection: Some(ptm_fit::Rejection { dark: 1, bright: 255 }),
+            ..FitOptions::default()
+        };
+        let fitted = fit(&darkened, &rejecting, None).unwrap();
+        assert_eq!(fitted.rejected, [40, 40, 0], "{layout:?}: one sample of each of the 40 pixels");
+        let left_out = fit(&without, &FitOptions { layout, ..FitOptions::default() }, None).unwrap().map;
+        let worst = fitted
+            .map
+            .planes()
+            .iter()
+            .zip(left_out.planes())
+            .map(|(a, b)| ptm_tests::max_abs_diff(a, b))
+            .max()
+            .unwrap();
+        assert!(worst <= 1, "{layout:?}: coefficients differ by {worst} steps");
+        if layout == Layout::Lrgb {
+            assert!(ptm_tests::max_abs_diff(&fitted.map.albedo().concat(), &left_out.albedo().concat()) <= 1);
+        }
+    }
+}
+
+#[test]
+fn rejection_effect_on_held_out_psnr() {
+    // The real capture: 12 photographs at 5°–16° elevation, many pixels in shadow under some.
+    let capture = fixture_capture();
+    let held_out = vec![3, 9];
+    for (dark, bright) in [(0u8, 255u8), (8, 255), (16, 255), (8, 250)] {
+        let rejection = (dark, bright) != (0, 255);
+        let options = FitOptions {
+            held_out: held_out.clone(),
+            rejection: rejection.then_some(ptm_fit::Rejection { dark, bright }),
+            ..FitOptions::default()
+        };
+        let fitted = fit(&capture, &options, None).unwrap();
+        let report = assess(&capture, &fitted.map, &held_out);
+        let (f, h) = (report.fitted.unwrap().psnr, report.held_out.unwrap().psnr);
+        eprintln!(
+            "fixture, reject below {dark} / above {bright}: {:?} (samples, pixels refitted, too few); PSNR fitted {f:.3} dB, held out {h:.3} dB",
+            fitted.rejected
+        );
+        // Rejection may cost a little on the samples it ignores, never the fit as a whole.
+        assert!(h > 40.0 && f > 40.0, "{f} {h}");
+    }
 }
