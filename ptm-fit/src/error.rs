@@ -135,11 +135,11 @@ pub enum FitError {
     Model(#[from] ptm_core::ModelError),
 }
 
-/// Bytes as "1.23 GB" (10⁹) or "123.4 MB".
+/// Bytes as "1.23 GB" (10⁹), "123.4 MB" or "5400 bytes".
 fn gigabytes(bytes: u64) -> String {
-    if bytes >= 1_000_000_000 {
-        format!("{:.2} GB", bytes as f64 / 1e9)
-    } else {
-        format!("{:.1} MB", bytes as f64 / 1e6)
+    match bytes {
+        1_000_000_000.. => format!("{:.2} GB", bytes as f64 / 1e9),
+        1_000_000.. => format!("{:.1} MB", bytes as f64 / 1e6),
+        _ => format!("{bytes} bytes"),
     }
 }

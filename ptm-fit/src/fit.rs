@@ -84,11 +84,11 @@ pub struct Fitted {
     pub rejected: [u64; 3],
 }
 
-/// The fitter of the photographs that are not held out, with its design.
-pub(crate) fn prepare<'a>(
-    capture: &'a Capture,
-    options: &FitOptions,
-) -> Result<(Design, Vec<&'a [u8]>, Vec<ptm_core::Light>), FitError> {
+/// What [`prepare`] returns.
+type Prepared<'a> = (Design, Vec<&'a [u8]>, Vec<ptm_core::Light>);
+
+/// The design of the photographs that are not held out, their bytes and their lights.
+pub(crate) fn prepare<'a>(capture: &'a Capture, options: &FitOptions) -> Result<Prepared<'a>, FitError> {
     if !matches!(options.layout, Layout::Lrgb | Layout::Rgb) {
         return Err(FitError::UnsupportedLayout(options.layout.name()));
     }

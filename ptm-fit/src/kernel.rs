@@ -196,8 +196,8 @@ impl Fitter<'_> {
             };
             for (c, r) in rhs.iter().enumerate() {
                 let solved = cholesky_solve(&factor, terms, r);
-                for j in 0..terms {
-                    block.coef[c * terms + j][x] = solved[j] as f32;
+                for (j, v) in solved[..terms].iter().enumerate() {
+                    block.coef[c * terms + j][x] = *v as f32;
                 }
             }
             block.brightest[x] = brightest;

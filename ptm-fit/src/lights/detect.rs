@@ -369,7 +369,7 @@ pub fn find_spheres(photos: &[GreyPhoto]) -> Result<Vec<Sphere>, FitError> {
             })
         })
         .collect();
-    round.sort_by(|a, b| b.0.cmp(&a.0));
+    round.sort_by_key(|r| std::cmp::Reverse(r.0));
     let largest = round.first().map_or(0, |r| r.0);
     let found: Vec<Sphere> = round
         .into_iter()
