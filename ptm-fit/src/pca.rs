@@ -208,7 +208,7 @@ pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitErr
         },
         sampled,
     )?;
-    Ok(Fitted { map, condition: 1.0, kept_floats: true, warnings: Vec::new() })
+    Ok(Fitted { map, condition: 1.0, kept_floats: true, warnings: Vec::new(), rejected: Default::default() })
 }
 
 fn samples_text(s: &SampledBasis) -> String {
