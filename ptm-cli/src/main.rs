@@ -44,6 +44,8 @@ fn main() -> ExitCode {
         Command::Effects(args) => commands::effects::run(args),
         Command::Bench(args) => commands::bench::run(args),
     };
+    // Results are printed through commands::output, which handles a closed or full stdout.
+    commands::output::flush();
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -160,7 +160,9 @@ pub fn replace_directory<T, E: From<io::Error>>(
     let target = resolve(path.as_ref());
     let existing = match fs::metadata(&target) {
         Ok(meta) if !meta.is_dir() => {
-            return Err(io::Error::new(io::ErrorKind::AlreadyExists, "exists and is not a directory; not replaced").into());
+            return Err(
+                io::Error::new(io::ErrorKind::AlreadyExists, "exists and is not a directory; not replaced").into()
+            );
         }
         Ok(_) => {
             let empty = fs::read_dir(&target)?.next().is_none();
@@ -202,11 +204,7 @@ fn resolve(path: &Path) -> PathBuf {
 }
 
 /// Creates `.NAME.PID.N.SUFFIX` beside `target` with `make`, retrying on a name that exists.
-fn create_beside<T>(
-    target: &Path,
-    suffix: &str,
-    make: impl Fn(&Path) -> io::Result<T>,
-) -> io::Result<(PathBuf, T)> {
+fn create_beside<T>(target: &Path, suffix: &str, make: impl Fn(&Path) -> io::Result<T>) -> io::Result<(PathBuf, T)> {
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let name = target.file_name().ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "has no file name"))?;
     let dir = match target.parent() {

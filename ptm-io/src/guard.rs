@@ -77,7 +77,10 @@ mod tests {
         let input = dir.path().join("coin.ptm");
         fs::write(&input, b"map").unwrap();
         let err = refuse_overwrite(&input, &[&input]).unwrap_err().to_string();
-        assert!(err.contains("coin.ptm: refusing to write over the input") && err.ends_with("another output file"), "{err}");
+        assert!(
+            err.contains("coin.ptm: refusing to write over the input") && err.ends_with("another output file"),
+            "{err}"
+        );
         let hard = dir.path().join("hard.ptm");
         fs::hard_link(&input, &hard).unwrap();
         let err = refuse_overwrite(&hard, &[&input]).unwrap_err().to_string();

@@ -85,17 +85,17 @@ pub(crate) fn note_trailer(
     }
     // The size of what follows comes from the input's length when it is known: a file padded to
     // gigabytes is not read to count them. A stream is followed only up to a bound.
-    let total = match ctx.input_len {
-        Some(len) => len.saturating_sub(end_offset),
+    let (total, at_least) = match ctx.input_len {
+        Some(len) => (len.saturating_sub(end_offset), ""),
         None => {
             let more = std::io::copy(&mut Read::take(&mut *input, TRAILER_COUNT_LIMIT), &mut std::io::sink())
                 .map_err(|e| ctx.error(e.into()))?;
-            peek.len() as u64 + more
+            (peek.len() as u64 + more, if more == TRAILER_COUNT_LIMIT { "at least " } else { "" })
         }
     };
     let is_xmp = peek.windows(9).any(|w| w == b"x:xmpmeta") || peek.starts_with(b"<?xpacket");
     let what = if is_xmp { "XMP metadata" } else { "trailing data, ignored" };
-    details.push(("metadata".into(), format!("{what}, {total} bytes after the coefficients")));
+    details.push(("metadata".into(), format!("{what}, {at_least}{total} bytes after the coefficients")));
     Ok(())
 }
 

@@ -5,9 +5,11 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use ptm_core::{Basis, Layout, ReflectanceMap};
 use ptm_transforms::{EffectRegistry, Frame, LightPath, Params, Region, Renderer, baseline};
+
+use crate::outln;
 
 /// Arguments of `ptm bench`.
 #[derive(clap::Args)]
@@ -17,9 +19,8 @@ pub struct Args {
     /// The side of the generated map.
     #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u32).range(16..=16384))]
     size: u32,
-    /// Worker threads (default: one per core).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
-    threads: Option<u32>,
+    #[command(flatten)]
+    threads: super::ThreadArgs,
     /// Least time spent on each effect, in seconds.
     #[arg(long, default_value_t = 1.0)]
     seconds: f64,
@@ -30,18 +31,13 @@ pub struct Args {
 
 /// Times the effects and prints the table.
 pub fn run(args: Args) -> Result<()> {
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(t) = args.threads {
-        pool = pool.num_threads(t as usize);
-    }
-    let pool = pool.build().context("cannot start the worker threads")?;
     let map = match &args.file {
         Some(path) => super::open_map(path)?,
         None => ptm_core::synthetic::noise(args.size, args.size, Basis::Ptm, Layout::Lrgb, 7)?,
     };
     let map = Arc::new(map);
     let min_time = Duration::from_secs_f64(args.seconds.clamp(0.01, 600.0));
-    pool.install(|| table(&map, min_time, args.only.as_deref(), pool.current_num_threads()))
+    args.threads.install(|| table(&map, min_time, args.only.as_deref(), rayon::current_num_threads()))
 }
 
 /// Frame times of one effect (or the baseline): run at least `min_time` and 3 frames.
@@ -61,7 +57,7 @@ fn time_frames(min_time: Duration, mut frame: impl FnMut(usize) -> Result<()>) -
 fn table(map: &Arc<ReflectanceMap>, min_time: Duration, only: Option<&str>, threads: usize) -> Result<()> {
     let pixels = map.pixel_count() as f64;
     let bytes = baseline::bytes_per_pixel(map);
-    println!(
+    outln!(
         "{} × {} {} {} map, {} thread(s); median frame of ≥ {:.1} s each",
         map.width(),
         map.height(),
@@ -76,13 +72,18 @@ fn table(map: &Arc<ReflectanceMap>, min_time: Duration, only: Option<&str>, thre
         Ok(())
     })?;
     let base_median = median(&base);
-    println!(
+    outln!(
         "{:<22} {:>10} {:>10} {:>10} {:>13} {:>11}",
-        "effect", "Mpixel/s", "ms/frame", "× baseline", "× directional", "prepare ms"
+        "effect",
+        "Mpixel/s",
+        "ms/frame",
+        "× baseline",
+        "× directional",
+        "prepare ms"
     );
     let row = |name: &str, times: &[f64], directional: Option<f64>, prepare: Option<f64>| {
         let m = median(times);
-        println!(
+        outln!(
             "{:<22} {:>10.1} {:>10.2} {:>10.2} {:>13} {:>11}",
             name,
             pixels / m / 1e6,
@@ -103,7 +104,7 @@ fn table(map: &Arc<ReflectanceMap>, min_time: Duration, only: Option<&str>, thre
             continue;
         }
         if let Err(why) = effect.supports(map.basis(), map.layout()) {
-            println!("{:<22} (skipped: {why})", info.name);
+            outln!("{:<22} (skipped: {why})", info.name);
             continue;
         }
         let t = Instant::now();

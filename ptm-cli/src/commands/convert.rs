@@ -30,7 +30,8 @@ fn writer_names() -> Vec<&'static str> {
     Registry::with_builtins().writers().map(|w| w.name()).collect()
 }
 
-/// Reads one format and writes another.
+/// Reads one format and writes another. `convert IN IN` is allowed: the whole map is read
+/// before the atomic write replaces IN, so a failure leaves IN as it was.
 pub fn run(args: Args) -> Result<()> {
     let registry = Registry::with_builtins();
     let map = super::open_map(&args.input)?;

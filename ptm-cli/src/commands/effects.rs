@@ -12,7 +12,7 @@ pub struct Args {
 
 /// Prints the list.
 pub fn run(args: Args) -> Result<()> {
-    print!("{}", listing(&args.plugins.registry()?));
+    crate::out!("{}", listing(&args.plugins.registry()?));
     Ok(())
 }
 

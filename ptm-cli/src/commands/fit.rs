@@ -5,11 +5,13 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use ptm_core::{Basis, Layout};
 use ptm_fit::{Capture, FitOptions, QualityReport, Rounding, assess, fit, float_ceiling};
 use ptm_io::{Registry, WriteOptions};
+
+use crate::outln;
 
 /// Arguments of `ptm fit`.
 #[derive(clap::Args)]
@@ -27,9 +29,8 @@ pub struct Args {
     /// The basis: ptm (HP's biquadratic, 6 terms), hsh2 (4 terms) or hsh3 (9 terms).
     #[arg(long, default_value = "ptm", value_parser = parse_basis)]
     basis: Basis,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: super::ThreadArgs,
     /// Photographs to leave out of the fit, by name or 1-based position in the light file
     /// (comma-separated or repeated); the report gives the error on them.
     #[arg(long = "leave-out", value_delimiter = ',', value_name = "IMAGE")]
@@ -91,17 +92,11 @@ fn bar(len: u64, what: &str) -> ProgressBar {
 
 /// Fits, writes and reports.
 pub fn run(args: Args) -> Result<()> {
-    match args.threads {
-        Some(threads) => rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.max(1))
-            .build()
-            .context("cannot start the worker threads")?
-            .install(|| fit_and_write(&args)),
-        None => fit_and_write(&args),
-    }
+    args.threads.install(|| fit_and_write(&args))
 }
 
 fn fit_and_write(args: &Args) -> Result<()> {
+    super::refuse_overwrite(&args.output, &[&args.lights])?;
     let format = args.format.clone().unwrap_or_else(|| if args.basis == Basis::Ptm { "LRGB" } else { "rti" }.into());
     let layout = layout_of(&format, args.basis)?;
     let registry = Registry::with_builtins();
@@ -150,7 +145,7 @@ fn fit_and_write(args: &Args) -> Result<()> {
 
     if !args.no_report {
         let report = assess(&capture, &fitted.map, &options.held_out);
-        print!("{}", report.to_text());
+        crate::out!("{}", report.to_text());
         if args.ceiling {
             let ceiling = float_ceiling(&capture, &options)?;
             print_gap(&report, &ceiling);
@@ -165,7 +160,7 @@ fn print_gap(report: &QualityReport, ceiling: &QualityReport) {
         [("fitted", report.fitted, ceiling.fitted), ("held out", report.held_out, ceiling.held_out)]
     {
         if let (Some(ours), Some(best)) = (ours, best) {
-            println!(
+            outln!(
                 "float least-squares ceiling, {label}: PSNR {:.3} dB; the written map is {:.3} dB below it",
                 best.psnr,
                 best.psnr - ours.psnr

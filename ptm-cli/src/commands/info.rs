@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use anyhow::Result;
 use ptm_core::QuantConvention;
 
+use crate::outln;
+
 /// Arguments of `ptm info`.
 #[derive(clap::Args)]
 pub struct Args {
@@ -18,23 +20,23 @@ pub fn run(args: Args) -> Result<()> {
     let src = map.source();
     let q = map.quantisation();
     let list = |v: &[f32]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" ");
-    println!("file:      {}", args.file.display());
-    println!("format:    {}", src.format);
-    println!("version:   {}", src.version);
-    println!("size:      {} × {}", map.width(), map.height());
-    println!("basis:     {}", map.basis().label());
-    println!("layout:    {}", map.layout().name());
+    outln!("file:      {}", args.file.display());
+    outln!("format:    {}", src.format);
+    outln!("version:   {}", src.version);
+    outln!("size:      {} × {}", map.width(), map.height());
+    outln!("basis:     {}", map.basis().label());
+    outln!("layout:    {}", map.layout().name());
     let convention = match q.convention {
         QuantConvention::PtmScaleBias => "value = (byte − bias) · scale",
         QuantConvention::UnitScaleBias => "value = byte / 255 · scale + bias",
     };
-    println!("scale:     {}", list(&q.scale));
-    println!("bias:      {}", list(&q.bias));
-    println!("quantised: {convention}");
+    outln!("scale:     {}", list(&q.scale));
+    outln!("bias:      {}", list(&q.bias));
+    outln!("quantised: {convention}");
     for (label, value) in &src.details {
-        println!("{:<10} {value}", format!("{label}:"));
+        outln!("{:<10} {value}", format!("{label}:"));
     }
     let bytes = map.bytes_in_memory();
-    println!("memory:    {bytes} bytes ({:.1} MiB)", bytes as f64 / f64::from(1 << 20));
+    outln!("memory:    {bytes} bytes ({:.1} MiB)", bytes as f64 / f64::from(1 << 20));
     Ok(())
 }

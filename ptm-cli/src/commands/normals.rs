@@ -20,6 +20,7 @@ pub struct Args {
 /// Writes the normals as (n + 1) / 2 in RGB: the built-in `normals` effect over the whole map,
 /// so the command and the effect cannot drift apart.
 pub fn run(args: Args) -> Result<()> {
+    super::refuse_overwrite(&args.output, &[&args.file])?;
     let map = Arc::new(super::open_map(&args.file)?);
     let spinner = super::progress::spinner(format!("computing the normals of {}", args.file.display()));
     let registry = EffectRegistry::with_builtins();
@@ -27,7 +28,7 @@ pub fn run(args: Args) -> Result<()> {
     let region = Region::full(&map);
     let rgba = renderer.render(&Frame { light: Light::OVERHEAD, region })?;
     spinner.set_message(format!("writing {}", args.output.display()));
-    let saved = super::save_png(&args.output, region.output_width(), region.output_height(), rgba);
+    let saved = super::save_png(&args.output, region.output_width(), region.output_height(), &rgba);
     spinner.finish_and_clear();
     saved
 }

@@ -63,6 +63,11 @@ pub fn parse_params(registry: &EffectRegistry, effect: &str, pairs: &[String]) -
 
 /// Relights the file and writes the PNG.
 pub fn run(args: Args) -> Result<()> {
+    let mut inputs = vec![&args.file];
+    inputs.extend(&args.env);
+    inputs.extend(&args.plugins.plugins);
+    inputs.extend(&args.plugins.plugin_dirs);
+    super::refuse_overwrite(&args.output, &inputs)?;
     let registry = args.plugins.registry()?;
     let mut params = parse_params(&registry, &args.effect, &args.params)?;
     if let Some(env) = &args.env {
@@ -76,5 +81,5 @@ pub fn run(args: Args) -> Result<()> {
     let renderer = Renderer::new(registry.lookup(&args.effect)?.clone(), Arc::clone(&map), &params)?;
     let region = Region::full(&map);
     let rgba = renderer.render(&Frame { light: args.light, region })?;
-    super::save_png(&args.output, region.output_width(), region.output_height(), rgba)
+    super::save_png(&args.output, region.output_width(), region.output_height(), &rgba)
 }

@@ -194,7 +194,6 @@ fn read_body(
     Ok(body)
 }
 
-
 /// Decodes one plane: a grayscale JPEG of exactly `width` × `height`, returned in its own
 /// scanline order (for a PTM, bottom row first). The error says what is wrong with the stream.
 pub fn decode_plane(stream: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String> {
