@@ -10,3 +10,4 @@ mod plugins;
 mod ptm_files;
 mod robustness;
 mod rti;
+mod safety;
