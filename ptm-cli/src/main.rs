@@ -54,6 +54,8 @@ fn main() -> ExitCode {
         Command::Bench(args) => commands::bench::run(args),
         Command::Plugin(args) => commands::plugin::run(args),
     };
+    // Results are printed through commands::output, which handles a closed or full stdout.
+    commands::output::flush();
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -6,9 +6,11 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use ptm_core::{Basis, Layout, NormalMap, ReflectanceMap};
 use ptm_transforms::{EffectRegistry, Frame, LightPath, Params, Region, Renderer, baseline};
+
+use crate::outln;
 
 /// Arguments of `ptm bench`.
 #[derive(clap::Args)]
@@ -24,9 +26,8 @@ pub struct Args {
     /// The basis of the generated map: the PTM biquadratic or HSH of order 2 to 4.
     #[arg(long, default_value = "ptm", value_parser = ["ptm", "hsh2", "hsh3", "hsh4"])]
     basis: String,
-    /// Worker threads (default: one per core).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=256))]
-    threads: Option<u32>,
+    #[command(flatten)]
+    threads: super::ThreadArgs,
     /// Least time spent on each effect, in seconds.
     #[arg(long, default_value_t = 1.0)]
     seconds: f64,
@@ -39,11 +40,6 @@ pub struct Args {
 
 /// Times the effects and prints the table.
 pub fn run(args: Args) -> Result<()> {
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(t) = args.threads {
-        pool = pool.num_threads(t as usize);
-    }
-    let pool = pool.build().context("cannot start the worker threads")?;
     let map = match &args.file {
         Some(path) => super::open_map(path)?,
         None => {
@@ -64,7 +60,7 @@ pub fn run(args: Args) -> Result<()> {
     let map = Arc::new(map);
     let min_time = Duration::from_secs_f64(args.seconds.clamp(0.01, 600.0));
     let registry = args.plugins.registry()?;
-    pool.install(|| table(&registry, &map, min_time, args.only.as_deref(), pool.current_num_threads()))
+    args.threads.install(|| table(&registry, &map, min_time, args.only.as_deref(), rayon::current_num_threads()))
 }
 
 /// Frame times of one effect (or the baseline): run at least `min_time` and 3 frames.
@@ -90,7 +86,7 @@ fn table(
 ) -> Result<()> {
     let pixels = map.pixel_count() as f64;
     let bytes = baseline::bytes_per_pixel(map);
-    println!(
+    outln!(
         "{} × {} {} {} map, {} thread(s); median frame of ≥ {:.1} s each",
         map.width(),
         map.height(),
@@ -105,13 +101,18 @@ fn table(
         Ok(())
     })?;
     let base_median = median(&base);
-    println!(
+    outln!(
         "{:<22} {:>10} {:>10} {:>10} {:>13} {:>11}",
-        "effect", "Mpixel/s", "ms/frame", "× baseline", "× directional", "prepare ms"
+        "effect",
+        "Mpixel/s",
+        "ms/frame",
+        "× baseline",
+        "× directional",
+        "prepare ms"
     );
     let row = |name: &str, times: &[f64], directional: Option<f64>, prepare: Option<f64>| {
         let m = median(times);
-        println!(
+        outln!(
             "{:<22} {:>10.1} {:>10.2} {:>10.2} {:>13} {:>11}",
             name,
             pixels / m / 1e6,
@@ -140,7 +141,7 @@ fn table(
             continue;
         }
         if let Err(why) = effect.supports(map.basis(), map.layout()) {
-            println!("{:<22} (skipped: {why})", info.name);
+            outln!("{:<22} (skipped: {why})", info.name);
             continue;
         }
         let t = Instant::now();

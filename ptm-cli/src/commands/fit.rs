@@ -5,13 +5,15 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use ptm_core::{Basis, Layout};
 use ptm_fit::{
     Capture, FitOptions, PcaKind, PcaOptions, QualityReport, Rejection, Rounding, assess, fit, fit_pca, float_ceiling,
 };
 use ptm_io::{Registry, WriteOptions};
+
+use crate::outln;
 
 /// Arguments of `ptm fit`.
 #[derive(clap::Args)]
@@ -39,9 +41,8 @@ pub struct Args {
     /// For bilinear: the side of the octahedral grid of sample lights.
     #[arg(long, default_value_t = 8)]
     resolution: u32,
-    /// Worker threads (default: all cores; at most 4 per core).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    threads: super::ThreadArgs,
     /// The memory the photographs and the fit may use, in bytes (suffixes K, M, G, T and KiB,
     /// MiB, GiB, TiB); default: 80% of the memory available now.
     #[arg(long, value_parser = parse_bytes, value_name = "BYTES")]
@@ -116,10 +117,6 @@ fn default_memory() -> u64 {
     available.map_or(u64::MAX, |kib| kib * 1024 / 5 * 4)
 }
 
-/// Threads beyond this many per core only cost memory and start-up time (and 100 000 of them
-/// would not start at all).
-const MAX_THREADS_PER_CORE: usize = 4;
-
 /// The colour layout a format holds, and whether it fits the basis.
 fn layout_of(format: &str, basis: Basis) -> Result<Layout> {
     let upper = format.to_ascii_uppercase();
@@ -148,21 +145,7 @@ fn bar(len: u64, what: &str) -> ProgressBar {
 
 /// Fits, writes and reports.
 pub fn run(args: Args) -> Result<()> {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let limit = cores * MAX_THREADS_PER_CORE;
-    match args.threads {
-        Some(threads) => rayon::ThreadPoolBuilder::new()
-            .num_threads(if threads > limit {
-                eprintln!("ptm: warning: --threads {threads} capped at {limit} ({MAX_THREADS_PER_CORE} per core)");
-                limit
-            } else {
-                threads.max(1)
-            })
-            .build()
-            .context("cannot start the worker threads")?
-            .install(|| fit_and_write(&args)),
-        None => fit_and_write(&args),
-    }
+    args.threads.install(|| fit_and_write(&args))
 }
 
 fn fit_and_write(args: &Args) -> Result<()> {
@@ -247,7 +230,7 @@ fn fit_and_write(args: &Args) -> Result<()> {
 
     if !args.no_report {
         let report = assess(&capture, &fitted.map, &options.held_out);
-        print!("{}", report.to_text());
+        crate::out!("{}", report.to_text());
         if args.ceiling {
             let ceiling = float_ceiling(&capture, &options)?;
             print_gap(&report, &ceiling);
@@ -282,7 +265,7 @@ fn fit_pca_and_write(args: &Args, kind: PcaKind) -> Result<()> {
     let write_options = WriteOptions { jpeg_quality: args.quality, ..WriteOptions::default() };
     registry.save(&fitted.map, &args.output, &format, &write_options)?;
     if !args.no_report {
-        print!("{}", assess(&capture, &fitted.map, &options.held_out).to_text());
+        out!("{}", assess(&capture, &fitted.map, &options.held_out).to_text());
     }
     Ok(())
 }
@@ -293,7 +276,7 @@ fn print_gap(report: &QualityReport, ceiling: &QualityReport) {
         [("fitted", report.fitted, ceiling.fitted), ("held out", report.held_out, ceiling.held_out)]
     {
         if let (Some(ours), Some(best)) = (ours, best) {
-            println!(
+            outln!(
                 "float least-squares ceiling, {label}: PSNR {:.3} dB; the written map is {:.3} dB below it",
                 best.psnr,
                 best.psnr - ours.psnr

@@ -191,7 +191,7 @@ fn run_detect(args: DetectArgs) -> Result<()> {
             let sheet = contact_sheet(&photos, &detection, 96);
             let (w, h) = sheet.dimensions();
             let rgba = image::DynamicImage::ImageRgb8(sheet).into_rgba8().into_raw();
-            super::save_png(sheet_path, w, h, rgba)?;
+            super::save_png(sheet_path, w, h, &rgba)?;
             eprintln!("wrote the contact sheet {}", sheet_path.display());
         }
         detection

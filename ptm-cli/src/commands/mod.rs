@@ -1,4 +1,5 @@
-//! One module per subcommand, plus what they share.
+//! One module per subcommand, plus what they share: opening a map, writing a PNG, refusing to
+//! write over an input, the worker pool and standard output.
 
 pub mod bench;
 pub mod convert;
@@ -8,6 +9,7 @@ pub mod info;
 pub mod lights;
 pub mod normals;
 pub mod plugin;
+pub mod output;
 pub mod plugins;
 pub mod progress;
 pub mod render;
@@ -16,6 +18,7 @@ pub mod surface;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use image::ImageEncoder;
 use ptm_core::ReflectanceMap;
 
 /// Opens a map with the built-in readers, with a progress bar, and prints the reader's warnings.
@@ -34,50 +37,54 @@ pub fn open_map(path: &Path) -> Result<ReflectanceMap> {
     Ok(loaded.map)
 }
 
-/// Writes an RGBA8 buffer as a PNG.
-pub fn save_png(path: &Path, width: u32, height: u32, rgba: Vec<u8>) -> Result<()> {
-    let image = image::RgbaImage::from_raw(width, height, rgba).context("internal error: image buffer size")?;
-    image
-        .save_with_format(path, image::ImageFormat::Png)
-        .with_context(|| format!("{}: cannot write PNG", path.display()))
+/// Refuses, before any work, to write `output` when it is one of `inputs` (after links), with a
+/// message naming both. Every command that writes a file calls it with everything it reads.
+pub fn refuse_overwrite<P: AsRef<Path>>(output: &Path, inputs: &[P]) -> Result<()> {
+    Ok(ptm_io::guard::refuse_overwrite(output, inputs)?)
 }
 
-/// Whether two paths name the same existing file (after links: device and inode). A stand-in
-/// until the shared helper of the safety work lands.
-pub fn same_file(a: &Path, b: &Path) -> bool {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::MetadataExt;
-        match (std::fs::metadata(a), std::fs::metadata(b)) {
-            (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
-            _ => false,
+/// Writes an RGBA8 buffer as a PNG, atomically: a failure leaves an existing file as it was.
+pub fn save_png(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<()> {
+    ptm_io::atomic::write_atomically(path, |out| {
+        image::codecs::png::PngEncoder::new(out).write_image(rgba, width, height, image::ExtendedColorType::Rgba8)
+    })
+    .with_context(|| format!("{}: cannot write PNG", path.display()))
+}
+
+/// The most worker threads any command starts: more only cost memory and start-up time, and an
+/// absurd count (`--threads 100000`) would exhaust the system's thread limit.
+pub const MAX_THREADS: u64 = 256;
+
+/// The `--threads` option of every command that takes one, capped at [`MAX_THREADS`].
+#[derive(clap::Args, Debug, Default, Clone, Copy)]
+pub struct ThreadArgs {
+    /// Worker threads, 1 to 256 (default: one per core).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=MAX_THREADS))]
+    pub threads: Option<u64>,
+}
+
+impl ThreadArgs {
+    /// Runs `work` on a pool of the requested size (the global pool when none was asked for).
+    pub fn install<T: Send>(&self, work: impl FnOnce() -> Result<T> + Send) -> Result<T> {
+        match self.threads {
+            Some(t) => rayon::ThreadPoolBuilder::new()
+                .num_threads(t as usize)
+                .build()
+                .context("cannot start the worker threads")?
+                .install(work),
+            None => work(),
         }
     }
-    #[cfg(not(unix))]
-    {
-        matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
-    }
 }
 
-/// Writes `bytes` to a temporary file beside `path`, syncs it and renames it over `path`, so
-/// `path` is either the old file or the whole new one. A stand-in until the shared helper of
-/// the safety work lands.
+/// Whether two paths name the same existing file (after links: device and inode).
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    ptm_io::guard::same_file(a, b)
+}
+
+/// Writes `bytes` through a temporary beside `path`, renamed into place ([`ptm_io::atomic`]).
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     use std::io::Write;
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let name = path.file_name().with_context(|| format!("{}: not a file name", path.display()))?;
-    let temporary = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
-    let written = (|| -> std::io::Result<()> {
-        let mut file = std::fs::File::create(&temporary)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-        std::fs::rename(&temporary, path)
-    })();
-    if written.is_err() {
-        let _ = std::fs::remove_file(&temporary);
-    }
-    written.with_context(|| format!("{}: cannot write", path.display()))
+    ptm_io::atomic::write_atomically(path, |w| w.write_all(bytes))
+        .with_context(|| format!("cannot write {}", path.display()))
 }

@@ -64,9 +64,7 @@ fn kind_of(path: &Path) -> Result<Kind> {
 /// so that it and the effect cannot drift apart; the other forms encode the same normal map.
 pub fn run(args: Args) -> Result<()> {
     let kind = kind_of(&args.output)?;
-    if super::same_file(&args.file, &args.output) {
-        bail!("{}: the output is the input map; choose another name", args.output.display());
-    }
+    super::refuse_overwrite(&args.output, &[&args.file])?;
     let map = Arc::new(super::open_map(&args.file)?);
     let spinner = super::progress::spinner(format!("computing the normals of {}", args.file.display()));
     let (w, h) = (map.width(), map.height());
@@ -77,7 +75,7 @@ pub fn run(args: Args) -> Result<()> {
             let region = Region::full(&map);
             let rgba = renderer.render(&Frame { light: Light::OVERHEAD, region })?;
             spinner.set_message(format!("writing {}", args.output.display()));
-            super::save_png(&args.output, region.output_width(), region.output_height(), rgba)
+            super::save_png(&args.output, region.output_width(), region.output_height(), &rgba)
         }
         (Kind::Png, 8, convention) => {
             let image = image::RgbImage::from_raw(w, h, encode_normals_u8(map.normals(), convention));

@@ -13,3 +13,4 @@ mod ptm_files;
 mod relight;
 mod robustness;
 mod rti;
+mod safety;
