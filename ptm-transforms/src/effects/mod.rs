@@ -5,6 +5,7 @@ use std::sync::Arc;
 use crate::Effect;
 
 mod coefficient_usm;
+mod detail_enhancement;
 mod diffuse_gain;
 mod directional;
 mod envmap;
@@ -30,5 +31,6 @@ pub fn builtins() -> Vec<Arc<dyn Effect>> {
         Arc::new(image_usm::ImageUsm::new()),
         Arc::new(luminance_usm::LuminanceUsm::new()),
         Arc::new(coefficient_usm::CoefficientUsm::new()),
+        Arc::new(detail_enhancement::DetailEnhancement::new()),
     ]
 }

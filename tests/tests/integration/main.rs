@@ -1,5 +1,6 @@
 //! The integration tests, one module per area (as ripgrep groups them).
 
+mod annotate;
 mod cli_ptm;
 mod effects;
 mod fit;

@@ -1,0 +1,431 @@
+//! Multi-light detail enhancement (issue #19): against a straightforward float implementation
+//! of its documented formula (docs/effects.md), more fine detail than the directional light on
+//! a tablet-like surface, flat maps stay flat, and every basis and layout renders.
+
+use std::sync::Arc;
+
+use ptm_core::{Basis, Layout, Light, ReflectanceMap, synthetic};
+use ptm_transforms::{EffectRegistry, Frame, ParamValue, Params, Region, Renderer};
+
+const LUMA: [f32; 3] = [0.299, 0.587, 0.114];
+const NAME: &str = "detail-enhancement";
+
+fn render(name: &str, map: &Arc<ReflectanceMap>, params: &Params, light: Light) -> Vec<u8> {
+    let registry = EffectRegistry::with_builtins();
+    let effect = registry.lookup(name).expect("effect").clone();
+    let renderer = Renderer::new(effect, Arc::clone(map), params).expect("renderer");
+    renderer.render(&Frame { light, region: Region::full(map) }).expect("render")
+}
+
+fn with(pairs: &[(&str, ParamValue)]) -> Params {
+    let mut p = Params::default();
+    for (k, v) in pairs {
+        p.set(*k, v.clone());
+    }
+    p
+}
+
+/// A clay-tablet-like surface: rows of wedge-shaped impressions (steep on one side, shallow on
+/// the other) over a gently curved face, with a faint grain; a sandy albedo with darker wedges.
+fn tablet(width: u32, height: u32) -> Arc<ReflectanceMap> {
+    let depth = |x: f32, y: f32| {
+        let (cx, cy) = (x.rem_euclid(12.0) - 6.0, y.rem_euclid(10.0) - 5.0);
+        let wedge = if cx.abs() < 4.0 && cy.abs() < 3.0 {
+            // Deeper towards the head of the wedge (cx = −4), a ridge along its axis.
+            (4.0 - cx) / 8.0 * (1.0 - cy.abs() / 3.0)
+        } else {
+            0.0
+        };
+        let grain = 0.04 * ((x * 1.7).sin() * (y * 2.3).cos());
+        let face = 0.002 * ((x - width as f32 / 2.0).powi(2) + (y - height as f32 / 2.0).powi(2)) / 10.0;
+        -1.5 * wedge + grain - face
+    };
+    let normal = move |x: u32, y: u32| {
+        let (x, y) = (x as f32, y as f32);
+        let dx = (depth(x + 0.5, y) - depth(x - 0.5, y)) * 2.0;
+        // Rows run down the image; +y of the normal points up.
+        let dy = (depth(x, y - 0.5) - depth(x, y + 0.5)) * 2.0;
+        let len = (dx * dx + dy * dy + 1.0).sqrt();
+        [-dx / len, -dy / len, 1.0 / len]
+    };
+    let albedo = move |x: u32, y: u32| {
+        let d = depth(x as f32, y as f32);
+        let shade = (200.0 + 60.0 * d).clamp(60.0, 230.0) as u8;
+        [shade, (f32::from(shade) * 0.8) as u8, (f32::from(shade) * 0.6) as u8]
+    };
+    Arc::new(synthetic::from_normals(width, height, normal, albedo).expect("tablet map"))
+}
+
+/// Energy of the discrete Laplacian of the luma of an RGBA image (inner pixels).
+fn laplacian_energy(rgba: &[u8], w: usize, h: usize) -> f64 {
+    let y = |x: usize, yy: usize| {
+        let p = &rgba[(yy * w + x) * 4..][..3];
+        (0..3).map(|c| f64::from(LUMA[c]) * f64::from(p[c])).sum::<f64>()
+    };
+    let mut e = 0.0;
+    for yy in 1..h - 1 {
+        for x in 1..w - 1 {
+            let l = y(x - 1, yy) + y(x + 1, yy) + y(x, yy - 1) + y(x, yy + 1) - 4.0 * y(x, yy);
+            e += l * l;
+        }
+    }
+    e
+}
+
+#[test]
+fn detail_enhancement_shows_more_fine_detail_than_the_directional_light() {
+    let map = tablet(96, 80);
+    let (w, h) = (96, 80);
+    for light in [Light::new(0.1, 0.15), Light::new(-0.3, 0.2)] {
+        let directional = laplacian_energy(&render("directional", &map, &Params::default(), light), w, h);
+        for mode in ["dynamic", "static"] {
+            let params = with(&[("mode", ParamValue::Choice(mode.into()))]);
+            let enhanced = laplacian_energy(&render(NAME, &map, &params, light), w, h);
+            assert!(
+                enhanced > 1.5 * directional,
+                "{mode} at {light:?}: Laplacian energy {enhanced:.0} vs directional {directional:.0}"
+            );
+        }
+    }
+}
+
+#[test]
+fn detail_enhancement_of_a_flat_map_is_flat() {
+    let tilt = [0.2f32, -0.1, (1.0f32 - 0.05).sqrt()];
+    let map = Arc::new(synthetic::from_normals(40, 33, |_, _| tilt, |_, _| [180, 150, 120]).unwrap());
+    for mode in ["dynamic", "static"] {
+        for light in [Light::OVERHEAD, Light::new(0.6, -0.3)] {
+            let out = render(NAME, &map, &with(&[("mode", ParamValue::Choice(mode.into()))]), light);
+            let direct = render("directional", &map, &Params::default(), light);
+            assert!(out.chunks_exact(4).all(|p| p == &out[..4]), "{mode}: a flat map gives a flat image");
+            assert_eq!(&out[..4], &direct[..4], "{mode}: with no detail it is the directional light");
+        }
+    }
+}
+
+#[test]
+fn detail_enhancement_renders_every_basis_and_layout() {
+    let cases = [
+        (Basis::Ptm, Layout::Lrgb),
+        (Basis::Ptm, Layout::Rgb),
+        (Basis::Ptm, Layout::Lum),
+        (Basis::Hsh { order: 2 }, Layout::Rgb),
+        (Basis::Hsh { order: 3 }, Layout::Rgb),
+        (Basis::Hsh { order: 4 }, Layout::Lrgb),
+    ];
+    for (basis, layout) in cases {
+        let map = Arc::new(synthetic::noise(29, 21, basis, layout, 9).unwrap());
+        let light = Light::new(0.3, -0.2);
+        let out = render(NAME, &map, &Params::default(), light);
+        let direct = render("directional", &map, &Params::default(), light);
+        assert_ne!(out, direct, "{} {}: the detail changes the image", basis.label(), layout.name());
+        let reference = Reference::new(&map, &Settings::default());
+        let worst = reference.worst_gap(&out, light);
+        assert!(worst <= 2.0, "{} {}: worst gap {worst} levels", basis.label(), layout.name());
+    }
+}
+
+#[test]
+fn detail_enhancement_equals_a_float_implementation_within_two_levels() {
+    let map = tablet(53, 41);
+    let variants = [
+        Settings::default(),
+        Settings { dynamic: false, ..Settings::default() },
+        Settings { gradient: true, tile: 8, threshold: 1.0, ..Settings::default() },
+        Settings { hemisphere: true, lights: 10, scale: 2, gain: 2.5, spread: 15.0, ..Settings::default() },
+        Settings { dynamic: false, k1: 0.2, k2: 0.9, elevation: 40.0, ..Settings::default() },
+    ];
+    for s in variants {
+        let reference = Reference::new(&map, &s);
+        for light in [Light::new(0.2, 0.1), Light::new(-0.5, -0.4)] {
+            let out = render(NAME, &map, &s.params(), light);
+            let worst = reference.worst_gap(&out, light);
+            assert!(worst <= 2.0, "{s:?} at {light:?}: worst gap {worst} levels");
+        }
+    }
+}
+
+/// The effect's parameters, for the reference.
+#[derive(Clone, Debug)]
+struct Settings {
+    dynamic: bool,
+    hemisphere: bool,
+    lights: usize,
+    elevation: f32,
+    scale: usize,
+    gain: f32,
+    tile: usize,
+    gradient: bool,
+    k1: f32,
+    k2: f32,
+    threshold: f32,
+    spread: f32,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            dynamic: true,
+            hemisphere: false,
+            lights: 16,
+            elevation: 25.0,
+            scale: 4,
+            gain: 1.5,
+            tile: 16,
+            gradient: false,
+            k1: 0.7,
+            k2: 0.3,
+            threshold: 0.8,
+            spread: 30.0,
+        }
+    }
+}
+
+impl Settings {
+    fn params(&self) -> Params {
+        let choice = |v: &str| ParamValue::Choice(v.into());
+        with(&[
+            ("mode", choice(if self.dynamic { "dynamic" } else { "static" })),
+            ("sampling", choice(if self.hemisphere { "hemisphere" } else { "ring" })),
+            ("lights", ParamValue::Int(self.lights as i64)),
+            ("elevation", ParamValue::Float(self.elevation)),
+            ("scale", ParamValue::Int(self.scale as i64)),
+            ("gain", ParamValue::Float(self.gain)),
+            ("tile", ParamValue::Int(self.tile as i64)),
+            ("sharpness", choice(if self.gradient { "gradient" } else { "laplacian" })),
+            ("k1", ParamValue::Float(self.k1)),
+            ("k2", ParamValue::Float(self.k2)),
+            ("threshold", ParamValue::Float(self.threshold)),
+            ("spread", ParamValue::Float(self.spread)),
+        ])
+    }
+}
+
+/// The effect computed the plain way, in f64: every sampled light's image rendered, its
+/// sharpness measured pixel by pixel, the guided filter evaluated window by window.
+struct Reference {
+    map: Arc<ReflectanceMap>,
+    settings: Settings,
+    w: usize,
+    h: usize,
+    /// Per term, the source values v_k (luminance, or luma for RGB).
+    source: Vec<Vec<f64>>,
+    /// Per term, the detail v_k − GF(v_k).
+    detail: Vec<Vec<f64>>,
+    lights: Vec<Light>,
+    /// Per tile, the score of each light.
+    scores: Vec<Vec<f64>>,
+    columns: usize,
+    rows: usize,
+}
+
+impl Reference {
+    fn new(map: &Arc<ReflectanceMap>, s: &Settings) -> Self {
+        let (w, h) = (map.width() as usize, map.height() as usize);
+        let terms = map.basis().term_count();
+        let mut source = vec![vec![0.0f64; w * h]; terms];
+        let mut a = [0f32; 16];
+        for y in 0..h {
+            for x in 0..w {
+                let channels = if map.layout() == Layout::Rgb { 3 } else { 1 };
+                for ch in 0..channels {
+                    map.coefficients_at(ch, x as u32, y as u32, &mut a);
+                    let f = if channels == 3 { f64::from(LUMA[ch]) } else { 1.0 };
+                    for k in 0..terms {
+                        source[k][y * w + x] += f * f64::from(a[k]);
+                    }
+                }
+            }
+        }
+        let weights = |l: Light| map.basis().weights(l).as_slice().iter().map(|&v| f64::from(v)).collect::<Vec<_>>();
+        let image = |l: Light| {
+            let wl = weights(l);
+            (0..w * h).map(|i| (0..terms).map(|k| wl[k] * source[k][i]).sum::<f64>()).collect::<Vec<f64>>()
+        };
+        // Guided filter with the overhead image / 255 as guide, ε = 0.01, box windows of radius r
+        // with the edge pixels repeated.
+        let r = s.scale as isize;
+        let mean = |p: &[f64]| -> Vec<f64> {
+            let at =
+                |x: isize, y: isize| p[y.clamp(0, h as isize - 1) as usize * w + x.clamp(0, w as isize - 1) as usize];
+            let n = ((2 * r + 1) * (2 * r + 1)) as f64;
+            (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as isize, (i / w) as isize);
+                    let mut sum = 0.0;
+                    for dy in -r..=r {
+                        for dx in -r..=r {
+                            sum += at(x + dx, y + dy);
+                        }
+                    }
+                    sum / n
+                })
+                .collect()
+        };
+        let guide: Vec<f64> = image(Light::OVERHEAD).iter().map(|v| v / 255.0).collect();
+        let mg = mean(&guide);
+        let mgg = mean(&guide.iter().map(|g| g * g).collect::<Vec<_>>());
+        let detail = source
+            .iter()
+            .map(|p| {
+                let mp = mean(p);
+                let mgp = mean(&p.iter().zip(&guide).map(|(a, b)| a * b).collect::<Vec<_>>());
+                let a: Vec<f64> =
+                    (0..w * h).map(|i| (mgp[i] - mg[i] * mp[i]) / ((mgg[i] - mg[i] * mg[i]).max(0.0) + 0.01)).collect();
+                let b: Vec<f64> = (0..w * h).map(|i| mp[i] - a[i] * mg[i]).collect();
+                let (ma, mb) = (mean(&a), mean(&b));
+                (0..w * h).map(|i| p[i] - (ma[i] * guide[i] + mb[i])).collect()
+            })
+            .collect();
+        let lights: Vec<Light> = if s.hemisphere {
+            let golden = std::f32::consts::PI * (3.0 - 5.0f32.sqrt());
+            let z0 = s.elevation.to_radians().sin();
+            (0..s.lights)
+                .map(|i| {
+                    let z = z0 + (1.0 - z0) * (i as f32 + 0.5) / s.lights as f32;
+                    let rr = (1.0 - z * z).sqrt();
+                    Light::new(rr * (golden * i as f32).cos(), rr * (golden * i as f32).sin())
+                })
+                .collect()
+        } else {
+            (0..s.lights)
+                .map(|i| {
+                    Light::from_angles(std::f32::consts::TAU * i as f32 / s.lights as f32, s.elevation.to_radians())
+                })
+                .collect()
+        };
+        let (columns, rows) = (w.div_ceil(s.tile), h.div_ceil(s.tile));
+        let images: Vec<Vec<f64>> = lights.iter().map(|&l| image(l)).collect();
+        let mut scores = vec![Vec::new(); columns * rows];
+        for (t, tile_scores) in scores.iter_mut().enumerate() {
+            let (tx, ty) = (t % columns, t / columns);
+            let (xs, ys) = (tx * s.tile..((tx + 1) * s.tile).min(w), ty * s.tile..((ty + 1) * s.tile).min(h));
+            let mut sharp = Vec::new();
+            let mut bright = Vec::new();
+            for img in &images {
+                let at = |x: isize, y: isize| {
+                    img[y.clamp(0, h as isize - 1) as usize * w + x.clamp(0, w as isize - 1) as usize]
+                };
+                let (mut e, mut sum, mut count) = (0.0, 0.0, 0.0);
+                for y in ys.clone() {
+                    for x in xs.clone() {
+                        let (x, y) = (x as isize, y as isize);
+                        sum += at(x, y);
+                        count += 1.0;
+                        e += if s.gradient {
+                            let gx = at(x + 1, y - 1) + 2.0 * at(x + 1, y) + at(x + 1, y + 1)
+                                - at(x - 1, y - 1)
+                                - 2.0 * at(x - 1, y)
+                                - at(x - 1, y + 1);
+                            let gy = at(x - 1, y + 1) + 2.0 * at(x, y + 1) + at(x + 1, y + 1)
+                                - at(x - 1, y - 1)
+                                - 2.0 * at(x, y - 1)
+                                - at(x + 1, y - 1);
+                            gx * gx + gy * gy
+                        } else {
+                            let l = at(x - 1, y) + at(x + 1, y) + at(x, y - 1) + at(x, y + 1) - 4.0 * at(x, y);
+                            l * l
+                        };
+                    }
+                }
+                sharp.push(e);
+                bright.push(sum / count);
+            }
+            let max_s = sharp.iter().cloned().fold(0.0, f64::max);
+            let max_y = bright.iter().cloned().fold(0.0, f64::max);
+            let ratio = |v: f64, m: f64| if m > 0.0 { v / m } else { 0.0 };
+            *tile_scores = sharp
+                .iter()
+                .zip(&bright)
+                .map(|(&a, &b)| f64::from(s.k1) * ratio(a, max_s) + f64::from(s.k2) * ratio(b, max_y))
+                .collect();
+        }
+        Self { map: Arc::clone(map), settings: s.clone(), w, h, source, detail, lights, scores, columns, rows }
+    }
+
+    /// The expected colour of every pixel under `light`, before rounding.
+    fn expected(&self, light: Light) -> Vec<[f64; 3]> {
+        let s = &self.settings;
+        let map = &self.map;
+        let terms = map.basis().term_count();
+        let weights = |l: Light| map.basis().weights(l).as_slice().iter().map(|&v| f64::from(v)).collect::<Vec<_>>();
+        let current = weights(light);
+        let l3 = light.direction().map(f64::from);
+        let angle = |l: Light| {
+            let d = l.direction().map(f64::from);
+            (d[0] * l3[0] + d[1] * l3[1] + d[2] * l3[2]).clamp(-1.0, 1.0).acos()
+        };
+        let nearest = self.lights.iter().map(|&l| angle(l)).fold(f64::INFINITY, f64::min);
+        let spread = f64::from(s.spread).to_radians();
+        // Per tile, the weights of the detail planes.
+        let tile_w: Vec<Vec<f64>> = self
+            .scores
+            .iter()
+            .map(|sc| {
+                let best = sc.iter().cloned().fold(0.0, f64::max);
+                let mut mix = vec![0.0; terms];
+                let mut total = 0.0;
+                for (&score, &l) in sc.iter().zip(&self.lights) {
+                    if score < f64::from(s.threshold) * best {
+                        continue;
+                    }
+                    let closeness = if s.dynamic {
+                        (-(angle(l).powi(2) - nearest * nearest) / (spread * spread)).exp()
+                    } else {
+                        1.0
+                    };
+                    let alpha = closeness * if best > 0.0 { score } else { 1.0 };
+                    total += alpha;
+                    for (m, wv) in mix.iter_mut().zip(weights(l)) {
+                        *m += alpha * wv;
+                    }
+                }
+                (0..terms).map(|k| f64::from(s.gain) * mix[k] / total - current[k]).collect()
+            })
+            .collect();
+        // Tent weights between tile centres, held flat beyond the outer centres.
+        let tent = |p: usize, count: usize| {
+            let t = (p as f64 + 0.5) / s.tile as f64 - 0.5;
+            let first = (t.max(0.0).floor() as usize).min(count - 1);
+            let second = (first + 1).min(count - 1);
+            (first, second, (t - first as f64).clamp(0.0, 1.0))
+        };
+        let mut out = Vec::with_capacity(self.w * self.h);
+        for y in 0..self.h {
+            let (r0, r1, fy) = tent(y, self.rows);
+            for x in 0..self.w {
+                let (c0, c1, fx) = tent(x, self.columns);
+                let i = y * self.w + x;
+                let corner = |r: usize, c: usize, k: usize| tile_w[r * self.columns + c][k];
+                let delta: f64 = (0..terms)
+                    .map(|k| {
+                        let top = corner(r0, c0, k) * (1.0 - fx) + corner(r0, c1, k) * fx;
+                        let bottom = corner(r1, c0, k) * (1.0 - fx) + corner(r1, c1, k) * fx;
+                        (top * (1.0 - fy) + bottom * fy) * self.detail[k][i]
+                    })
+                    .sum();
+                let lit = map.evaluate(x as u32, y as u32, light).map(f64::from);
+                let colour = map.albedo_at(x as u32, y as u32).map(f64::from);
+                out.push(match map.layout() {
+                    Layout::Lrgb => {
+                        let l: f64 = (0..terms).map(|k| current[k] * self.source[k][i]).sum::<f64>() + delta;
+                        colour.map(|c| c * l / 255.0)
+                    }
+                    _ => lit.map(|v| v + delta),
+                });
+            }
+        }
+        out
+    }
+
+    fn worst_gap(&self, out: &[u8], light: Light) -> f64 {
+        let mut worst = 0.0f64;
+        for (px, want) in out.chunks_exact(4).zip(self.expected(light)) {
+            for c in 0..3 {
+                worst = worst.max((f64::from(px[c]) - want[c].clamp(0.0, 255.0)).abs());
+            }
+            assert_eq!(px[3], 255);
+        }
+        worst
+    }
+}
