@@ -2,7 +2,7 @@
 //! shows it, laid over the shading of the current light (after Fattal, Agrawala and
 //! Rusinkiewicz, "Multiscale Shape and Detail Enhancement from Multi-light Image
 //! Collections", SIGGRAPH 2007, and RTIViewer's static and dynamic multi-light modes;
-//! docs/effects.md).
+//! docs/annotations.md).
 //!
 //! The surface is seen under a set of sampled lights s (a ring at one elevation or a
 //! hemisphere). Each image I_s = Σ_k w_k(s) v_k (v_k the term planes of the luminance, or of

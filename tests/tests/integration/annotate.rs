@@ -1,5 +1,5 @@
 //! Multi-light detail enhancement (issue #19): against a straightforward float implementation
-//! of its documented formula (docs/effects.md), more fine detail than the directional light on
+//! of its documented formula (docs/annotations.md), more fine detail than the directional light on
 //! a tablet-like surface, flat maps stay flat, and every basis and layout renders.
 
 use std::sync::Arc;
