@@ -27,6 +27,9 @@ pub struct Args {
     /// The PNG to write.
     #[arg(short, long)]
     output: PathBuf,
+    /// Annotations to draw over the render (RON, as the viewer saves them beside the image).
+    #[arg(long, value_name = "FILE.ron")]
+    annotations: Option<PathBuf>,
     #[command(flatten)]
     plugins: super::plugins::PluginArgs,
 }
@@ -72,9 +75,21 @@ pub fn run(args: Args) -> Result<()> {
         };
         params.set(desc.name.clone(), ptm_transforms::ParamValue::Path(env.display().to_string()));
     }
+    let annotations = args.annotations.as_deref().map(ptm_annotate::Annotations::load).transpose()?;
     let map = Arc::new(super::open_map(&args.file)?);
     let renderer = Renderer::new(registry.lookup(&args.effect)?.clone(), Arc::clone(&map), &params)?;
     let region = Region::full(&map);
-    let rgba = renderer.render(&Frame { light: args.light, region })?;
+    let mut rgba = renderer.render(&Frame { light: args.light, region })?;
+    if let Some(set) = &annotations {
+        let (w, h) = (region.output_width(), region.output_height());
+        let placement = ptm_annotate::raster::Placement::region(region.x, region.y, region.step);
+        ptm_annotate::raster::draw(
+            set,
+            &mut rgba,
+            w,
+            h,
+            &ptm_annotate::raster::Options { placement, ..Default::default() },
+        );
+    }
     super::save_png(&args.output, region.output_width(), region.output_height(), rgba)
 }
