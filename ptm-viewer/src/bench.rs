@@ -10,7 +10,7 @@ use ptm_core::{Basis, Layout, Light, synthetic};
 use ptm_transforms::{EffectRegistry, Frame, Params};
 use web_time::Instant;
 
-use crate::render::{DisplayMode, RenderCore, RenderRequest};
+use crate::render::{RenderCore, RenderRequest};
 use crate::view::ViewTransform;
 
 /// The largest texture side egui-wgpu asks for (docs/rust-notes.md §1.2).
@@ -57,7 +57,6 @@ pub fn light_moves(side: u32, view: [f32; 2], moves: usize) -> Result<Vec<BenchC
                 map: map.clone(),
                 effect: effect.clone(),
                 params: Params::default(),
-                mode: DisplayMode::Relit,
                 frame: Frame { light: Light::from_angles(k as f32 * 0.1, 0.6), region },
                 generation: k as u64,
             };
@@ -78,4 +77,50 @@ pub fn light_moves(side: u32, view: [f32; 2], moves: usize) -> Result<Vec<BenchC
         });
     }
     Ok(cases)
+}
+
+/// The first view of one effect on a freshly read map: how long until its image shows
+/// (preparation, normals included, plus the render of the fitted view), and a switch back to
+/// it after another effect (the prepared effect is kept, so a render only).
+#[derive(Clone, Debug)]
+pub struct FirstView {
+    /// The effect's name.
+    pub effect: String,
+    /// Milliseconds from choosing the effect to its image, the first time on this map.
+    pub first_ms: f64,
+    /// Milliseconds for the same after another effect was shown in between.
+    pub back_ms: f64,
+}
+
+/// Times [`FirstView`] for each of `effects`, in order, on one fresh `side` × `side` LRGB map
+/// of noise in a fitted `view`.
+pub fn first_views(side: u32, view: [f32; 2], effects: &[&str]) -> Result<Vec<FirstView>, String> {
+    let map = Arc::new(synthetic::noise(side, side, Basis::Ptm, Layout::Lrgb, 11).map_err(|e| e.to_string())?);
+    let viewport = Rect::from_min_size(pos2(0.0, 0.0), vec2(view[0], view[1]));
+    let region = ViewTransform::fitted([side, side], viewport)
+        .visible_region(viewport, [side, side], 1.0, MAX_TEXTURE_SIDE)
+        .ok_or("not visible")?;
+    let registry = EffectRegistry::with_builtins();
+    let mut core = RenderCore::default();
+    let mut time = |name: &str, k: u64| -> Result<f64, String> {
+        let effect = registry.lookup(name).map_err(|e| e.to_string())?.clone();
+        let request = RenderRequest {
+            map: map.clone(),
+            effect,
+            params: Params::default(),
+            frame: Frame { light: Light::from_angles(k as f32 * 0.3, 0.6), region },
+            generation: k,
+        };
+        let started = Instant::now();
+        std::hint::black_box(core.render(&request).map_err(|f| f.message)?);
+        Ok(started.elapsed().as_secs_f64() * 1000.0)
+    };
+    let mut out = Vec::new();
+    for (k, name) in effects.iter().enumerate() {
+        let first_ms = time(name, k as u64 * 3)?;
+        time("directional", k as u64 * 3 + 1)?;
+        let back_ms = time(name, k as u64 * 3 + 2)?;
+        out.push(FirstView { effect: (*name).to_owned(), first_ms, back_ms });
+    }
+    Ok(out)
 }

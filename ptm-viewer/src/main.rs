@@ -6,19 +6,32 @@ use anyhow::{Context as _, bail};
 use ptm_viewer::{ViewerApp, ViewerOptions};
 
 const USAGE: &str = "\
-usage: ptm-viewer [FILE] [--screenshot OUT.png] [--plugin PATH]... [--plugin-dir DIR] [--size WxH]
+usage: ptm-viewer [FILE]... [--effect NAME] [--param NAME=VALUE]... [--light LU,LV] [--no-restore]
+                  [--plugin PATH]... [--plugin-dir DIR] [--size WxH] [--screenshot OUT.png]
        ptm-viewer --bench [--side N] [--moves N] [--size WxH]
 
-  FILE               a map to open (PTM, RTI/HSH, Relight directory); none: the built-in sample
+  FILE               a map to open (PTM, RTI/HSH, Relight directory); several open one after
+                     the other (the last one read stays); none: the last session, else the
+                     built-in sample
+  --effect NAME      the effect to show (`ptm effects` lists them)
+  --param NAME=VALUE a parameter of that effect (repeatable), e.g. --param ks=0.7
+  --light LU,LV      the light direction, e.g. --light 0.5,-0.3
+  --no-restore       do not restore the last session
   --screenshot OUT   render the first view, save a screenshot of the window as PNG, exit
-  --plugin PATH      load an effect plugin (repeatable)
+  --plugin PATH      load an effect plugin, or every plugin in a directory (repeatable);
+                     the entries of PTM_PLUGIN_PATH are loaded too
   --plugin-dir DIR   load every plugin in a directory
   --size WxH         window (or benchmark view) size in points, default 1280x800
-  --bench            time light moves on a SIDE x SIDE LRGB map (default 4096) and exit";
+  --bench            time light moves, and the first view of the heavy effects, on a
+                     SIDE x SIDE LRGB map (default 4096) and exit";
 
 #[derive(Default)]
 struct Args {
-    file: Option<PathBuf>,
+    files: Vec<PathBuf>,
+    effect: Option<String>,
+    params: Vec<String>,
+    light: Option<ptm_core::Light>,
+    no_restore: bool,
     screenshot: Option<PathBuf>,
     plugins: Vec<PathBuf>,
     plugin_dir: Option<PathBuf>,
@@ -42,6 +55,19 @@ fn parse_args() -> anyhow::Result<Args> {
                 let (w, h) = text.split_once('x').with_context(|| format!("--size {text}: expected WxH"))?;
                 args.size = Some([w.parse().context("--size width")?, h.parse().context("--size height")?]);
             }
+            Some("--effect") => args.effect = Some(value("--effect")?.to_string_lossy().into_owned()),
+            Some("--param") => args.params.push(value("--param")?.to_string_lossy().into_owned()),
+            Some("--light") => {
+                let text = value("--light")?.to_string_lossy().into_owned();
+                let (lu, lv) = text.split_once(',').with_context(|| format!("--light {text}: expected LU,LV"))?;
+                let (lu, lv): (f32, f32) = (
+                    lu.trim().parse().with_context(|| format!("--light {text}: lu"))?,
+                    lv.trim().parse().with_context(|| format!("--light {text}: lv"))?,
+                );
+                anyhow::ensure!(lu * lu + lv * lv <= 1.0 + 1e-4, "--light {text}: (lu, lv) must lie in the unit disc");
+                args.light = Some(ptm_core::Light::new(lu, lv));
+            }
+            Some("--no-restore") => args.no_restore = true,
             Some("--bench") => args.bench = true,
             Some("--side") => args.side = Some(value("--side")?.to_string_lossy().parse().context("--side")?),
             Some("--moves") => args.moves = Some(value("--moves")?.to_string_lossy().parse().context("--moves")?),
@@ -50,23 +76,21 @@ fn parse_args() -> anyhow::Result<Args> {
                 std::process::exit(0);
             }
             Some(flag) if flag.starts_with("--") => bail!("unknown option {flag}\n{USAGE}"),
-            _ if args.file.is_none() => args.file = Some(PathBuf::from(&arg)),
-            _ => bail!("only one FILE can be opened\n{USAGE}"),
+            _ => args.files.push(PathBuf::from(&arg)),
         }
     }
     Ok(args)
 }
 
+/// The entries of `PTM_PLUGIN_PATH` (libraries or directories), as every ptm program reads them.
 #[cfg(feature = "plugins")]
-fn plugin_loader() -> Option<ptm_viewer::platform::PluginLoader> {
-    Some(std::sync::Arc::new(|registry: &mut ptm_transforms::EffectRegistry, path: &std::path::Path| {
-        ptm_transforms::plugin_host::load_into(registry, path).map_err(|e| e.to_string())
-    }))
+fn plugins_from_env() -> Vec<PathBuf> {
+    ptm_transforms::plugin_host::paths_from_env()
 }
 
 #[cfg(not(feature = "plugins"))]
-fn plugin_loader() -> Option<ptm_viewer::platform::PluginLoader> {
-    None
+fn plugins_from_env() -> Vec<PathBuf> {
+    Vec::new()
 }
 
 fn bench(args: &Args) -> anyhow::Result<()> {
@@ -93,6 +117,14 @@ fn bench(args: &Args) -> anyhow::Result<()> {
             1000.0 / case.median()
         );
     }
+    let heavy = ["specular", "environment", "normal-usm"];
+    println!("first view of an effect on a fresh {side} × {side} map, fitted (preparation + render):");
+    for case in ptm_viewer::bench::first_views(side, view, &heavy).map_err(anyhow::Error::msg)? {
+        println!(
+            "{:>12}: first {:.0} ms, switching back {:.1} ms",
+            case.effect, case.first_ms, case.back_ms
+        );
+    }
     Ok(())
 }
 
@@ -106,11 +138,17 @@ fn main() -> anyhow::Result<()> {
         let _ = std::fs::remove_file(out);
     }
     let size = args.size.unwrap_or([1280.0, 800.0]);
+    let mut plugins = plugins_from_env();
+    plugins.extend(args.plugins);
     let options = ViewerOptions {
-        file: args.file,
+        files: args.files,
+        effect: args.effect,
+        params: args.params,
+        light: args.light,
+        // A screenshot run shows what its command line says, not the last session.
+        no_restore: args.no_restore || args.screenshot.is_some(),
         preferences_path: ptm_viewer::platform::default_preferences_path(),
-        plugin_loader: plugin_loader(),
-        plugins: args.plugins,
+        plugins,
         plugin_dir: args.plugin_dir,
         screenshot: args.screenshot.clone(),
         ..ViewerOptions::default()

@@ -1,10 +1,11 @@
 //! Rendering what the view shows: a request (map, effect, parameters, light, region) becomes
-//! an image. [`RenderCore`] does the work and keeps the prepared effect between requests, so a
-//! light move costs one render and a parameter change one preparation. The viewer runs it on a
+//! an image. [`RenderCore`] does the work and keeps the last few prepared effects, so a light
+//! move costs one render, a parameter change one preparation, and a switch back none. The viewer runs it on a
 //! worker thread on native targets ([`crate::platform::ThreadedRenderer`]) and inline on the
 //! web ([`InlineRenderer`]).
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use egui::{Color32, ColorImage};
 use ptm_core::ReflectanceMap;
@@ -18,7 +19,7 @@ pub enum DisplayMode {
     /// The chosen effect under the light.
     #[default]
     Relit,
-    /// The surface normals as colours: (x, y, z) · ½ + ½ → (R, G, B).
+    /// The surface normals as colours: the registry's `normals` effect.
     Normals,
 }
 
@@ -31,8 +32,6 @@ pub struct RenderRequest {
     pub effect: Arc<dyn Effect>,
     /// Its parameters (resolved by the renderer).
     pub params: Params,
-    /// Relit or normals.
-    pub mode: DisplayMode,
     /// Light and region.
     pub frame: Frame,
     /// Increases with every request; results carry it back.
@@ -64,13 +63,27 @@ pub struct RenderFailure {
     pub message: String,
 }
 
-/// Renders requests, keeping the prepared effect while map, effect and parameters stay the same.
+/// How many prepared effects [`RenderCore`] keeps: switching among a few effects (Specular,
+/// Environment, back) costs no new preparation.
+pub const PREPARED_CACHE: usize = 4;
+
+/// Renders requests, keeping the last few prepared effects (per map, effect and parameters),
+/// so a light move costs one render, and going back to an effect shown a moment ago costs no
+/// preparation (normals, blur pyramids, environment planes).
 #[derive(Default)]
 pub struct RenderCore {
-    prepared: Option<Renderer>,
+    /// Newest last.
+    prepared: Vec<Renderer>,
+    /// Set while a preparation runs, so the interface can say what it waits for.
+    preparing: Arc<AtomicBool>,
 }
 
 impl RenderCore {
+    /// A core that reports preparations through `preparing`.
+    pub fn with_status(preparing: Arc<AtomicBool>) -> Self {
+        Self { prepared: Vec::new(), preparing }
+    }
+
     /// Renders one request.
     pub fn render(&mut self, request: &RenderRequest) -> RenderResult {
         let started = Instant::now();
@@ -78,20 +91,12 @@ impl RenderCore {
         let region = request.frame.region;
         let (w, h) = (region.output_width() as usize, region.output_height() as usize);
         let mut pixels = vec![Color32::BLACK; w * h];
-        match request.mode {
-            DisplayMode::Relit => {
-                let renderer = self.renderer_for(request).map_err(fail)?;
-                // Effects write opaque RGBA8, for which premultiplied and plain alpha agree, so
-                // the bytes go straight into the texture's pixels.
-                renderer
-                    .render_into(&request.frame, bytemuck::cast_slice_mut(&mut pixels))
-                    .map_err(|e| fail(e.to_string()))?;
-            }
-            DisplayMode::Normals => {
-                region.check(&request.map).map_err(|e| fail(e.to_string()))?;
-                render_normals(&request.map, &region, &mut pixels);
-            }
-        }
+        let renderer = self.renderer_for(request).map_err(fail)?;
+        // Effects write opaque RGBA8, for which premultiplied and plain alpha agree, so the
+        // bytes go straight into the texture's pixels.
+        renderer
+            .render_into(&request.frame, bytemuck::cast_slice_mut(&mut pixels))
+            .map_err(|e| fail(e.to_string()))?;
         Ok(RenderOutput {
             generation: request.generation,
             region,
@@ -100,34 +105,33 @@ impl RenderCore {
         })
     }
 
-    fn renderer_for(&mut self, request: &RenderRequest) -> Result<&Renderer, String> {
-        let reusable = self.prepared.as_ref().is_some_and(|r| {
-            Arc::ptr_eq(r.map(), &request.map)
-                && Arc::ptr_eq(r.effect(), &request.effect)
-                && Params::resolve(&request.effect.info().name, &request.effect.info().params, &request.params)
-                    .is_ok_and(|p| &p == r.params())
-        });
-        if !reusable {
-            self.prepared = None;
-            let renderer = Renderer::new(request.effect.clone(), request.map.clone(), &request.params)
-                .map_err(|e| e.to_string())?;
-            self.prepared = Some(renderer);
-        }
-        self.prepared.as_ref().ok_or_else(|| "no renderer".to_owned())
+    /// How many prepared effects are kept now.
+    pub fn cached(&self) -> usize {
+        self.prepared.len()
     }
-}
 
-/// The normals of the region as colours (docs/formats.md §2.3 for how they are recovered).
-fn render_normals(map: &ReflectanceMap, region: &Region, out: &mut [Color32]) {
-    let normals = map.normals();
-    let w = region.output_width() as usize;
-    for (j, row) in out.chunks_exact_mut(w).enumerate() {
-        let y = region.source_row(j as u32);
-        for (i, px) in row.iter_mut().enumerate() {
-            let n = normals.at(region.source_column(i as u32), y);
-            let [r, g, b] = n.map(|c| ((c * 0.5 + 0.5) * 255.0 + 0.5).clamp(0.0, 255.0) as u8);
-            *px = Color32::from_rgb(r, g, b);
+    fn renderer_for(&mut self, request: &RenderRequest) -> Result<&Renderer, String> {
+        let info = request.effect.info();
+        let params = Params::resolve(&info.name, &info.params, &request.params).map_err(|e| e.to_string())?;
+        let found = self.prepared.iter().position(|r| {
+            Arc::ptr_eq(r.map(), &request.map) && Arc::ptr_eq(r.effect(), &request.effect) && r.params() == &params
+        });
+        let renderer = match found {
+            Some(i) => self.prepared.remove(i),
+            None => {
+                self.preparing.store(true, Ordering::Relaxed);
+                let made = Renderer::new(request.effect.clone(), request.map.clone(), &params);
+                self.preparing.store(false, Ordering::Relaxed);
+                // Another map makes the old preparations useless; drop them at once.
+                self.prepared.retain(|r| Arc::ptr_eq(r.map(), &request.map));
+                made.map_err(|e| e.to_string())?
+            }
+        };
+        if self.prepared.len() >= PREPARED_CACHE {
+            self.prepared.remove(0);
         }
+        self.prepared.push(renderer);
+        self.prepared.last().ok_or_else(|| "no renderer".to_owned())
     }
 }
 
@@ -141,6 +145,10 @@ pub trait RenderService {
     fn busy(&self) -> bool;
     /// Blocks until idle (tests and `--screenshot` use it; the UI never does).
     fn wait_idle(&mut self);
+    /// Whether the running request is preparing its effect (not only rendering).
+    fn preparing(&self) -> bool {
+        false
+    }
 }
 
 /// Renders on the calling thread at submit time: the web build and deterministic tests.
@@ -173,13 +181,14 @@ mod tests {
 
     use super::*;
 
-    fn request(map: &Arc<ReflectanceMap>, light: Light, region: Region, mode: DisplayMode) -> RenderRequest {
-        let registry = EffectRegistry::with_builtins();
+    fn request(map: &Arc<ReflectanceMap>, light: Light, region: Region, effect: &str) -> RenderRequest {
+        // One registry for all: the cache knows an effect by its `Arc`, as the viewer holds it.
+        static REGISTRY: std::sync::LazyLock<EffectRegistry> = std::sync::LazyLock::new(EffectRegistry::with_builtins);
+        let registry = &*REGISTRY;
         RenderRequest {
             map: map.clone(),
-            effect: registry.default_effect().unwrap().clone(),
+            effect: registry.get(effect).unwrap().clone(),
             params: Params::default(),
-            mode,
             frame: Frame { light, region },
             generation: 7,
         }
@@ -190,7 +199,7 @@ mod tests {
         let map = Arc::new(synthetic::noise(40, 30, Basis::Ptm, Layout::Lrgb, 3).unwrap());
         let region = Region { x: 4, y: 2, width: 30, height: 20, step: 3 };
         let light = Light::new(0.3, -0.2);
-        let out = RenderCore::default().render(&request(&map, light, region, DisplayMode::Relit)).unwrap();
+        let out = RenderCore::default().render(&request(&map, light, region, "directional")).unwrap();
         assert_eq!(out.image.size, [10, 7]);
         assert_eq!(out.generation, 7);
         let px = out.image.pixels[7 + 2 * 10];
@@ -201,20 +210,36 @@ mod tests {
     }
 
     #[test]
-    fn normals_mode_shows_an_upward_normal_as_blue_dominant() {
+    fn the_normals_effect_shows_an_upward_normal_as_blue_dominant() {
         let map = Arc::new(synthetic::from_normals(8, 8, |_, _| [0.0, 0.0, 1.0], |_, _| [200; 3]).unwrap());
-        let out = RenderCore::default()
-            .render(&request(&map, Light::OVERHEAD, Region::full(&map), DisplayMode::Normals))
-            .unwrap();
+        let out = RenderCore::default().render(&request(&map, Light::OVERHEAD, Region::full(&map), "normals")).unwrap();
         let px = out.image.pixels[27];
         assert!(px.b() > 240 && (i32::from(px.r()) - 128).abs() < 12, "{px:?}");
+    }
+
+    #[test]
+    fn prepared_effects_are_kept_for_switching_back_and_dropped_for_another_map() {
+        let map = Arc::new(synthetic::noise(16, 16, Basis::Ptm, Layout::Lrgb, 3).unwrap());
+        let mut core = RenderCore::default();
+        let full = Region::full(&map);
+        for effect in ["directional", "specular", "directional", "specular"] {
+            core.render(&request(&map, Light::OVERHEAD, full, effect)).unwrap();
+        }
+        assert_eq!(core.cached(), 2, "switching back reused the preparations");
+        for effect in ["normals", "diffuse-gain", "point-light", "directional"] {
+            core.render(&request(&map, Light::OVERHEAD, full, effect)).unwrap();
+        }
+        assert_eq!(core.cached(), PREPARED_CACHE);
+        let other = Arc::new(synthetic::noise(16, 16, Basis::Ptm, Layout::Lrgb, 4).unwrap());
+        core.render(&request(&other, Light::OVERHEAD, full, "directional")).unwrap();
+        assert_eq!(core.cached(), 1);
     }
 
     #[test]
     fn a_bad_region_is_a_failure_not_a_panic() {
         let map = Arc::new(synthetic::noise(8, 8, Basis::Ptm, Layout::Lum, 1).unwrap());
         let bad = Region { x: 6, y: 0, width: 8, height: 8, step: 1 };
-        let err = RenderCore::default().render(&request(&map, Light::OVERHEAD, bad, DisplayMode::Relit)).unwrap_err();
+        let err = RenderCore::default().render(&request(&map, Light::OVERHEAD, bad, "directional")).unwrap_err();
         assert_eq!(err.generation, 7);
         assert!(!err.message.is_empty());
     }

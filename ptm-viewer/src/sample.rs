@@ -12,7 +12,7 @@
 use ptm_core::{Basis, Layout, Light, MapParts, ModelError, Quantisation, ReflectanceMap, SourceInfo};
 
 /// The side of the sample the viewer opens with no file.
-pub const DEFAULT_SAMPLE_SIZE: u32 = 256;
+pub const DEFAULT_SAMPLE_SIZE: u32 = 512;
 
 /// Lights of the virtual dome: rings of elevations × azimuths, plus one overhead.
 pub const SAMPLE_LIGHTS: usize = ELEVATIONS_DEG.len() * AZIMUTHS + 1;

@@ -1,6 +1,6 @@
 //! What the viewer saves: the view state (file, effect, parameters, light, zoom) as RON, named
 //! bookmarks in a RON file beside the image (as RTIViewer keeps XMP bookmarks), and the
-//! preferences (recent files, plugin directory).
+//! preferences (recent files, plugin directory, the last session).
 //!
 //! This module turns them into text and back; reading and writing files is the platform's job.
 
@@ -69,7 +69,7 @@ impl Bookmarks {
 }
 
 /// The preferences kept between runs.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Preferences {
     /// Recently opened files, newest first.
     #[serde(default)]
@@ -77,6 +77,22 @@ pub struct Preferences {
     /// A directory whose plugins are loaded at start.
     #[serde(default)]
     pub plugin_dir: Option<String>,
+    /// Whether the last session (file, effect, parameters, light, view) is restored at start.
+    #[serde(default = "yes")]
+    pub restore_session: bool,
+    /// The last session, written while the viewer runs.
+    #[serde(default)]
+    pub session: Option<ViewState>,
+}
+
+impl Default for Preferences {
+    fn default() -> Self {
+        Self { recent: Vec::new(), plugin_dir: None, restore_session: true, session: None }
+    }
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Preferences {
@@ -162,6 +178,14 @@ mod tests {
         };
         let text = to_ron(&state, "v.ron").unwrap();
         assert_eq!(from_ron::<ViewState>(&text, "v.ron").unwrap(), state);
+    }
+
+    #[test]
+    fn old_preferences_without_a_session_still_read_and_restore_by_default() {
+        let prefs: Preferences = from_ron("(recent: [\"a.ptm\"])", "p.ron").unwrap();
+        assert!(prefs.restore_session);
+        assert_eq!(prefs.session, None);
+        assert_eq!(prefs.recent, vec!["a.ptm".to_owned()]);
     }
 
     #[test]

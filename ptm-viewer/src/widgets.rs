@@ -136,6 +136,58 @@ pub fn reflectance_image(map: &ReflectanceMap, x: u32, y: u32, side: usize) -> C
     ColorImage::new([side, side], pixels)
 }
 
+/// The navigator's longest side, in points.
+pub const NAVIGATOR_SIDE: usize = 180;
+
+/// The whole map under an overhead light, at most `side` pixels on its longest side (the
+/// navigator's picture). Uses the model's reference formula on a grid of sample pixels.
+pub fn thumbnail_image(map: &ReflectanceMap, side: usize) -> ColorImage {
+    let (w, h) = (map.width() as usize, map.height() as usize);
+    let scale = (side as f32 / w.max(h) as f32).min(1.0);
+    let (tw, th) = (((w as f32 * scale).round() as usize).max(1), ((h as f32 * scale).round() as usize).max(1));
+    let mut pixels = Vec::with_capacity(tw * th);
+    for j in 0..th {
+        let y = ((j as f32 + 0.5) / th as f32 * h as f32) as u32;
+        for i in 0..tw {
+            let x = ((i as f32 + 0.5) / tw as f32 * w as f32) as u32;
+            let rgb = map
+                .evaluate(x.min(map.width() - 1), y.min(map.height() - 1), Light::OVERHEAD)
+                .map(|c| (c + 0.5).clamp(0.0, 255.0) as u8);
+            pixels.push(Color32::from_rgb(rgb[0], rgb[1], rgb[2]));
+        }
+    }
+    ColorImage::new([tw, th], pixels)
+}
+
+/// The navigator: the whole map with the visible part outlined. Clicking or dragging in it
+/// returns the map point to centre the view on.
+pub fn navigator(
+    ui: &mut Ui,
+    texture: &egui::TextureHandle,
+    map_size: [u32; 2],
+    visible: Option<egui::Rect>,
+) -> Option<[f32; 2]> {
+    let [tw, th] = texture.size();
+    let size = egui::vec2(tw as f32, th as f32);
+    let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
+    response.widget_info(|| WidgetInfo::labeled(Role::Image, ui.is_enabled(), "Navigator"));
+    let painter = ui.painter_at(rect);
+    let uv = egui::Rect::from_min_max(pos2(0.0, 0.0), pos2(1.0, 1.0));
+    painter.image(texture.id(), rect, uv, Color32::WHITE);
+    let per_map_pixel = egui::vec2(rect.width() / map_size[0] as f32, rect.height() / map_size[1] as f32);
+    if let Some(v) = visible {
+        let shown = egui::Rect::from_min_max(
+            rect.min + v.min.to_vec2() * per_map_pixel,
+            rect.min + v.max.to_vec2() * per_map_pixel,
+        )
+        .intersect(rect);
+        painter.rect_stroke(shown, 0.0, Stroke::new(2.0, Color32::from_rgb(255, 210, 80)), egui::StrokeKind::Inside);
+    }
+    let p = response.interact_pointer_pos().filter(|_| response.dragged() || response.clicked())?;
+    let d = (p - rect.min) / per_map_pixel;
+    Some([d.x.clamp(0.0, map_size[0] as f32), d.y.clamp(0.0, map_size[1] as f32)])
+}
+
 /// Draws a response's outline when it has keyboard focus (the image area takes arrow keys).
 pub fn focus_outline(ui: &Ui, response: &Response) {
     if response.has_focus() {
@@ -153,6 +205,14 @@ mod tests {
     use ptm_core::synthetic;
 
     use super::*;
+
+    #[test]
+    fn thumbnail_keeps_the_aspect_and_fits_the_side() {
+        let map = synthetic::from_normals(400, 100, |_, _| [0.0, 0.0, 1.0], |_, _| [200; 3]).unwrap();
+        let img = thumbnail_image(&map, 180);
+        assert_eq!(img.size, [180, 45]);
+        assert!(img.pixels[0].r() > 150);
+    }
 
     #[test]
     fn hemisphere_is_bright_where_the_surface_faces() {

@@ -11,7 +11,9 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use ptm_core::{Light, ReflectanceMap};
 use ptm_transforms::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, ParamValue, Params, Prepared};
-use ptm_viewer::{ViewerApp, ViewerOptions};
+use ptm_viewer::file_browser::DialogPurpose;
+use ptm_viewer::render::DisplayMode;
+use ptm_viewer::{Command, ViewerApp, ViewerOptions};
 
 const WINDOW: [f32; 2] = [1000.0, 700.0];
 
@@ -74,13 +76,17 @@ struct Tint {
 
 impl Tint {
     fn new() -> Self {
+        Self::with_default([255, 40, 40])
+    }
+
+    fn with_default(tint: [u8; 3]) -> Self {
         Self {
             info: EffectInfo {
                 name: "test_tint".into(),
                 label: "Test tint".into(),
                 description: "A flat colour that brightens as the light moves right.".into(),
                 params: vec![
-                    ParamDesc::colour("tint", "Tint colour", "The colour.", [255, 40, 40]),
+                    ParamDesc::colour("tint", "Tint colour", "The colour.", tint),
                     ParamDesc::bool("dim", "Dim", "Halves the brightness.", false),
                 ],
                 follows_light: true,
@@ -123,7 +129,7 @@ fn centre_of(rect: Rect, dx: f32, dy: f32) -> Pos2 {
 #[test]
 fn change_effect_and_drag_light_change_the_shown_image() {
     let mut h = harness(options());
-    h.state_mut().registry_mut().register(Arc::new(Tint::new())).unwrap();
+    h.state_mut().register_effect(Arc::new(Tint::new())).unwrap();
     settle(&mut h);
     let first = image_area_pixels(&mut h);
     assert!(h.state().shown_image().is_some(), "the sample is shown");
@@ -166,7 +172,7 @@ fn change_effect_and_drag_light_change_the_shown_image() {
 fn a_fixture_opens_or_its_error_is_shown_and_the_sample_stays() {
     let path = fixture("encoded-8x5/LRGB.ptm");
     assert!(path.exists(), "{}", path.display());
-    let mut h = harness(ViewerOptions { file: Some(path.clone()), ..options() });
+    let mut h = harness(ViewerOptions { files: vec![path.clone()], ..options() });
     settle(&mut h);
     let app = h.state();
     match ptm_io::open(&path) {
@@ -192,15 +198,15 @@ fn bookmarks_of_a_file_are_written_beside_it_and_restored(fixture: &Path) {
     let dir = tempfile::tempdir().unwrap();
     let copy = dir.path().join("map.ptm");
     std::fs::copy(fixture, &copy).unwrap();
-    let mut h = harness(ViewerOptions { file: Some(copy.clone()), ..options() });
+    let mut h = harness(ViewerOptions { files: vec![copy.clone()], ..options() });
     settle(&mut h);
     h.state_mut().set_light(Light::new(-0.3, 0.5));
     h.state_mut().add_bookmark("left");
     assert!(dir.path().join("map.ptm.bookmarks.ron").exists());
-    let mut again = harness(ViewerOptions { file: Some(copy), ..options() });
+    let mut again = harness(ViewerOptions { files: vec![copy], ..options() });
     settle(&mut again);
     assert_eq!(again.state().bookmarks().bookmarks.len(), 1);
-    again.state_mut().go_to_bookmark("left");
+    again.state_mut().handle(Command::GoToBookmark("left".into()));
     assert_eq!(again.state().light(), Light::new(-0.3, 0.5));
 }
 
@@ -241,7 +247,7 @@ fn arrow_keys_nudge_the_light_and_numbers_follow() {
 fn reset_restores_defaults_and_view_state_round_trips() {
     let mut h = harness(options());
     settle(&mut h);
-    h.state_mut().set_param("ambient", ParamValue::Float(0.5));
+    h.state_mut().handle(Command::SetParam("ambient".into(), ParamValue::Float(0.5)));
     settle(&mut h);
     let state = h.state().view_state();
     assert_eq!(state.params.get("ambient"), Some(&ParamValue::Float(0.5)));
@@ -252,7 +258,7 @@ fn reset_restores_defaults_and_view_state_round_trips() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("view.ron");
     h.state_mut().save_view_state(&file);
-    h.state_mut().set_param("ambient", ParamValue::Float(0.9));
+    h.state_mut().handle(Command::SetParam("ambient".into(), ParamValue::Float(0.9)));
     h.state_mut().set_light(Light::new(-0.5, 0.1));
     h.state_mut().load_view_state(&file);
     settle(&mut h);
@@ -317,4 +323,360 @@ fn window_snapshot() {
     let mut h = harness(ViewerOptions { inline_rendering: true, ..options() });
     settle(&mut h);
     h.snapshot("viewer_window");
+}
+
+/// An effect whose preparation takes a while (as normals on a large map do).
+struct SlowPrepare {
+    info: EffectInfo,
+    inner: Arc<dyn Effect>,
+}
+
+impl SlowPrepare {
+    fn new() -> Self {
+        let inner = ptm_transforms::EffectRegistry::with_builtins().default_effect().unwrap().clone();
+        let mut info = inner.info().clone();
+        info.name = "slow_prepare".into();
+        info.label = "Slow test".into();
+        Self { info, inner }
+    }
+}
+
+impl Effect for SlowPrepare {
+    fn info(&self) -> &EffectInfo {
+        &self.info
+    }
+
+    fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
+        std::thread::sleep(Duration::from_millis(1500));
+        self.inner.prepare(map, params)
+    }
+}
+
+fn click_at(h: &mut Harness<'static, ViewerApp>, p: Pos2) {
+    h.drag_at(p);
+    h.run_steps(1);
+    h.drop_at(p);
+    h.run_steps(2);
+}
+
+#[test]
+fn a_long_error_wraps_with_dismiss_on_screen_and_the_image_stays() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = dir.path().join("notes.txt");
+    std::fs::write(&text, "these are notes, not a reflectance map ".repeat(40)).unwrap();
+    let mut h = harness(options());
+    settle(&mut h);
+    let before = Arc::clone(h.state().map());
+    let pixels_before = image_area_pixels(&mut h);
+    // A text file, then a plain directory: both refused, the sample stays on screen.
+    h.state_mut().handle(Command::Open(text.clone()));
+    settle(&mut h);
+    h.state_mut().handle(Command::Open(dir.path().to_path_buf()));
+    settle(&mut h);
+    let app = h.state();
+    assert!(Arc::ptr_eq(app.map(), &before), "the map stays");
+    assert_eq!(app.notices().iter().filter(|n| n.error).count(), 2, "{:?}", app.notices());
+    assert!(app.notices()[0].text.contains("notes.txt"), "{}", app.notices()[0].text);
+    assert!(app.shown_image().is_some());
+    // The messages lie over the image; they do not push it away or shrink it.
+    let pixels_after = image_area_pixels(&mut h);
+    assert_eq!(pixels_after.len(), pixels_before.len(), "the image area kept its size");
+    // Every Dismiss button is inside the window.
+    let window = Rect::from_min_size(Pos2::ZERO, WINDOW.into());
+    let dismiss: Vec<Rect> = h.query_all_by_label("Dismiss").map(|n| n.rect()).collect();
+    assert_eq!(dismiss.len(), 2);
+    assert!(dismiss.iter().all(|r| window.contains_rect(*r)), "{dismiss:?}");
+    h.query_all_by_label("Dismiss").next().unwrap().click();
+    h.run();
+    assert_eq!(h.state().notices().len(), 1);
+    // A success clears the old errors.
+    let good = fixture("encoded-8x5/LRGB.ptm");
+    h.state_mut().handle(Command::Open(good));
+    settle(&mut h);
+    assert!(h.state().notices().iter().all(|n| !n.error), "{:?}", h.state().notices());
+    assert!(h.state().file().is_some_and(|f| f.ends_with("LRGB.ptm")));
+    assert_eq!(h.state().window_title(), "LRGB.ptm — ptm viewer");
+}
+
+#[test]
+fn a_bad_file_then_a_good_one_at_start_shows_the_good_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.ptm");
+    std::fs::write(&bad, b"PTM_1.2\nnonsense\n").unwrap();
+    let good = fixture("encoded-8x5/LRGB.ptm");
+    let mut h = harness(ViewerOptions { files: vec![good.clone(), bad.clone()], ..options() });
+    settle(&mut h);
+    // Good then bad: the good map stays, the error says which file.
+    assert!(h.state().file().is_some_and(|f| f.ends_with("LRGB.ptm")));
+    assert!(h.state().notices().iter().any(|n| n.error && n.text.contains("bad.ptm")));
+    assert!(h.state().shown_image().is_some());
+    let mut h = harness(ViewerOptions { files: vec![bad, good], ..options() });
+    settle(&mut h);
+    assert!(h.state().file().is_some_and(|f| f.ends_with("LRGB.ptm")));
+    assert!(h.state().notices().iter().all(|n| !n.error), "{:?}", h.state().notices());
+}
+
+#[test]
+fn each_effect_keeps_its_own_parameters_and_reset_goes_to_its_defaults() {
+    let mut h = harness(options());
+    settle(&mut h);
+    let specular_defaults = {
+        h.state_mut().handle(Command::SetEffect("specular".into()));
+        h.state().params()
+    };
+    h.state_mut().handle(Command::SetParam("ks".into(), ParamValue::Float(0.95)));
+    h.state_mut().handle(Command::SetParam("ambient".into(), ParamValue::Float(0.3)));
+    settle(&mut h);
+    // Environment shows its own defaults, whatever Specular was given.
+    h.state_mut().handle(Command::SetEffect("environment".into()));
+    settle(&mut h);
+    let env = h.state().state().effect().info().clone();
+    assert_eq!(h.state().params(), Params::defaults(&env.params));
+    // Back to Specular: its values are there; Reset gives its own defaults.
+    h.state_mut().handle(Command::SetEffect("specular".into()));
+    settle(&mut h);
+    assert_eq!(h.state().params().get("ks"), Some(&ParamValue::Float(0.95)));
+    h.get_by_label("Reset to defaults").click();
+    h.run();
+    assert_eq!(h.state().params(), specular_defaults);
+    // A bookmark keeps them.
+    h.state_mut().handle(Command::SetParam("ks".into(), ParamValue::Float(0.1)));
+    h.state_mut().add_bookmark("dull");
+    h.state_mut().handle(Command::ResetParams);
+    h.state_mut().handle(Command::GoToBookmark("dull".into()));
+    assert_eq!(h.state().params().get("ks"), Some(&ParamValue::Float(0.1)));
+}
+
+#[test]
+fn a_click_on_the_image_sets_the_light() {
+    let mut h = harness(options());
+    settle(&mut h);
+    h.state_mut().set_light(Light::OVERHEAD);
+    let rect = h.state().image_rect().unwrap();
+    click_at(&mut h, centre_of(rect, 0.0, -0.5));
+    let l = h.state().light();
+    assert!(l.lv() > 0.3 && l.lu().abs() < 0.05, "a click above the centre lights from above: {l:?}");
+    click_at(&mut h, centre_of(rect, 0.0, 0.0));
+    let l = h.state().light();
+    assert!(l.lu().abs() < 0.05 && l.lv().abs() < 0.05, "the centre is overhead: {l:?}");
+}
+
+#[test]
+fn shortcuts_zoom_fit_animate_switch_normals_and_show_help() {
+    let mut h = harness(options());
+    settle(&mut h);
+    let fitted = h.state().view().zoom;
+    h.key_press(egui::Key::Plus);
+    h.run();
+    assert!(h.state().view().zoom > fitted * 1.2 && !h.state().view().fit);
+    h.key_press(egui::Key::Minus);
+    h.key_press(egui::Key::Minus);
+    h.run();
+    assert!(h.state().view().zoom < fitted);
+    h.key_press(egui::Key::Num0);
+    h.run();
+    assert!(h.state().view().fit);
+    h.key_press(egui::Key::Num1);
+    h.run();
+    assert!((h.state().view().zoom * 1.0 - 1.0).abs() < 1e-3 || !h.state().view().fit);
+    h.key_press(egui::Key::F);
+    h.run();
+    assert!(h.state().view().fit);
+    h.key_press(egui::Key::N);
+    h.run();
+    assert_eq!(h.state().view_state().mode, DisplayMode::Normals);
+    h.key_press(egui::Key::N);
+    h.run();
+    assert_eq!(h.state().view_state().mode, DisplayMode::Relit);
+    h.key_press(egui::Key::Space);
+    h.run_steps(2);
+    assert!(h.state().is_animating());
+    h.key_press(egui::Key::Space);
+    h.run_steps(2);
+    assert!(!h.state().is_animating());
+    // F1: the help lists every binding.
+    h.key_press(egui::Key::F1);
+    h.run();
+    assert!(h.state().help_shown());
+    for b in ptm_viewer::help::KEYS.iter().chain(ptm_viewer::help::MOUSE) {
+        assert!(h.query_by_label(b.input).is_some(), "the help shows `{}`", b.input);
+    }
+    h.key_press(egui::Key::Escape);
+    h.run();
+    assert!(!h.state().help_shown());
+    h.key_press(egui::Key::Questionmark);
+    h.run();
+    assert!(h.state().help_shown());
+}
+
+#[test]
+fn a_slow_preparation_shows_progress_over_the_old_image_and_can_be_cancelled() {
+    let mut h = harness(options());
+    h.state_mut().register_effect(Arc::new(SlowPrepare::new())).unwrap();
+    settle(&mut h);
+    let old = h.state().shown_image().unwrap().0.clone();
+    h.state_mut().handle(Command::SetEffect("slow_prepare".into()));
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_millis(500) {
+        h.run_steps(1);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let (text, _) = h.state().waiting_for().expect("the wait is shown");
+    assert!(text.starts_with("Preparing Slow test"), "{text}");
+    assert!(h.query_by_label_contains("Preparing Slow test").is_some());
+    // The old image stays under the progress.
+    assert_eq!(h.state().shown_image().unwrap().0.pixels, old.pixels);
+    h.get_by_label("Cancel").click();
+    h.run_steps(2);
+    assert_eq!(h.state().effect_name(), "directional");
+    settle(&mut h);
+    assert!(h.state().waiting_for().is_none());
+}
+
+#[test]
+fn an_environment_image_loads_in_the_viewer() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("sky.png");
+    image::RgbImage::from_fn(64, 64, |x, y| image::Rgb([(x * 4) as u8, (y * 4) as u8, 200])).save(&png).unwrap();
+    let mut h = harness(options());
+    settle(&mut h);
+    h.state_mut().handle(Command::SetEffect("environment".into()));
+    settle(&mut h);
+    let generated = h.state().shown_image().unwrap().0.pixels.clone();
+    h.state_mut().handle(Command::SetParam("image".into(), ParamValue::Path(png.display().to_string())));
+    settle(&mut h);
+    assert!(h.query_by_label_contains("no image support").is_none());
+    let with_image = &h.state().shown_image().unwrap().0.pixels;
+    assert_ne!(&generated, with_image, "the image changed the render");
+}
+
+#[test]
+fn the_command_line_sets_effect_parameters_and_light() {
+    let o = ViewerOptions {
+        effect: Some("specular".into()),
+        params: vec!["ks=0.8".into(), "exponent=60".into()],
+        light: Some(Light::new(0.5, -0.25)),
+        ..options()
+    };
+    let mut h = harness(o);
+    settle(&mut h);
+    assert_eq!(h.state().effect_name(), "specular");
+    assert_eq!(h.state().params().get("ks"), Some(&ParamValue::Float(0.8)));
+    assert_eq!(h.state().light(), Light::new(0.5, -0.25));
+    let bad = ViewerOptions { effect: Some("specular".into()), params: vec!["shine=2".into()], ..options() };
+    let mut h = harness(bad);
+    settle(&mut h);
+    let error = h.state().notices().iter().find(|n| n.error).expect("an unknown parameter is an error");
+    assert!(error.text.contains("shine") && error.text.contains("ks"), "{}", error.text);
+}
+
+#[test]
+fn the_session_is_restored_and_can_be_turned_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let prefs = dir.path().join("preferences.ron");
+    let good = fixture("encoded-8x5/LRGB.ptm");
+    let with_prefs = || ViewerOptions { preferences_path: Some(prefs.clone()), ..options() };
+    let mut h = harness(ViewerOptions { files: vec![good.clone()], ..with_prefs() });
+    settle(&mut h);
+    h.state_mut().handle(Command::SetEffect("specular".into()));
+    h.state_mut().handle(Command::SetParam("ks".into(), ParamValue::Float(0.65)));
+    h.state_mut().set_light(Light::new(-0.4, 0.2));
+    h.state_mut().handle(Command::Quit);
+    drop(h);
+    assert!(std::fs::read_to_string(&prefs).unwrap().contains("specular"));
+
+    let mut again = harness(with_prefs());
+    settle(&mut again);
+    let app = again.state();
+    assert_eq!(app.file(), Some(good.display().to_string().as_str()));
+    assert_eq!(app.effect_name(), "specular");
+    assert_eq!(app.params().get("ks"), Some(&ParamValue::Float(0.65)));
+    assert_eq!(app.light(), Light::new(-0.4, 0.2));
+
+    again.state_mut().handle(Command::SetRestoreSession(false));
+    drop(again);
+    let fresh = harness(with_prefs());
+    let mut fresh = fresh;
+    settle(&mut fresh);
+    assert_eq!(fresh.state().file(), None, "session restore off: the sample");
+}
+
+#[test]
+fn a_new_build_of_an_effect_swaps_in_place_keeping_light_and_values() {
+    let mut h = harness(options());
+    h.state_mut().register_effect(Arc::new(Tint::new())).unwrap();
+    settle(&mut h);
+    h.state_mut().handle(Command::SetEffect("test_tint".into()));
+    h.state_mut().handle(Command::SetParam("dim".into(), ParamValue::Bool(true)));
+    h.state_mut().set_light(Light::new(0.6, 0.0));
+    settle(&mut h);
+    let first = h.state().shown_image().unwrap().0.pixels[0];
+    // The "new build": the same effect name with another default colour (the user never set
+    // the colour, so the new default shows; the switch the user set stays).
+    let build: Vec<Arc<dyn Effect>> = vec![Arc::new(Tint::with_default([40, 40, 255]))];
+    h.state_mut().swap_plugin(Path::new("libtint.so"), Ok(build));
+    settle(&mut h);
+    let app = h.state();
+    assert_eq!(app.effect_name(), "test_tint");
+    assert_eq!(app.light(), Light::new(0.6, 0.0));
+    assert_eq!(app.params().get("dim"), Some(&ParamValue::Bool(true)));
+    let second = app.shown_image().unwrap().0.pixels[0];
+    assert!(second.b() > second.r() && first.r() > first.b(), "{first:?} → {second:?}");
+    // A build that does not load: the error, and the old effect keeps running.
+    h.state_mut().swap_plugin(Path::new("libtint.so"), Err("libtint.so: undefined symbol".into()));
+    h.run();
+    assert_eq!(h.state().effect_name(), "test_tint");
+    assert!(h.state().notices().iter().any(|n| n.error && n.text.contains("the previous build stays")));
+}
+
+#[test]
+fn the_navigator_moves_the_view_and_the_pixel_panel_clears_off_the_image() {
+    let mut h = harness(options());
+    settle(&mut h);
+    h.key_press(egui::Key::Plus);
+    h.key_press(egui::Key::Plus);
+    h.key_press(egui::Key::Plus);
+    h.run();
+    let nav = h.get_by_label("Navigator").rect();
+    click_at(&mut h, nav.left_top() + (nav.size() * 0.2));
+    let centre = h.state().view().centre;
+    let side = h.state().map().width() as f32;
+    assert!((centre[0] - side * 0.2).abs() < side * 0.05 && (centre[1] - side * 0.2).abs() < side * 0.05, "{centre:?}");
+    let rect = h.state().image_rect().unwrap();
+    h.hover_at(rect.center());
+    h.run();
+    assert!(h.query_by_label_contains("Reflectance of pixel").is_some());
+    h.hover_at(nav.center());
+    h.run();
+    assert!(h.query_by_label_contains("Reflectance of pixel").is_none());
+    assert!(h.query_by_label("pixel –").is_some());
+}
+
+#[test]
+fn presets_and_typed_angles_set_the_light() {
+    let mut h = harness(options());
+    settle(&mut h);
+    h.get_by_label("NE").click();
+    h.run();
+    let (az, el) = ptm_viewer::command::angles(h.state().light());
+    assert!((az - 45.0).abs() < 0.5 && (el - 15.0).abs() < 0.5, "{az} {el}");
+    h.get_by_label("Overhead").click();
+    h.run();
+    assert_eq!(h.state().light(), Light::OVERHEAD);
+}
+
+#[test]
+fn the_in_app_file_browser_opens_a_file() {
+    let mut h = harness(options());
+    settle(&mut h);
+    h.state_mut().open_browser(DialogPurpose::Open);
+    h.state_mut().file_browser_mut().unwrap().enter(fixture("encoded-8x5"));
+    h.run();
+    h.get_by_label("LRGB.ptm").click();
+    h.run();
+    h.get_by_label("Open").click();
+    h.run();
+    settle(&mut h);
+    assert!(h.state().file().is_some_and(|f| f.ends_with("LRGB.ptm")), "{:?}", h.state().file());
+    assert!(h.state().file_browser().is_none(), "the browser closes once a file is chosen");
 }

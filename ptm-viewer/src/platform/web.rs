@@ -25,7 +25,7 @@ use web_time::Instant;
 
 use crate::render::RenderCore;
 use crate::state::{ViewState, from_ron, to_ron};
-use crate::{ViewerApp, ViewerOptions};
+use crate::{Command, ViewerApp, ViewerOptions};
 
 /// The canvas the viewer runs in (`web/index.html`).
 const CANVAS_ID: &str = "ptm_canvas";
@@ -120,17 +120,18 @@ struct WebViewer {
 
 impl WebViewer {
     fn new(cc: &eframe::CreationContext<'_>, request: PageRequest) -> Self {
-        let options = ViewerOptions { inline_rendering: true, ..ViewerOptions::default() };
+        // One thread: a smaller sample than the desktop's, generated at start.
+        let options = ViewerOptions { inline_rendering: true, sample_size: Some(256), ..ViewerOptions::default() };
         let mut app = ViewerApp::new(&cc.egui_ctx, options);
         if let Some(side) = request.lrgb_side {
             match generated_lrgb(side) {
-                Ok(map) => app.show_map(map, None, "generated LRGB".into(), Default::default()),
+                Ok(map) => app.show_generated(map, "generated LRGB"),
                 Err(e) => app.error(format!("generated map: {e}")),
             }
         }
         if let Some(text) = cc.storage.and_then(|s| s.get_string(VIEW_STATE_KEY)) {
             match from_ron::<ViewState>(&text, "local storage") {
-                Ok(state) => app.apply_view(&state),
+                Ok(state) => app.handle(Command::ApplyView(state)),
                 Err(e) => app.error(format!("saved view ignored: {e}")),
             }
         }
