@@ -9,9 +9,9 @@ const BACKGROUND: [u8; 3] = [24, 24, 24];
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
-    let file = args.next().ok_or_else(|| {
-        anyhow::anyhow!("usage: png_stats FILE.png [--min-colours N] [--centre-not-background]")
-    })?;
+    let file = args
+        .next()
+        .ok_or_else(|| anyhow::anyhow!("usage: png_stats FILE.png [--min-colours N] [--centre-not-background]"))?;
     let mut min_colours = 64usize;
     let mut centre_check = false;
     while let Some(arg) = args.next() {

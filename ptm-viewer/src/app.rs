@@ -4,8 +4,8 @@
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 use egui::{ColorImage, Rect, TextureHandle, TextureOptions};
 use ptm_core::{Light, ReflectanceMap};
@@ -19,7 +19,7 @@ use crate::jobs::{Job, JobPoll};
 use crate::overlay::{ImageOverlay, MapScreen};
 use crate::platform;
 use crate::render::{DisplayMode, InlineRenderer, RenderCore, RenderRequest, RenderService};
-use crate::state::{Bookmark, Bookmarks, Preferences, ViewState, bookmarks_path, from_ron, to_ron};
+use crate::state::{Bookmark, Bookmarks, Preferences, ViewState, bookmarks_path, from_ron};
 use crate::view::ViewTransform;
 use crate::viewer_state::{Document, ViewerState};
 
@@ -183,7 +183,8 @@ pub struct ViewerApp {
     pub(crate) prefs: Preferences,
     pub(crate) windows: Windows,
     pub(crate) overlays: Vec<Box<dyn ImageOverlay>>,
-    plugin_files: Vec<PathBuf>,
+    #[cfg(not(target_arch = "wasm32"))]
+    plugins: platform::PluginHost,
     session_checked: Instant,
     title: String,
     pub(crate) screenshot: Option<ScreenshotPlan>,
@@ -227,7 +228,8 @@ impl ViewerApp {
             prefs: Preferences::default(),
             windows: Windows::default(),
             overlays: Vec::new(),
-            plugin_files: Vec::new(),
+            #[cfg(not(target_arch = "wasm32"))]
+            plugins: platform::PluginHost::default(),
             session_checked: Instant::now(),
             title: String::new(),
             screenshot,
@@ -345,7 +347,11 @@ impl ViewerApp {
     /// The map ↔ screen transform of the last frame.
     pub fn map_screen(&self) -> Option<MapScreen> {
         let map = self.state.map();
-        self.viewport.map(|image_rect| MapScreen { image_rect, view: self.state.view, map_size: [map.width(), map.height()] })
+        self.viewport.map(|image_rect| MapScreen {
+            image_rect,
+            view: self.state.view,
+            map_size: [map.width(), map.height()],
+        })
     }
 
     /// The image on screen now, and the map region it shows.
@@ -433,7 +439,6 @@ impl ViewerApp {
                 self.errors(problems);
             }
             Command::LoadPlugin(path) => self.load_plugin(&path),
-            Command::ReloadPlugins => self.reload_plugins(),
             Command::SetPluginDir(dir) => {
                 self.prefs.plugin_dir = dir.as_ref().map(|d| d.display().to_string());
                 self.save_preferences();
@@ -537,7 +542,8 @@ impl ViewerApp {
     fn unfit(&mut self, viewport: Rect) {
         if self.state.view.fit {
             let map = self.state.map();
-            self.state.view = ViewTransform { fit: false, ..ViewTransform::fitted([map.width(), map.height()], viewport) };
+            self.state.view =
+                ViewTransform { fit: false, ..ViewTransform::fitted([map.width(), map.height()], viewport) };
         }
     }
 
@@ -653,7 +659,10 @@ impl ViewerApp {
             Ok(loaded) => {
                 self.clear_errors();
                 self.warn_all(&loaded.warnings);
-                self.show_map(Document { map: Arc::new(loaded.map), path: None, reader: loaded.reader.into() }, Bookmarks::default());
+                self.show_map(
+                    Document { map: Arc::new(loaded.map), path: None, reader: loaded.reader.into() },
+                    Bookmarks::default(),
+                );
             }
             Err(e) => self.error(e.to_string()),
         }
@@ -700,10 +709,7 @@ impl ViewerApp {
         if self.loading.is_some() {
             return;
         }
-        let Some((path, then_apply)) = self.queue.pop_front() else {
-            self.apply_startup_view();
-            return;
-        };
+        let Some((path, then_apply)) = self.queue.pop_front() else { return };
         let name = path.display().to_string();
         let label = format!("Reading {}", short_name(&name));
         let job = Job::spawn(label, &self.ctx, move |report| {
@@ -721,7 +727,9 @@ impl ViewerApp {
         self.loading = Some(PendingLoad { job, name: Some(name), then_apply });
     }
 
-    /// `--effect`, `--param` and `--light`, once the start-up files are read.
+    /// `--effect`, `--param` and `--light`, once the start-up files are read (after them, so
+    /// that a session's view does not override the command line and a success does not clear
+    /// its errors).
     fn apply_startup_view(&mut self) {
         if !std::mem::take(&mut self.startup_view) {
             return;
@@ -744,14 +752,10 @@ impl ViewerApp {
     fn parse_and_set_param(&mut self, text: &str) -> Result<(), String> {
         let (name, value) = text.split_once('=').ok_or("expected NAME=VALUE")?;
         let info = self.state.effect().info().clone();
-        let desc = info
-            .params
-            .iter()
-            .find(|d| d.name == name.trim())
-            .ok_or_else(|| {
-                let names: Vec<&str> = info.params.iter().map(|d| d.name.as_str()).collect();
-                format!("{} has no parameter `{}` (it has: {})", info.label, name.trim(), names.join(", "))
-            })?;
+        let desc = info.params.iter().find(|d| d.name == name.trim()).ok_or_else(|| {
+            let names: Vec<&str> = info.params.iter().map(|d| d.name.as_str()).collect();
+            format!("{} has no parameter `{}` (it has: {})", info.label, name.trim(), names.join(", "))
+        })?;
         let value = desc.parse(&info.name, value).map_err(|e| e.to_string())?;
         self.state.set_param(&desc.name, value)
     }
@@ -805,6 +809,9 @@ impl ViewerApp {
                     }
                 }
                 self.start_next_load();
+                if self.loading.is_none() {
+                    self.apply_startup_view();
+                }
             }
         }
         let mut finished = Vec::new();
@@ -844,6 +851,7 @@ impl ViewerApp {
             // Keep the progress overlay's clock moving.
             self.ctx.request_repaint_after(Duration::from_millis(100));
         }
+        self.poll_plugins();
         self.expire_notices();
         self.keep_title();
         if self.session_checked.elapsed() >= SESSION_SAVE_INTERVAL {
@@ -1034,7 +1042,8 @@ impl ViewerApp {
         #[cfg(not(target_arch = "wasm32"))]
         {
             let name = path.display().to_string();
-            let result = to_ron(&self.view_state(), &name).and_then(|text| platform::write_text(path, &text));
+            let result =
+                crate::state::to_ron(&self.view_state(), &name).and_then(|text| platform::write_text(path, &text));
             match result {
                 Ok(()) => self.notice(format!("saved {name}"), false),
                 Err(e) => self.error(e.to_string()),
@@ -1080,8 +1089,8 @@ impl ViewerApp {
         #[cfg(not(target_arch = "wasm32"))]
         if let Some(image) = self.state.doc().path.clone() {
             let file = bookmarks_path(&image);
-            let result =
-                to_ron(&self.state.bookmarks, &file).and_then(|t| platform::write_text(Path::new(&file), &t));
+            let result = crate::state::to_ron(&self.state.bookmarks, &file)
+                .and_then(|t| platform::write_text(Path::new(&file), &t));
             if let Err(e) = result {
                 self.error(format!("bookmarks not saved: {e}"));
             }
@@ -1100,7 +1109,7 @@ impl ViewerApp {
     // ----- Plugins -----
 
     /// Loads a plugin library, or every library in a directory; their effects join the
-    /// selector, and their files are remembered for reloading.
+    /// selector, and each library is watched for new builds (hot reload).
     pub fn load_plugin(&mut self, path: &Path) {
         #[cfg(not(target_arch = "wasm32"))]
         {
@@ -1110,20 +1119,7 @@ impl ViewerApp {
             };
             for library in libraries {
                 match platform::load_plugin(&library) {
-                    Ok(effects) => {
-                        let mut names = Vec::new();
-                        for effect in effects {
-                            let name = effect.info().name.clone();
-                            match self.state.register(effect) {
-                                Ok(()) => names.push(name),
-                                Err(e) => self.error(format!("{}: {e}", library.display())),
-                            }
-                        }
-                        if !self.plugin_files.contains(&library) {
-                            self.plugin_files.push(library.clone());
-                        }
-                        self.notice(format!("{}: added {}", library.display(), names.join(", ")), false);
-                    }
+                    Ok(effects) => self.add_plugin_effects(&library, effects),
                     Err(e) => self.error(e),
                 }
             }
@@ -1132,35 +1128,75 @@ impl ViewerApp {
         self.error(format!("{}: the web build cannot load plugins", path.display()));
     }
 
-    /// The plugin libraries loaded so far.
-    pub fn plugin_files(&self) -> &[PathBuf] {
-        &self.plugin_files
-    }
-
-    /// Loads the new build of every loaded plugin and swaps its effects in place (keeping the
-    /// light, the view and the parameter values that still exist); a build that fails to
-    /// load is reported and the old effects stay.
-    pub fn reload_plugins(&mut self) {
-        #[cfg(not(target_arch = "wasm32"))]
-        for library in self.plugin_files.clone() {
-            let result = platform::reload_plugin(&library);
-            self.swap_plugin(&library, result);
+    /// Registers the effects a plugin library gave and watches the library for new builds
+    /// ([`ViewerApp::load_plugin`] calls it; a test can hand it effects of its own).
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn add_plugin_effects(&mut self, library: &Path, effects: Vec<Arc<dyn Effect>>) {
+        let mut names = Vec::new();
+        for effect in effects {
+            let name = effect.info().name.clone();
+            match self.state.register(effect) {
+                Ok(()) => names.push(name),
+                Err(e) => self.error(format!("{}: {e}", library.display())),
+            }
+        }
+        self.notice(format!("{}: added {}", library.display(), names.join(", ")), false);
+        if let Err(e) = self.plugins.loaded(library, names) {
+            self.error(format!("{}: no hot reload: {e}", library.display()));
         }
     }
 
-    /// Swaps in the effects of a plugin's new build (or reports why it could not load).
+    /// The plugin libraries loaded so far.
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn plugin_files(&self) -> Vec<PathBuf> {
+        self.plugins.libraries().map(Path::to_path_buf).collect()
+    }
+
+    /// Takes in the new builds the plugin watcher has loaded; keeps polling while plugins are
+    /// loaded (a build finishing is no input event, so nothing else would wake the window).
+    fn poll_plugins(&mut self) {
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            for (library, result) in self.plugins.poll() {
+                self.swap_plugin(&library, result);
+            }
+            if self.plugins.watching() {
+                self.ctx.request_repaint_after(PLUGIN_POLL);
+            }
+        }
+    }
+
+    /// Swaps in the effects of a library's new build in place, keeping the light, the view and
+    /// the parameter values that still exist, and re-renders; a build that failed to load (or
+    /// whose names clash) is reported and the old effects keep running.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn swap_plugin(&mut self, library: &Path, result: Result<Vec<Arc<dyn Effect>>, String>) {
+        #[cfg(feature = "plugins")]
+        let result = result.and_then(|effects| {
+            let names: Vec<String> = effects.iter().map(|e| e.info().name.clone()).collect();
+            self.plugins.swap(self.state.registry(), library, effects).map(|r| (r, names))
+        });
+        #[cfg(not(feature = "plugins"))]
+        let result: Result<(EffectRegistry, Vec<String>), String> =
+            result.and_then(|_| Err("this build has no plugin host".to_owned()));
         match result {
-            Ok(effects) => {
-                let names = self.state.replace_effects(effects);
+            Ok((registry, names)) => {
+                if let Some(message) = self.state.set_registry(registry) {
+                    self.notice(message, false);
+                }
                 // The same names with new code: the render key must change.
                 self.last_request = None;
                 self.notice(format!("{}: reloaded {}", library.display(), names.join(", ")), false);
             }
-            Err(e) => self.error(format!("{e} (the previous build stays)")),
+            Err(e) => {
+                self.error(format!("{}: new build not loaded: {e} (the previous build stays)", library.display()))
+            }
         }
     }
 }
+
+/// How often the plugin watcher is asked for new builds while plugins are loaded.
+const PLUGIN_POLL: Duration = Duration::from_millis(100);
 
 /// What the state holds before the first map arrives.
 const PLACEHOLDER: &str = "placeholder";

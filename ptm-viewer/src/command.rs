@@ -32,8 +32,6 @@ pub enum Command {
     ApplyView(ViewState),
     /// Load a plugin library, or every library in a directory.
     LoadPlugin(PathBuf),
-    /// Load the new builds of every loaded plugin, swapping their effects in place.
-    ReloadPlugins,
     /// Set (or clear) the plugin directory of the preferences; its plugins are loaded.
     SetPluginDir(Option<PathBuf>),
     /// Choose an effect by name.

@@ -149,62 +149,67 @@ impl FileBrowser {
         let mut open = true;
         let mut chosen = None;
         let mut enter = None;
-        egui::Window::new(self.purpose.title()).id(egui::Id::unique("ptm-file-browser")).open(&mut open).collapsible(false).default_size([520.0, 420.0]).show(ctx, |ui| {
-            ui.label(RichText::new("The in-app file browser (no native dialog could open).").small().weak());
-            ui.horizontal(|ui| {
-                if ui.button("Up").clicked()
-                    && let Some(parent) = self.dir.parent()
-                {
-                    enter = Some(parent.to_path_buf());
+        egui::Window::new(self.purpose.title())
+            .id(egui::Id::unique("ptm-file-browser"))
+            .open(&mut open)
+            .collapsible(false)
+            .default_size([520.0, 420.0])
+            .show(ctx, |ui| {
+                ui.label(RichText::new("The in-app file browser (no native dialog could open).").small().weak());
+                ui.horizontal(|ui| {
+                    if ui.button("Up").clicked()
+                        && let Some(parent) = self.dir.parent()
+                    {
+                        enter = Some(parent.to_path_buf());
+                    }
+                    let field = ui.add(egui::TextEdit::singleline(&mut self.path_text).desired_width(380.0));
+                    field.widget_info(|| egui::WidgetInfo::labeled(egui::Role::TextInput, true, "Directory"));
+                    if field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)) {
+                        enter = Some(PathBuf::from(&self.path_text));
+                    }
+                });
+                if let Some(e) = &self.error {
+                    ui.add(egui::Label::new(RichText::new(e).color(ui.visuals().error_fg_color)).wrap());
                 }
-                let field = ui.add(egui::TextEdit::singleline(&mut self.path_text).desired_width(380.0));
-                field.widget_info(|| egui::WidgetInfo::labeled(egui::Role::TextInput, true, "Directory"));
-                if field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)) {
-                    enter = Some(PathBuf::from(&self.path_text));
-                }
-            });
-            if let Some(e) = &self.error {
-                ui.add(egui::Label::new(RichText::new(e).color(ui.visuals().error_fg_color)).wrap());
-            }
-            egui::ScrollArea::vertical().max_height(280.0).show(ui, |ui| {
-                for (name, is_dir) in &self.entries {
-                    let text = if *is_dir { format!("📁 {name}") } else { name.clone() };
-                    let item = ui.selectable_label(!*is_dir && self.name == *name, text);
-                    if item.clicked() {
-                        if *is_dir {
-                            enter = Some(self.dir.join(name));
-                        } else {
-                            self.name = name.clone();
+                egui::ScrollArea::vertical().max_height(280.0).show(ui, |ui| {
+                    for (name, is_dir) in &self.entries {
+                        let text = if *is_dir { format!("📁 {name}") } else { name.clone() };
+                        let item = ui.selectable_label(!*is_dir && self.name == *name, text);
+                        if item.clicked() {
+                            if *is_dir {
+                                enter = Some(self.dir.join(name));
+                            } else {
+                                self.name = name.clone();
+                            }
+                        }
+                        if item.double_clicked() && !*is_dir {
+                            chosen = Some(self.dir.join(name));
                         }
                     }
-                    if item.double_clicked() && !*is_dir {
-                        chosen = Some(self.dir.join(name));
+                });
+                ui.separator();
+                ui.horizontal(|ui| {
+                    let picking_dir = self.purpose.kind() == DialogKind::Directory;
+                    if !picking_dir {
+                        let label = ui.label("File name");
+                        ui.add(egui::TextEdit::singleline(&mut self.name).desired_width(260.0)).labelled_by(label.id);
                     }
-                }
-            });
-            ui.separator();
-            ui.horizontal(|ui| {
-                let picking_dir = self.purpose.kind() == DialogKind::Directory;
-                if !picking_dir {
-                    let label = ui.label("File name");
-                    ui.add(egui::TextEdit::singleline(&mut self.name).desired_width(260.0)).labelled_by(label.id);
-                }
-                let action = match self.purpose.kind() {
-                    DialogKind::Save(_) => "Save",
-                    DialogKind::Directory => "Choose this directory",
-                    DialogKind::Open => "Open",
-                };
-                if ui.button(action).clicked() {
-                    chosen = if picking_dir {
-                        Some(self.dir.clone())
-                    } else if self.name.trim().is_empty() {
-                        None
-                    } else {
-                        Some(self.dir.join(self.name.trim()))
+                    let action = match self.purpose.kind() {
+                        DialogKind::Save(_) => "Save",
+                        DialogKind::Directory => "Choose this directory",
+                        DialogKind::Open => "Open",
                     };
-                }
+                    if ui.button(action).clicked() {
+                        chosen = if picking_dir {
+                            Some(self.dir.clone())
+                        } else if self.name.trim().is_empty() {
+                            None
+                        } else {
+                            Some(self.dir.join(self.name.trim()))
+                        };
+                    }
+                });
             });
-        });
         if let Some(dir) = enter {
             self.enter(dir);
         }

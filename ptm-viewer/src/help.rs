@@ -29,7 +29,6 @@ pub const KEYS: &[Binding] = &[
     b("Ctrl+O", "open a file"),
     b("Ctrl+Shift+O", "open a directory (Relight)"),
     b("Ctrl+S", "save a snapshot (PNG, full resolution)"),
-    b("Ctrl+R", "reload the plugins from their files"),
     b("Ctrl+Q", "quit"),
     b("+ / =", "zoom in"),
     b("-", "zoom out"),
@@ -50,7 +49,11 @@ mod tests {
     fn docs_list_every_binding() {
         let docs = include_str!("../../docs/viewer.md");
         for binding in MOUSE.iter().chain(KEYS) {
-            assert!(docs.contains(&format!("| {} |", binding.input)), "docs/viewer.md does not list `{}`", binding.input);
+            assert!(
+                docs.contains(&format!("| {} |", binding.input)),
+                "docs/viewer.md does not list `{}`",
+                binding.input
+            );
         }
     }
 }

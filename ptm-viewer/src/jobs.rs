@@ -108,7 +108,9 @@ impl<T: Send + 'static> Job<T> {
         match self.result.try_recv() {
             Ok(out) => JobPoll::Done(out),
             Err(mpsc::TryRecvError::Empty) => JobPoll::Running,
-            Err(mpsc::TryRecvError::Disconnected) => JobPoll::Lost(format!("{}: the job stopped unexpectedly", self.label)),
+            Err(mpsc::TryRecvError::Disconnected) => {
+                JobPoll::Lost(format!("{}: the job stopped unexpectedly", self.label))
+            }
         }
     }
 }
@@ -121,7 +123,9 @@ mod tests {
         let deadline = Instant::now() + std::time::Duration::from_secs(10);
         loop {
             match job.poll() {
-                JobPoll::Running if Instant::now() < deadline => std::thread::sleep(std::time::Duration::from_millis(5)),
+                JobPoll::Running if Instant::now() < deadline => {
+                    std::thread::sleep(std::time::Duration::from_millis(5))
+                }
                 other => return other,
             }
         }

@@ -120,10 +120,7 @@ fn bench(args: &Args) -> anyhow::Result<()> {
     let heavy = ["specular", "environment", "normal-usm"];
     println!("first view of an effect on a fresh {side} × {side} map, fitted (preparation + render):");
     for case in ptm_viewer::bench::first_views(side, view, &heavy).map_err(anyhow::Error::msg)? {
-        println!(
-            "{:>12}: first {:.0} ms, switching back {:.1} ms",
-            case.effect, case.first_ms, case.back_ms
-        );
+        println!("{:>12}: first {:.0} ms, switching back {:.1} ms", case.effect, case.first_ms, case.back_ms);
     }
     Ok(())
 }

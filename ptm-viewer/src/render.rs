@@ -94,9 +94,7 @@ impl RenderCore {
         let renderer = self.renderer_for(request).map_err(fail)?;
         // Effects write opaque RGBA8, for which premultiplied and plain alpha agree, so the
         // bytes go straight into the texture's pixels.
-        renderer
-            .render_into(&request.frame, bytemuck::cast_slice_mut(&mut pixels))
-            .map_err(|e| fail(e.to_string()))?;
+        renderer.render_into(&request.frame, bytemuck::cast_slice_mut(&mut pixels)).map_err(|e| fail(e.to_string()))?;
         Ok(RenderOutput {
             generation: request.generation,
             region,

@@ -91,7 +91,8 @@ impl ViewerApp {
     fn file_menu(&mut self, ui: &mut Ui) {
         #[cfg(not(target_arch = "wasm32"))]
         {
-            let choose = |ui: &mut Ui, text: &str, keys: &str| ui.add(egui::Button::new(text).shortcut_text(keys)).clicked();
+            let choose =
+                |ui: &mut Ui, text: &str, keys: &str| ui.add(egui::Button::new(text).shortcut_text(keys)).clicked();
             if choose(ui, "Open…", "Ctrl+O") {
                 self.handle(Command::Choose(DialogPurpose::Open));
             }
@@ -130,10 +131,6 @@ impl ViewerApp {
             if ui.button("Load plugin…").clicked() {
                 self.handle(Command::Choose(DialogPurpose::LoadPlugin));
             }
-            let reload = egui::Button::new("Reload plugins").shortcut_text("Ctrl+R");
-            if ui.add_enabled(!self.plugin_files().is_empty(), reload).clicked() {
-                self.handle(Command::ReloadPlugins);
-            }
             ui.separator();
             if ui.button("Preferences…").clicked() {
                 self.handle(Command::ShowPreferences(true));
@@ -171,18 +168,14 @@ impl ViewerApp {
         let effect = self.state.effect().clone();
         ui.label(RichText::new(&effect.info().description).small().weak());
         let descs = &effect.info().params;
-        let before = self.state.params();
-        let mut params = before.clone();
+        let params = self.state.params();
         let mut browse_for = None;
         let mut browse = |desc: &ptm_transforms::ParamDesc| {
             browse_for = Some(desc.name.clone());
             None
         };
-        widgets::param_controls(ui, descs, &mut params, &mut browse);
-        for (name, value) in params.iter() {
-            if before.get(name) != Some(value) {
-                self.handle(Command::SetParam(name.to_owned(), value.clone()));
-            }
+        for (name, value) in widgets::param_controls(ui, descs, &params, &mut browse) {
+            self.handle(Command::SetParam(name, value));
         }
         if let Some(name) = browse_for {
             self.handle(Command::Choose(DialogPurpose::ParamPath(name)));
@@ -217,7 +210,12 @@ impl ViewerApp {
         let (mut azimuth, mut elevation) = angles(light);
         let mut by_uv = false;
         let mut by_angles = false;
-        let field = |ui: &mut Ui, text: &str, value: &mut f32, range: std::ops::RangeInclusive<f32>, speed: f64, decimals: usize| {
+        let field = |ui: &mut Ui,
+                     text: &str,
+                     value: &mut f32,
+                     range: std::ops::RangeInclusive<f32>,
+                     speed: f64,
+                     decimals: usize| {
             ui.horizontal(|ui| {
                 let label = ui.label(text);
                 ui.add(egui::DragValue::new(value).range(range).speed(speed).fixed_decimals(decimals))
@@ -261,10 +259,7 @@ impl ViewerApp {
             let map = self.state.map();
             let size = [map.width(), map.height()];
             let visible = self.viewport.map(|v| {
-                Rect::from_min_max(
-                    self.state.view.screen_to_map(v, v.min),
-                    self.state.view.screen_to_map(v, v.max),
-                )
+                Rect::from_min_max(self.state.view.screen_to_map(v, v.min), self.state.view.screen_to_map(v, v.max))
             });
             if let Some(centre) = widgets::navigator(ui, &tex, size, visible) {
                 self.handle(Command::CentreOn(centre));
@@ -349,7 +344,8 @@ impl ViewerApp {
             self.handle(Command::Pan(response.drag_delta()));
         } else if claimed {
             if let Some(transform) = transform {
-                let ctx = OverlayContext { painter: &painter, transform, map: &map, file: self.state.doc().path.as_deref() };
+                let ctx =
+                    OverlayContext { painter: &painter, transform, map: &map, file: self.state.doc().path.as_deref() };
                 for overlay in self.overlays.iter_mut().filter(|o| o.claims_pointer()) {
                     overlay.pointer(&response, &ctx);
                 }
@@ -387,7 +383,8 @@ impl ViewerApp {
             painter.image(tex.id(), rect, uv, Color32::WHITE);
         }
         if let Some(transform) = self.map_screen() {
-            let ctx = OverlayContext { painter: &painter, transform, map: &map, file: self.state.doc().path.as_deref() };
+            let ctx =
+                OverlayContext { painter: &painter, transform, map: &map, file: self.state.doc().path.as_deref() };
             for overlay in &mut self.overlays {
                 overlay.paint(&ctx);
             }
@@ -474,7 +471,11 @@ impl ViewerApp {
                 map.layout().name(),
                 map.basis().label()
             ))
-            .on_hover_text(format!("format: {} · read by: {}", map.source().format, self.state.doc().reader));
+            .on_hover_text(format!(
+                "format: {} · read by: {}",
+                map.source().format,
+                self.state.doc().reader
+            ));
             ui.separator();
             match self.cursor_pixel {
                 Some([x, y]) => ui.label(format!("pixel ({x}, {y})")),
@@ -505,19 +506,23 @@ impl ViewerApp {
         let ctx = ui.ctx().clone();
         if self.windows.help {
             let mut open = true;
-            egui::Window::new("Keys and mouse").open(&mut open).collapsible(false).anchor(Align2::CENTER_CENTER, [0.0, 0.0]).show(&ctx, |ui| {
-                for (heading, list) in [("On the image", crate::help::MOUSE), ("Keys", crate::help::KEYS)] {
-                    ui.strong(heading);
-                    egui::Grid::new(heading).striped(true).show(ui, |ui| {
-                        for b in list {
-                            ui.label(RichText::new(b.input).monospace());
-                            ui.label(b.action);
-                            ui.end_row();
-                        }
-                    });
-                    ui.add_space(6.0);
-                }
-            });
+            egui::Window::new("Keys and mouse")
+                .open(&mut open)
+                .collapsible(false)
+                .anchor(Align2::CENTER_CENTER, [0.0, 0.0])
+                .show(&ctx, |ui| {
+                    for (heading, list) in [("On the image", crate::help::MOUSE), ("Keys", crate::help::KEYS)] {
+                        ui.strong(heading);
+                        egui::Grid::new(heading).striped(true).show(ui, |ui| {
+                            for b in list {
+                                ui.label(RichText::new(b.input).monospace());
+                                ui.label(b.action);
+                                ui.end_row();
+                            }
+                        });
+                        ui.add_space(6.0);
+                    }
+                });
             self.windows.help = open;
         }
         if self.windows.about {
@@ -583,9 +588,6 @@ impl ViewerApp {
             if shortcut(Modifiers::COMMAND, Key::S) {
                 self.handle(Command::Choose(DialogPurpose::SaveSnapshot));
             }
-            if shortcut(Modifiers::COMMAND, Key::R) {
-                self.handle(Command::ReloadPlugins);
-            }
             if shortcut(Modifiers::COMMAND, Key::Q) {
                 self.handle(Command::Quit);
             }
@@ -622,8 +624,7 @@ impl ViewerApp {
                 Key::ArrowUp,
                 Key::ArrowDown,
             ];
-            let pressed: Vec<Key> =
-                keys.into_iter().filter(|k| i.key_pressed(*k) && !i.modifiers.command).collect();
+            let pressed: Vec<Key> = keys.into_iter().filter(|k| i.key_pressed(*k) && !i.modifiers.command).collect();
             (pressed, i.modifiers.shift)
         });
         let step = if shift { LIGHT_NUDGE * 5.0 } else { LIGHT_NUDGE };

@@ -32,7 +32,8 @@ pub struct ViewerState {
     registry: EffectRegistry,
     doc: Document,
     effect: Arc<dyn Effect>,
-    /// Per effect name, the values the user gave it (complete: every parameter of that effect).
+    /// Per effect name, the values the user gave it (only those: the rest are the effect's
+    /// defaults, so a new build's new defaults show).
     params: BTreeMap<String, Params>,
     light: Light,
     mode: DisplayMode,
@@ -68,38 +69,24 @@ impl ViewerState {
         self.registry.register(effect).map_err(|e| e.to_string())
     }
 
-    /// Replaces effects of the same names (a plugin's new build), keeping each one's
-    /// parameter values that still exist with the same kind; the current effect is swapped in
-    /// place. Returns the names replaced.
-    pub fn replace_effects(&mut self, effects: Vec<Arc<dyn Effect>>) -> Vec<String> {
-        let mut fresh = EffectRegistry::new();
-        let mut replaced = Vec::new();
-        for old in self.registry.iter() {
-            let name = &old.info().name;
-            let new = effects.iter().find(|e| &e.info().name == name);
-            if new.is_some() {
-                replaced.push(name.clone());
+    /// Puts a new registry in place (a plugin's new build swapped in): the current effect is
+    /// swapped in place by name, keeping the parameter values given to every effect (a value a
+    /// new build no longer accepts falls back to its default). Returns a message if the current
+    /// effect is gone and the default effect took over.
+    pub fn set_registry(&mut self, registry: EffectRegistry) -> Option<String> {
+        self.registry = registry;
+        let name = self.effect.info().name.clone();
+        match self.registry.get(&name).cloned() {
+            Some(current) => {
+                self.effect = current;
+                None
             }
-            // Names come from a registry, so they are unique.
-            let _ = fresh.register(new.unwrap_or(old).clone());
-        }
-        for effect in &effects {
-            if fresh.get(&effect.info().name).is_none() {
-                let _ = fresh.register(effect.clone());
+            None => {
+                let fallback = self.registry.default_effect().map(|e| e.info().name.clone()).unwrap_or_default();
+                let _ = self.set_effect(&fallback);
+                Some(format!("{name} is no longer there; showing {fallback}"))
             }
         }
-        self.registry = fresh;
-        for name in &replaced {
-            if let Some(effect) = self.registry.get(name).cloned()
-                && let Some(old) = self.params.remove(name)
-            {
-                self.params.insert(name.clone(), carried_over(&*effect, &old));
-            }
-        }
-        if let Some(current) = self.registry.get(&self.effect.info().name).cloned() {
-            self.effect = current;
-        }
-        replaced
     }
 
     /// The map on show and where it came from.
@@ -153,8 +140,10 @@ impl ViewerState {
     }
 
     fn params_of(&self, effect: &dyn Effect) -> Params {
-        let info = effect.info();
-        self.params.get(&info.name).cloned().unwrap_or_else(|| Params::defaults(&info.params))
+        match self.params.get(&effect.info().name) {
+            Some(given) => carried_over(effect, given),
+            None => Params::defaults(&effect.info().params),
+        }
     }
 
     /// Chooses the effect named `name`. Its parameters are the values it had when last shown,
@@ -179,9 +168,7 @@ impl ViewerState {
             .find(|d| d.name == name)
             .ok_or_else(|| format!("{} has no parameter `{name}`", info.label))?;
         desc.check(&info.name, &value).map_err(|e| e.to_string())?;
-        let mut params = self.params();
-        params.set(name, value);
-        self.params.insert(info.name.clone(), params);
+        self.params.entry(info.name.clone()).or_default().set(name, value);
         Ok(())
     }
 
@@ -277,10 +264,13 @@ mod tests {
         let mut s = state();
         s.set_effect("specular").unwrap();
         let specular_defaults = s.params();
-        let (name, value) = specular_defaults.iter().find_map(|(n, v)| match v {
-            ParamValue::Float(f) => Some((n.to_owned(), *f)),
-            _ => None,
-        }).expect("specular has a number parameter");
+        let (name, value) = specular_defaults
+            .iter()
+            .find_map(|(n, v)| match v {
+                ParamValue::Float(f) => Some((n.to_owned(), *f)),
+                _ => None,
+            })
+            .expect("specular has a number parameter");
         s.set_param(&name, ParamValue::Float(value * 0.5 + 0.01)).unwrap();
         let changed = s.params();
         // Another effect shows its own defaults, not the values carried over.
@@ -303,15 +293,18 @@ mod tests {
     }
 
     #[test]
-    fn a_new_build_of_an_effect_replaces_the_old_in_place_keeping_values() {
+    fn a_new_registry_swaps_the_current_effect_in_place_keeping_values() {
         let mut s = state();
         s.set_effect("specular").unwrap();
-        let before = s.params();
-        let same_name = s.registry().get("specular").unwrap().clone();
-        let replaced = s.replace_effects(vec![same_name]);
-        assert_eq!(replaced, vec!["specular".to_owned()]);
+        s.set_param("ks", ParamValue::Float(0.9)).unwrap();
+        assert!(s.set_registry(EffectRegistry::with_builtins()).is_none());
         assert_eq!(s.effect().info().name, "specular");
-        assert_eq!(s.params(), before);
-        assert_eq!(s.registry().names().len(), EffectRegistry::with_builtins().names().len());
+        assert_eq!(s.params().get("ks"), Some(&ParamValue::Float(0.9)));
+        assert!(!Arc::ptr_eq(s.effect(), EffectRegistry::with_builtins().get("specular").unwrap()));
+        // The effect gone: the default takes over, and says so.
+        let mut only = EffectRegistry::new();
+        only.register(EffectRegistry::with_builtins().get("directional").unwrap().clone()).unwrap();
+        assert!(s.set_registry(only).is_some_and(|m| m.contains("specular")));
+        assert_eq!(s.effect().info().name, "directional");
     }
 }

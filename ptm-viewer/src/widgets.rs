@@ -39,26 +39,27 @@ pub fn light_sphere(ui: &mut Ui, light: &mut Light, side: f32) -> bool {
 }
 
 /// One control per parameter, built from the descriptors alone; `browse` is asked for a path
-/// when a path parameter's "Browse…" button is pressed. Returns whether any value changed.
+/// when a path parameter's "Browse…" button is pressed. Returns the values the user changed
+/// this frame (only those: a slider's f64 round trip must not count as a change).
 pub fn param_controls(
     ui: &mut Ui,
     descs: &[ParamDesc],
-    params: &mut Params,
+    params: &Params,
     browse: &mut dyn FnMut(&ParamDesc) -> Option<String>,
-) -> bool {
-    let mut changed = false;
+) -> Vec<(String, ParamValue)> {
+    let mut changed = Vec::new();
     for desc in descs {
         let value = params.get(&desc.name).cloned().unwrap_or_else(|| desc.default.clone());
         if let Some(new) = param_control(ui, desc, value.clone(), browse)
             && new != value
         {
-            params.set(desc.name.clone(), new);
-            changed = true;
+            changed.push((desc.name.clone(), new));
         }
     }
     changed
 }
 
+/// The control of one parameter; `Some(value)` when the user changed it.
 fn param_control(
     ui: &mut Ui,
     desc: &ParamDesc,
@@ -68,54 +69,68 @@ fn param_control(
     let hint = desc.description.as_str();
     match (&desc.kind, value) {
         (ParamKind::Float { min, max, step }, ParamValue::Float(mut v)) => {
+            let old = v;
             let mut slider = egui::Slider::new(&mut v, *min..=*max).text(&desc.label);
             if *step > 0.0 {
                 slider = slider.step_by(f64::from(*step));
             }
-            ui.add(slider).on_hover_text(hint);
-            Some(ParamValue::Float(v))
+            let changed = ui.add(slider).on_hover_text(hint).changed();
+            // The slider works in f64 and rounds to its step: 0.8f32 comes back as the f32
+            // nearest 0.8f64, which is no change the user made.
+            let moved = (v - old).abs() > f32::EPSILON * old.abs().max(1.0) * 4.0;
+            (changed && moved).then_some(ParamValue::Float(v))
         }
         (ParamKind::Int { min, max }, ParamValue::Int(mut v)) => {
-            ui.add(egui::Slider::new(&mut v, *min..=*max).text(&desc.label)).on_hover_text(hint);
-            Some(ParamValue::Int(v))
+            let changed =
+                ui.add(egui::Slider::new(&mut v, *min..=*max).text(&desc.label)).on_hover_text(hint).changed();
+            changed.then_some(ParamValue::Int(v))
         }
         (ParamKind::Bool, ParamValue::Bool(mut v)) => {
-            ui.checkbox(&mut v, &desc.label).on_hover_text(hint);
-            Some(ParamValue::Bool(v))
+            let changed = ui.checkbox(&mut v, &desc.label).on_hover_text(hint).changed();
+            changed.then_some(ParamValue::Bool(v))
         }
         (ParamKind::Choice { options }, ParamValue::Choice(mut v)) => {
+            let before = v.clone();
             egui::ComboBox::from_label(&desc.label).selected_text(v.clone()).show_ui(ui, |ui| {
                 for option in options {
                     ui.selectable_value(&mut v, option.clone(), option);
                 }
             });
-            Some(ParamValue::Choice(v))
+            (v != before).then_some(ParamValue::Choice(v))
         }
         (ParamKind::Colour, ParamValue::Colour(mut rgb)) => {
-            ui.horizontal(|ui| {
-                let label = ui.label(&desc.label);
-                ui.color_edit_button_srgb(&mut rgb).labelled_by(label.id).on_hover_text(hint);
-            });
-            Some(ParamValue::Colour(rgb))
+            let changed = ui
+                .horizontal(|ui| {
+                    let label = ui.label(&desc.label);
+                    ui.color_edit_button_srgb(&mut rgb).labelled_by(label.id).on_hover_text(hint).changed()
+                })
+                .inner;
+            changed.then_some(ParamValue::Colour(rgb))
         }
         (ParamKind::Path, ParamValue::Path(mut path)) => {
+            let before = path.clone();
             ui.label(&desc.label).on_hover_text(hint);
+            let mut committed = false;
             ui.horizontal(|ui| {
                 let response = ui.add(egui::TextEdit::singleline(&mut path).desired_width(140.0).hint_text("none"));
                 response.widget_info(|| WidgetInfo::labeled(Role::TextInput, true, &desc.label));
+                // A typed path counts when the field is left, not at every key.
+                committed = response.lost_focus();
                 if ui.button("Browse…").on_hover_text(hint).clicked()
                     && let Some(chosen) = browse(desc)
                 {
                     path = chosen;
+                    committed = true;
                 }
                 if !path.is_empty() && ui.button("Clear").clicked() {
                     path.clear();
+                    committed = true;
                 }
             });
-            Some(ParamValue::Path(path))
+            (committed && path != before).then_some(ParamValue::Path(path))
         }
         // A value of the wrong kind (an old saved state): show nothing, keep the default.
-        _ => Some(desc.default.clone()),
+        _ => None,
     }
 }
 
@@ -167,8 +182,9 @@ pub fn navigator(
     map_size: [u32; 2],
     visible: Option<egui::Rect>,
 ) -> Option<[f32; 2]> {
-    let [tw, th] = texture.size();
-    let size = egui::vec2(tw as f32, th as f32);
+    // Shown NAVIGATOR_SIDE points on its longest side, whatever the picture's resolution.
+    let longest = map_size[0].max(map_size[1]).max(1) as f32;
+    let size = egui::vec2(map_size[0] as f32, map_size[1] as f32) * (NAVIGATOR_SIDE as f32 / longest);
     let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
     response.widget_info(|| WidgetInfo::labeled(Role::Image, ui.is_enabled(), "Navigator"));
     let painter = ui.painter_at(rect);

@@ -499,7 +499,8 @@ fn shortcuts_zoom_fit_animate_switch_normals_and_show_help() {
     h.run();
     assert!(h.state().help_shown());
     for b in ptm_viewer::help::KEYS.iter().chain(ptm_viewer::help::MOUSE) {
-        assert!(h.query_by_label(b.input).is_some(), "the help shows `{}`", b.input);
+        assert!(h.query_all_by_label(b.action).next().is_some(), "the help shows `{}`", b.input);
+        assert!(h.query_all_by_label(b.input).next().is_some(), "the help shows `{}`", b.input);
     }
     h.key_press(egui::Key::Escape);
     h.run();
@@ -602,9 +603,12 @@ fn the_session_is_restored_and_can_be_turned_off() {
 }
 
 #[test]
+#[cfg(feature = "plugins")]
 fn a_new_build_of_an_effect_swaps_in_place_keeping_light_and_values() {
     let mut h = harness(options());
-    h.state_mut().register_effect(Arc::new(Tint::new())).unwrap();
+    // As if a library had given the effect: the viewer knows which names are its.
+    let library = Path::new("libtint.so");
+    h.state_mut().add_plugin_effects(library, vec![Arc::new(Tint::new())]);
     settle(&mut h);
     h.state_mut().handle(Command::SetEffect("test_tint".into()));
     h.state_mut().handle(Command::SetParam("dim".into(), ParamValue::Bool(true)));
@@ -614,7 +618,7 @@ fn a_new_build_of_an_effect_swaps_in_place_keeping_light_and_values() {
     // The "new build": the same effect name with another default colour (the user never set
     // the colour, so the new default shows; the switch the user set stays).
     let build: Vec<Arc<dyn Effect>> = vec![Arc::new(Tint::with_default([40, 40, 255]))];
-    h.state_mut().swap_plugin(Path::new("libtint.so"), Ok(build));
+    h.state_mut().swap_plugin(library, Ok(build));
     settle(&mut h);
     let app = h.state();
     assert_eq!(app.effect_name(), "test_tint");
@@ -623,7 +627,7 @@ fn a_new_build_of_an_effect_swaps_in_place_keeping_light_and_values() {
     let second = app.shown_image().unwrap().0.pixels[0];
     assert!(second.b() > second.r() && first.r() > first.b(), "{first:?} → {second:?}");
     // A build that does not load: the error, and the old effect keeps running.
-    h.state_mut().swap_plugin(Path::new("libtint.so"), Err("libtint.so: undefined symbol".into()));
+    h.state_mut().swap_plugin(library, Err("undefined symbol".into()));
     h.run();
     assert_eq!(h.state().effect_name(), "test_tint");
     assert!(h.state().notices().iter().any(|n| n.error && n.text.contains("the previous build stays")));
@@ -637,7 +641,7 @@ fn the_navigator_moves_the_view_and_the_pixel_panel_clears_off_the_image() {
     h.key_press(egui::Key::Plus);
     h.key_press(egui::Key::Plus);
     h.run();
-    let nav = h.get_by_label("Navigator").rect();
+    let nav = h.get_by_role_and_label(egui::accesskit::Role::Image, "Navigator").rect();
     click_at(&mut h, nav.left_top() + (nav.size() * 0.2));
     let centre = h.state().view().centre;
     let side = h.state().map().width() as f32;
@@ -673,9 +677,9 @@ fn the_in_app_file_browser_opens_a_file() {
     h.state_mut().file_browser_mut().unwrap().enter(fixture("encoded-8x5"));
     h.run();
     h.get_by_label("LRGB.ptm").click();
-    h.run();
+    h.run_steps(2);
     h.get_by_label("Open").click();
-    h.run();
+    h.run_steps(2);
     settle(&mut h);
     assert!(h.state().file().is_some_and(|f| f.ends_with("LRGB.ptm")), "{:?}", h.state().file());
     assert!(h.state().file_browser().is_none(), "the browser closes once a file is chosen");

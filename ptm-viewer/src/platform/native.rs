@@ -219,31 +219,91 @@ pub fn plugin_libraries(path: &Path) -> Result<Vec<PathBuf>, String> {
     }
 }
 
-/// The entries of `PTM_PLUGIN_PATH`, as the plugin host reads them.
-#[cfg(feature = "plugins")]
-pub fn plugin_path_from_env() -> Vec<PathBuf> {
-    ptm_transforms::plugin_host::paths_from_env()
-}
-
 /// Loads a plugin library and returns its effects (not registered).
 #[cfg(feature = "plugins")]
 pub fn load_plugin(path: &Path) -> Result<Vec<Arc<dyn Effect>>, String> {
     ptm_transforms::plugin_host::load(path).map(|p| p.effects).map_err(|e| e.to_string())
 }
 
-/// Loads a fresh build of a plugin library: libraries are never unloaded and the system
-/// loader hands back the old one for a path it has seen, so the new file is copied to a
-/// path of its own first.
-#[cfg(feature = "plugins")]
-pub fn reload_plugin(path: &Path) -> Result<Vec<Arc<dyn Effect>>, String> {
-    static RELOADS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let n = RELOADS.fetch_add(1, Ordering::Relaxed);
-    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let dir = std::env::temp_dir().join(format!("ptm-viewer-reload-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let copy = dir.join(format!("{stem}-{n}.{}", std::env::consts::DLL_EXTENSION));
-    std::fs::copy(path, &copy).map_err(|e| format!("{}: {e}", path.display()))?;
-    ptm_transforms::plugin_host::load(&copy).map(|p| p.effects).map_err(|e| e.to_string().replace(&copy.display().to_string(), &path.display().to_string()))
+/// The plugin libraries loaded, their effects' names, and the watcher that loads each new
+/// build (`ptm_transforms::plugin_host::PluginWatcher`).
+#[derive(Default)]
+pub struct PluginHost {
+    libraries: Vec<(PathBuf, Vec<String>)>,
+    #[cfg(feature = "plugins")]
+    watcher: Option<ptm_transforms::plugin_host::PluginWatcher>,
+}
+
+/// A library's new build: its effects, or why it did not load.
+pub type Rebuilt = (PathBuf, Result<Vec<Arc<dyn Effect>>, String>);
+
+impl PluginHost {
+    /// Records that `library` gave the effects `names`, and watches it for new builds. Returns
+    /// why it cannot be watched, if it cannot (it stays loaded).
+    pub fn loaded(&mut self, library: &Path, names: Vec<String>) -> Result<(), String> {
+        match self.libraries.iter_mut().find(|(l, _)| l == library) {
+            Some((_, old)) => *old = names,
+            None => self.libraries.push((library.to_path_buf(), names)),
+        }
+        #[cfg(feature = "plugins")]
+        {
+            use ptm_transforms::plugin_host::PluginWatcher;
+            if self.watcher.is_none() {
+                self.watcher = Some(PluginWatcher::new().map_err(|e| e.to_string())?);
+            }
+            if let Some(w) = &mut self.watcher {
+                w.watch(library).map_err(|e| e.to_string())?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The libraries loaded.
+    pub fn libraries(&self) -> impl Iterator<Item = &Path> {
+        self.libraries.iter().map(|(l, _)| l.as_path())
+    }
+
+    /// The new builds seen since the last call (non-blocking).
+    pub fn poll(&mut self) -> Vec<Rebuilt> {
+        #[cfg(feature = "plugins")]
+        if let Some(w) = &mut self.watcher {
+            use ptm_transforms::plugin_host::PluginEvent;
+            return w
+                .poll()
+                .into_iter()
+                .filter_map(|event| match event {
+                    PluginEvent::Reloaded { library, result } => Some((library, result.map_err(|e| e.to_string()))),
+                    _ => None,
+                })
+                .collect();
+        }
+        Vec::new()
+    }
+
+    /// Whether a change is being watched for (libraries loaded) or waits to be loaded.
+    pub fn watching(&self) -> bool {
+        !self.libraries.is_empty()
+    }
+
+    /// `registry` with `library`'s new effects in place of its old ones
+    /// (`ptm_transforms::plugin_host::swap`); records the new names.
+    #[cfg(feature = "plugins")]
+    pub fn swap(
+        &mut self,
+        registry: &ptm_transforms::EffectRegistry,
+        library: &Path,
+        effects: Vec<Arc<dyn Effect>>,
+    ) -> Result<ptm_transforms::EffectRegistry, String> {
+        let names: Vec<String> = effects.iter().map(|e| e.info().name.clone()).collect();
+        let previous = self.libraries.iter().find(|(l, _)| l == library).map(|(_, n)| n.clone()).unwrap_or_default();
+        let swapped =
+            ptm_transforms::plugin_host::swap(registry, library, &previous, effects).map_err(|e| e.to_string())?;
+        match self.libraries.iter_mut().find(|(l, _)| l == library) {
+            Some((_, old)) => *old = names,
+            None => self.libraries.push((library.to_path_buf(), names)),
+        }
+        Ok(swapped)
+    }
 }
 
 #[cfg(not(feature = "plugins"))]
@@ -252,16 +312,6 @@ pub fn plugin_libraries(path: &Path) -> Result<Vec<PathBuf>, String> {
 }
 
 #[cfg(not(feature = "plugins"))]
-pub fn plugin_path_from_env() -> Vec<PathBuf> {
-    Vec::new()
-}
-
-#[cfg(not(feature = "plugins"))]
 pub fn load_plugin(path: &Path) -> Result<Vec<Arc<dyn Effect>>, String> {
     plugin_libraries(path).map(|_| Vec::new())
-}
-
-#[cfg(not(feature = "plugins"))]
-pub fn reload_plugin(path: &Path) -> Result<Vec<Arc<dyn Effect>>, String> {
-    load_plugin(path)
 }
