@@ -80,6 +80,9 @@ pub fn run(args: Args) -> Result<()> {
     let renderer = Renderer::new(registry.lookup(&args.effect)?.clone(), Arc::clone(&map), &params)?;
     let region = Region::full(&map);
     let mut rgba = renderer.render(&Frame { light: args.light, region })?;
+    if let Some(warning) = renderer.take_warning() {
+        eprintln!("ptm: warning: {warning}");
+    }
     if let Some(set) = &annotations {
         let (w, h) = (region.output_width(), region.output_height());
         let placement = ptm_annotate::raster::Placement::region(region.x, region.y, region.step);
