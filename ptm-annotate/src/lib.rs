@@ -38,4 +38,4 @@ mod store;
 
 pub use measure::{Measurement, Scale, format_number};
 pub use model::{Annotation, Annotations, Colour, MadeUnder, Point, Shape};
-pub use store::{AnnotationError, annotations_path};
+pub use store::{AnnotationError, annotations_path, write_atomically};

@@ -294,7 +294,13 @@ impl DetailPlanes {
             let mut q = vec![0i16; n];
             for (y, (row, qrow)) in value.chunks_exact(w).zip(q.chunks_exact_mut(w)).enumerate() {
                 let largest = row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-                let step = if largest > 0.0 { largest / 32767.0 } else { 1.0 };
+                // Below a thousandth of a grey level the "detail" is rounding in the box sums
+                // of a flat row: it is kept as none, so flat surfaces stay flat.
+                if largest <= 1e-3 {
+                    scale[y * terms + k] = 0.0;
+                    continue;
+                }
+                let step = largest / 32767.0;
                 scale[y * terms + k] = step;
                 for (q, v) in qrow.iter_mut().zip(row) {
                     *q = (v / step).round() as i16;
