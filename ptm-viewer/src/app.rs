@@ -1031,7 +1031,8 @@ impl ViewerApp {
         let request = self.full_view_request();
         let path = path.to_path_buf();
         let label = format!("Saving {}", path.display());
-        self.jobs.push(Job::spawn(label, &self.ctx, move |_| match write_snapshot(&request, &path) {
+        let layers: Vec<_> = self.overlays.iter().filter_map(|o| o.snapshot_layer()).collect();
+        self.jobs.push(Job::spawn(label, &self.ctx, move |_| match write_snapshot(&request, &layers, &path) {
             Ok(()) => Notice { text: format!("saved {}", path.display()), error: false, posted: Instant::now() },
             Err(e) => Notice { text: e, error: true, posted: Instant::now() },
         }));
@@ -1212,13 +1213,20 @@ pub(crate) fn short_name(path: &str) -> &str {
 }
 
 /// Renders a request at full resolution and writes it as PNG.
-fn write_snapshot(request: &RenderRequest, path: &Path) -> Result<(), String> {
+fn write_snapshot(
+    request: &RenderRequest,
+    layers: &[crate::overlay::SnapshotLayer],
+    path: &Path,
+) -> Result<(), String> {
     let out = RenderCore::default().render(request).map_err(|f| f.message)?;
     let [w, h] = out.image.size;
-    let bytes: &[u8] = bytemuck::cast_slice(&out.image.pixels);
+    let mut bytes: Vec<u8> = bytemuck::cast_slice(&out.image.pixels).to_vec();
+    for layer in layers {
+        layer(&mut bytes, w as u32, h as u32);
+    }
     image::save_buffer_with_format(
         path,
-        bytes,
+        &bytes,
         w as u32,
         h as u32,
         image::ExtendedColorType::Rgba8,

@@ -17,6 +17,7 @@
 //! `main.rs` only parses the command line into [`ViewerOptions`].
 
 pub mod animation;
+pub mod annotations;
 mod app;
 pub mod bench;
 pub mod command;

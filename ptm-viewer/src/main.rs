@@ -157,8 +157,16 @@ fn main() -> anyhow::Result<()> {
             .with_drag_and_drop(true),
         ..eframe::NativeOptions::default()
     };
-    eframe::run_native("ptm viewer", native, Box::new(|cc| Ok(Box::new(ViewerApp::new(&cc.egui_ctx, options)))))
-        .map_err(|e| anyhow::anyhow!("the window could not run: {e}"))?;
+    eframe::run_native(
+        "ptm viewer",
+        native,
+        Box::new(|cc| {
+            let mut app = ViewerApp::new(&cc.egui_ctx, options);
+            app.add_overlay(Box::new(ptm_viewer::annotations::AnnotationOverlay::default()));
+            Ok(Box::new(app))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("the window could not run: {e}"))?;
     if let Some(out) = &args.screenshot {
         anyhow::ensure!(out.exists(), "no screenshot was written to {}", out.display());
     }

@@ -12,7 +12,8 @@
 use std::sync::Arc;
 
 use egui::{Painter, Pos2, Rect, Response, Ui};
-use ptm_core::ReflectanceMap;
+use ptm_core::{Light, ReflectanceMap};
+use ptm_transforms::Params;
 
 use crate::view::ViewTransform;
 
@@ -65,7 +66,17 @@ pub struct OverlayContext<'a> {
     pub map: &'a Arc<ReflectanceMap>,
     /// Its file; `None` for the built-in sample or a map from memory.
     pub file: Option<&'a str>,
+    /// The light on show (annotations record the view they were made under).
+    pub light: Light,
+    /// The effect on show.
+    pub effect: &'a str,
+    /// Its parameters.
+    pub params: &'a Params,
 }
+
+/// Draws an overlay into a snapshot: the RGBA8 image of the whole map at full resolution,
+/// its width and height. Runs on the thread that writes the snapshot.
+pub type SnapshotLayer = Arc<dyn Fn(&mut [u8], u32, u32) + Send + Sync>;
 
 /// A tool drawn over the image (see the module documentation).
 pub trait ImageOverlay {
@@ -88,6 +99,11 @@ pub trait ImageOverlay {
     /// Its controls in the side panel (a tool switch, a list of annotations…).
     fn controls(&mut self, ui: &mut Ui) {
         let _ = ui;
+    }
+
+    /// What to draw into full-resolution snapshots, if anything.
+    fn snapshot_layer(&self) -> Option<SnapshotLayer> {
+        None
     }
 
     /// Called when another map is shown (annotations belong to their map).

@@ -332,6 +332,7 @@ impl ViewerApp {
         let transform = self.map_screen();
         let painter = ui.painter_at(viewport);
         let claimed = self.overlays.iter().any(|o| o.claims_pointer());
+        let (effect, params) = (self.effect_name().to_owned(), self.params());
 
         if response.double_clicked() {
             self.handle(Command::Fit);
@@ -344,8 +345,15 @@ impl ViewerApp {
             self.handle(Command::Pan(response.drag_delta()));
         } else if claimed {
             if let Some(transform) = transform {
-                let ctx =
-                    OverlayContext { painter: &painter, transform, map: &map, file: self.state.doc().path.as_deref() };
+                let ctx = OverlayContext {
+                    painter: &painter,
+                    transform,
+                    map: &map,
+                    file: self.state.doc().path.as_deref(),
+                    light: self.state.light(),
+                    effect: &effect,
+                    params: &params,
+                };
                 for overlay in self.overlays.iter_mut().filter(|o| o.claims_pointer()) {
                     overlay.pointer(&response, &ctx);
                 }
@@ -383,8 +391,15 @@ impl ViewerApp {
             painter.image(tex.id(), rect, uv, Color32::WHITE);
         }
         if let Some(transform) = self.map_screen() {
-            let ctx =
-                OverlayContext { painter: &painter, transform, map: &map, file: self.state.doc().path.as_deref() };
+            let ctx = OverlayContext {
+                painter: &painter,
+                transform,
+                map: &map,
+                file: self.state.doc().path.as_deref(),
+                light: self.state.light(),
+                effect: &effect,
+                params: &params,
+            };
             for overlay in &mut self.overlays {
                 overlay.paint(&ctx);
             }
