@@ -265,7 +265,7 @@ fn fit_pca_and_write(args: &Args, kind: PcaKind) -> Result<()> {
     let write_options = WriteOptions { jpeg_quality: args.quality, ..WriteOptions::default() };
     registry.save(&fitted.map, &args.output, &format, &write_options)?;
     if !args.no_report {
-        out!("{}", assess(&capture, &fitted.map, &options.held_out).to_text());
+        crate::out!("{}", assess(&capture, &fitted.map, &options.held_out).to_text());
     }
     Ok(())
 }

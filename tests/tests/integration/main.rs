@@ -1,6 +1,7 @@
 //! The integration tests, one module per area (as ripgrep groups them).
 
 mod capture;
+mod annotate;
 mod cli_ptm;
 mod docs;
 mod effects;
