@@ -467,26 +467,26 @@ fn shortcuts_zoom_fit_animate_switch_normals_and_show_help() {
     settle(&mut h);
     let fitted = h.state().view().zoom;
     h.key_press(egui::Key::Plus);
-    h.run();
+    h.run_steps(2);
     assert!(h.state().view().zoom > fitted * 1.2 && !h.state().view().fit);
     h.key_press(egui::Key::Minus);
     h.key_press(egui::Key::Minus);
-    h.run();
+    h.run_steps(2);
     assert!(h.state().view().zoom < fitted);
     h.key_press(egui::Key::Num0);
-    h.run();
+    h.run_steps(2);
     assert!(h.state().view().fit);
     h.key_press(egui::Key::Num1);
-    h.run();
+    h.run_steps(2);
     assert!((h.state().view().zoom * 1.0 - 1.0).abs() < 1e-3 || !h.state().view().fit);
     h.key_press(egui::Key::F);
-    h.run();
+    h.run_steps(2);
     assert!(h.state().view().fit);
     h.key_press(egui::Key::N);
-    h.run();
+    h.run_steps(2);
     assert_eq!(h.state().view_state().mode, DisplayMode::Normals);
     h.key_press(egui::Key::N);
-    h.run();
+    h.run_steps(2);
     assert_eq!(h.state().view_state().mode, DisplayMode::Relit);
     h.key_press(egui::Key::Space);
     h.run_steps(2);
@@ -496,17 +496,17 @@ fn shortcuts_zoom_fit_animate_switch_normals_and_show_help() {
     assert!(!h.state().is_animating());
     // F1: the help lists every binding.
     h.key_press(egui::Key::F1);
-    h.run();
+    h.run_steps(2);
     assert!(h.state().help_shown());
     for b in ptm_viewer::help::KEYS.iter().chain(ptm_viewer::help::MOUSE) {
         assert!(h.query_all_by_label(b.action).next().is_some(), "the help shows `{}`", b.input);
         assert!(h.query_all_by_label(b.input).next().is_some(), "the help shows `{}`", b.input);
     }
     h.key_press(egui::Key::Escape);
-    h.run();
+    h.run_steps(2);
     assert!(!h.state().help_shown());
     h.key_press(egui::Key::Questionmark);
-    h.run();
+    h.run_steps(2);
     assert!(h.state().help_shown());
 }
 
@@ -661,11 +661,11 @@ fn presets_and_typed_angles_set_the_light() {
     let mut h = harness(options());
     settle(&mut h);
     h.get_by_label("NE").click();
-    h.run();
+    h.run_steps(2);
     let (az, el) = ptm_viewer::command::angles(h.state().light());
     assert!((az - 45.0).abs() < 0.5 && (el - 15.0).abs() < 0.5, "{az} {el}");
     h.get_by_label("Overhead").click();
-    h.run();
+    h.run_steps(2);
     assert_eq!(h.state().light(), Light::OVERHEAD);
 }
 
