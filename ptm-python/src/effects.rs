@@ -39,7 +39,8 @@ pub fn value_from_py(effect: &str, desc: &ParamDesc, value: &Bound<'_, PyAny>) -
     };
     let Some(value) = converted else {
         // A value of another kind: the descriptor's own check words the message.
-        let other = if desc.kind == ParamKind::Path { ParamValue::Bool(false) } else { ParamValue::Path(String::new()) };
+        let other =
+            if desc.kind == ParamKind::Path { ParamValue::Bool(false) } else { ParamValue::Path(String::new()) };
         return Err(desc.check(effect, &other).err().map_or_else(
             || PyTypeError::new_err(format!("parameter '{}' of effect '{effect}': wrong kind of value", desc.name)),
             IntoPyErr::into_py_err,

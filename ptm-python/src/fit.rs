@@ -18,10 +18,7 @@ use crate::names::{parse_basis, parse_layout};
 /// a float64 array (N, 3) of unit light directions (x right, y up, z towards the camera).
 /// Raises `ptm.FitError` naming the file and line of a malformed entry.
 #[pyfunction]
-pub fn read_lights<'py>(
-    py: Python<'py>,
-    path: PathBuf,
-) -> PyResult<(Vec<String>, Bound<'py, numpy::PyArrayDyn<f64>>)> {
+pub fn read_lights<'py>(py: Python<'py>, path: PathBuf) -> PyResult<(Vec<String>, Bound<'py, numpy::PyArrayDyn<f64>>)> {
     let file = py.detach(|| LightFile::read(&path)).or_raise()?;
     warn(py, &file.warnings)?;
     let paths = file.entries.iter().map(|e| e.path.display().to_string()).collect();
@@ -41,11 +38,8 @@ fn warn(py: Python<'_>, messages: &[String]) -> PyResult<()> {
 
 /// Decodes image files into photographs under the given lights.
 fn decode(paths: &[PathBuf], lights: &[Vec<f64>]) -> Result<Capture, ptm_fit::FitError> {
-    let image_error = |path: &Path, problem: String| ptm_fit::FitError::Image {
-        file: path.display().to_string(),
-        line: 0,
-        problem,
-    };
+    let image_error =
+        |path: &Path, problem: String| ptm_fit::FitError::Image { file: path.display().to_string(), line: 0, problem };
     let mut photos = Vec::with_capacity(paths.len());
     let mut size = None;
     for (path, l) in paths.iter().zip(lights) {
@@ -110,8 +104,12 @@ fn capture_of(py: Python<'_>, photos: &Bound<'_, PyAny>, lights: Option<&Bound<'
         })
         .collect();
     let too_large = || FitError::new_err(format!("{width} × {height} pixels is too large"));
-    Capture::new(u32::try_from(width).map_err(|_| too_large())?, u32::try_from(height).map_err(|_| too_large())?, photos)
-        .or_raise()
+    Capture::new(
+        u32::try_from(width).map_err(|_| too_large())?,
+        u32::try_from(height).map_err(|_| too_large())?,
+        photos,
+    )
+    .or_raise()
 }
 
 fn summary_dict<'py>(py: Python<'py>, summary: Option<Summary>) -> PyResult<Option<Bound<'py, PyDict>>> {

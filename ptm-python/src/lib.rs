@@ -15,13 +15,13 @@
 //! - [`errors`]: `ptm.ReadError`, `ptm.WriteError`, … carrying the Rust messages.
 //!
 //! The array conversions are plain Rust in [`arrays`], tested without an interpreter. With the
-//! `embed` feature, [`embed`] lets a Rust program (`ptm render`, `ptm-viewer`) run a Python file
-//! of effects and register them in its own registry.
+//! `embed` feature, the `embed` module lets a Rust program (`ptm render`, `ptm-viewer`) run a
+//! Python file of effects and register them in its own registry.
 
 pub mod arrays;
+pub mod effects;
 #[cfg(feature = "embed")]
 pub mod embed;
-pub mod effects;
 pub mod errors;
 pub mod fit;
 pub mod map;

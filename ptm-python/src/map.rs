@@ -154,9 +154,8 @@ pub fn from_coefficients(
     }
     let values = values.as_slice()?;
     let albedo = albedo.as_ref().map(|a| a.as_slice()).transpose()?;
-    let map = py
-        .detach(|| arrays::quantise(width, height, basis, layout, values, albedo))
-        .map_err(ModelError::new_err)?;
+    let map =
+        py.detach(|| arrays::quantise(width, height, basis, layout, values, albedo)).map_err(ModelError::new_err)?;
     Ok(Map::new(map))
 }
 
@@ -200,14 +199,14 @@ impl Map {
 
     /// The per-term scale, as the file stores it.
     #[getter]
-    fn scale(&self) -> Vec<f32> {
-        self.inner.quantisation().scale.clone()
+    fn scale(&self) -> Vec<f64> {
+        shortest(&self.inner.quantisation().scale)
     }
 
     /// The per-term bias, as the file stores it.
     #[getter]
-    fn bias(&self) -> Vec<f32> {
-        self.inner.quantisation().bias.clone()
+    fn bias(&self) -> Vec<f64> {
+        shortest(&self.inner.quantisation().bias)
     }
 
     /// How bytes become values: "ptm" for value = (byte − bias)·scale (HP PTM), "unit" for
@@ -357,6 +356,12 @@ impl Map {
             if self.inner.source().format.is_empty() { "memory" } else { &self.inner.source().format }
         )
     }
+}
+
+/// f32 values as the f64 with the same shortest decimal form (0.563815, not 0.5638149976730347),
+/// so that Python shows the numbers the file holds.
+fn shortest(values: &[f32]) -> Vec<f64> {
+    values.iter().map(|v| v.to_string().parse().unwrap_or(f64::from(*v))).collect()
 }
 
 /// The rows of a float array-like: (N, k) → N vectors of k numbers; a flat sequence is one row.

@@ -57,7 +57,14 @@ impl Param {
     /// A whole number in min..=max.
     #[staticmethod]
     #[pyo3(signature = (name, min, max, default, label = None, description = String::new()))]
-    fn int(name: String, min: i64, max: i64, default: i64, label: Option<String>, description: String) -> PyResult<Self> {
+    fn int(
+        name: String,
+        min: i64,
+        max: i64,
+        default: i64,
+        label: Option<String>,
+        description: String,
+    ) -> PyResult<Self> {
         Self::checked(ParamDesc::int(&name, &label_of(&name, label), &description, min, max, default))
     }
 
@@ -136,7 +143,14 @@ impl Param {
                 desc.name
             )));
         }
-        desc.check("(new effect)", &desc.default).or_raise()?;
+        if desc.check("", &desc.default).is_err() {
+            return Err(PyValueError::new_err(format!(
+                "parameter '{}': the default {} must be {}",
+                desc.name,
+                desc.default,
+                desc.range_text()
+            )));
+        }
         Ok(Self { desc })
     }
 }

@@ -42,8 +42,11 @@ def test_fit_from_arrays_and_from_paths_equals_the_light_file():
         report = m.fit_report
         assert report["held_out"]["images"] == 1 and report["images"][3]["held_out"]
         assert report["held_out"]["rmse"] >= report["fitted"]["rmse"] * 0.5
+    # Paths are decoded by the same decoder as the light file's images: the same bytes.
+    assert np.array_equal(ptm.fit(paths, directions, report=False).planes(), from_file.planes())
+    # Pillow's JPEG decoder rounds a little differently from the Rust one: close, not equal.
     m = ptm.fit(photos, directions, report=False)
-    assert np.array_equal(m.planes(), from_file.planes())
+    assert np.abs(m.planes().astype(int) - from_file.planes()).mean() < 3
 
 
 def test_hsh_and_rgb_fits():

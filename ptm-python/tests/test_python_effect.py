@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import ptm
-from conftest import PTM_FIXTURES, read_png
+from conftest import FIXTURES, read_png
 
-MAP = PTM_FIXTURES[0]
+MAP = FIXTURES / "ptmfitter-8x5" / "reference_8x5.ptm"
 
 
 @ptm.effect(
@@ -27,17 +27,18 @@ def slope(frame: ptm.Frame):
 
 def test_a_python_effect_renders_through_the_contract():
     m = ptm.open(MAP)
-    light = (0.3, -0.4)
-    want = np.clip(np.floor(1.5 * 255.0 * (m.normals() @ np.array(ptm.light(light), np.float32)) + 0.5), 0, 255)
-    rgba = m.render(light, "py-slope", gain=1.5)
+    light = (0.5, 0.5)
+    want = np.clip(np.floor(0.8 * 255.0 * (m.normals() @ np.array(ptm.light(light), np.float32)) + 0.5), 0, 255)
+    assert 20 < want.mean() < 235  # a picture, neither black nor white
+    rgba = m.render(light, "py-slope", gain=0.8)
     assert rgba.shape == (5, 8, 4)
     assert np.array_equal(rgba[..., 0], want.astype(np.uint8))
     assert np.array_equal(rgba[..., 0], rgba[..., 2]) and (rgba[..., 3] == 255).all()
     red = m.render(light, "py-slope", tint="red")
     assert (red[..., 1] == 0).all() and red[..., 0].any()
     # The frame's region and step reach the function.
-    assert np.array_equal(m.render(light, "py-slope", gain=1.5, step=2), rgba[::2, ::2])
-    frames = m.render_many([light, light], "py-slope", gain=1.5)
+    assert np.array_equal(m.render(light, "py-slope", gain=0.8, step=2), rgba[::2, ::2])
+    frames = m.render_many([light, light], "py-slope", gain=0.8)
     assert np.array_equal(frames[1], rgba)
 
 
@@ -82,9 +83,9 @@ def test_failures_raise_effect_errors_with_the_python_message():
         return np.zeros((2, 2))
 
     m = ptm.open(MAP)
-    with pytest.raises(ptm.EffectError, match="py-broken.*the idea did not work"):
+    with pytest.raises(ptm.EffectError, match="(?s)py-broken.*line [0-9]+, in broken.*the idea did not work"):
         m.render((0, 0), "py-broken")
-    with pytest.raises(ptm.EffectError, match=r"shape \[2, 2\].*\(5, 8\)"):
+    with pytest.raises(ptm.EffectError, match=r"(?s)shape \[2, 2\].*\(5, 8\)"):
         m.render((0, 0), "py-wrong-shape")
 
 
@@ -101,7 +102,7 @@ def test_redefining_replaces_and_builtin_names_are_refused():
     assert [e["name"] for e in ptm.effects()].count("py-again") == 1
     with pytest.raises(ptm.EffectError, match="registered already"):
         ptm.effect(name="directional")(second)
-    with pytest.raises(ValueError, match="must be 0"):
+    with pytest.raises(ValueError, match="the default 2 must be 0 to 1"):
         ptm.Param.float("g", 0.0, 1.0, 2.0)
     with pytest.raises(ValueError, match="not one of"):
         ptm.Param.choice("c", ["a", "b"], default="z")
@@ -129,8 +130,8 @@ def test_the_cli_renders_a_python_effect_file(tmp_path):
     out = tmp_path / "out.png"
     subprocess.run(
         [binary, "render", str(MAP), "--python-effect", str(script), "--effect", "file-slope",
-         "--light", "0.3,-0.4", "--param", "gain=1.5", "-o", str(out)],
+         "--light", "0.5,0.5", "--param", "gain=0.8", "-o", str(out)],
         check=True,
         capture_output=True,
     )
-    assert np.array_equal(read_png(out), ptm.open(MAP).render((0.3, -0.4), "py-slope", gain=1.5))
+    assert np.array_equal(read_png(out), ptm.open(MAP).render((0.5, 0.5), "py-slope", gain=0.8))

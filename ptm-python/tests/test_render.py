@@ -74,8 +74,9 @@ def test_parameters_are_checked_with_the_rust_messages():
 def test_effects_lists_every_builtin_with_descriptors(cli):
     listed = {e["name"]: e for e in ptm.effects()}
     cli_text = subprocess.run([str(cli), "effects"], check=True, capture_output=True, text=True).stdout
-    for name in listed:
-        assert name in cli_text
+    cli_names = {line.split(" — ")[0] for line in cli_text.splitlines() if " — " in line and not line[0].isspace()}
+    # Every effect of the CLI is listed (the Python effects of other tests come on top).
+    assert "directional" in cli_names and cli_names <= set(listed)
     specular = listed["specular"]
     exponent = next(p for p in specular["params"] if p["name"] == "exponent")
     assert exponent["kind"] == "float" and exponent["min"] < exponent["default"] <= exponent["max"]

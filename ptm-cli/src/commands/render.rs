@@ -29,6 +29,10 @@ pub struct Args {
     output: PathBuf,
     #[command(flatten)]
     plugins: super::plugins::PluginArgs,
+    /// A Python file whose `@ptm.effect` functions become effects (docs/python.md); repeatable.
+    #[cfg(feature = "python")]
+    #[arg(long = "python-effect", value_name = "FILE.py")]
+    python_effects: Vec<PathBuf>,
 }
 
 /// Parses "LU,LV".
@@ -63,7 +67,10 @@ pub fn parse_params(registry: &EffectRegistry, effect: &str, pairs: &[String]) -
 
 /// Relights the file and writes the PNG.
 pub fn run(args: Args) -> Result<()> {
-    let registry = args.plugins.registry()?;
+    #[cfg_attr(not(feature = "python"), allow(unused_mut))]
+    let mut registry = args.plugins.registry()?;
+    #[cfg(feature = "python")]
+    ptm_python::embed::register_files(&mut registry, &args.python_effects)?;
     let mut params = parse_params(&registry, &args.effect, &args.params)?;
     if let Some(env) = &args.env {
         let info = registry.lookup(&args.effect)?.info();
