@@ -510,7 +510,8 @@ impl Scratch {
     /// or 16 terms: every PTM and HSH map).
     #[inline(always)]
     pub fn relight(&mut self, map: &ReflectanceMap, weights: &[FoldedWeights; 3], span: Span, out: &mut [u8]) {
-        if !self.relight_lrgb(map, weights, PerPixel::Nothing, span, out) && !self.relight_rgb(map, weights, span, out) {
+        if !self.relight_lrgb(map, weights, PerPixel::Nothing, span, out) && !self.relight_rgb(map, weights, span, out)
+        {
             self.light(map, weights, span);
             self.store_lit(map, span, out);
         }

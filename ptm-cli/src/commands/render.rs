@@ -32,6 +32,10 @@ pub struct Args {
     annotations: Option<PathBuf>,
     #[command(flatten)]
     plugins: super::plugins::PluginArgs,
+    /// A Python file whose `@ptm.effect` functions become effects (docs/python.md); repeatable.
+    #[cfg(feature = "python")]
+    #[arg(long = "python-effect", value_name = "FILE.py")]
+    python_effects: Vec<PathBuf>,
 }
 
 /// Parses "LU,LV".
@@ -71,7 +75,10 @@ pub fn run(args: Args) -> Result<()> {
     inputs.extend(&args.plugins.plugins);
     inputs.extend(&args.plugins.plugin_dirs);
     super::refuse_overwrite(&args.output, &inputs)?;
-    let registry = args.plugins.registry()?;
+    #[cfg_attr(not(feature = "python"), allow(unused_mut))]
+    let mut registry = args.plugins.registry()?;
+    #[cfg(feature = "python")]
+    ptm_python::embed::register_files(&mut registry, &args.python_effects)?;
     let mut params = parse_params(&registry, &args.effect, &args.params)?;
     if let Some(env) = &args.env {
         let info = registry.lookup(&args.effect)?.info();

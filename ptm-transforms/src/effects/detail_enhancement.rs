@@ -226,7 +226,9 @@ fn source_values(map: &ReflectanceMap, tables: &[[[f32; 256]; 3]], k: usize, pix
     if map.layout() == Layout::Rgb {
         let [r, g, b] = [0, 1, 2].map(|c| &map.plane(c, k)[pixels.clone()]);
         for (i, o) in out.iter_mut().enumerate() {
-            *o = LUMA[0] * t[0][usize::from(r[i])] + LUMA[1] * t[1][usize::from(g[i])] + LUMA[2] * t[2][usize::from(b[i])];
+            *o = LUMA[0] * t[0][usize::from(r[i])]
+                + LUMA[1] * t[1][usize::from(g[i])]
+                + LUMA[2] * t[2][usize::from(b[i])];
         }
     } else {
         for (o, &b) in out.iter_mut().zip(&map.plane(0, k)[pixels]) {

@@ -1,7 +1,7 @@
 //! The integration tests, one module per area (as ripgrep groups them).
 
-mod capture;
 mod annotate;
+mod capture;
 mod cli_ptm;
 mod docs;
 mod effects;
