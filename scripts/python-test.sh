@@ -13,12 +13,6 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check numpy pytest pillow matplotlib
 
-# The wheel is built in the workspace's target dir with the dev profile (dependencies at
-# opt-level 2, ptm-core and ptm-transforms at 3), so that it reuses what scripts/test.sh has
-# just compiled instead of building every dependency again in release (33 minutes on a loaded
-# 2-core machine). A user's `pip install ./ptm-python` builds the release wheel.
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
-export MATURIN_PEP517_ARGS="${MATURIN_PEP517_ARGS:---profile dev}"
 started=$(date +%s)
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps ./ptm-python
 echo "python-test: pip install ./ptm-python took $(( $(date +%s) - started )) s"

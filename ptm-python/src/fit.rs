@@ -178,7 +178,8 @@ pub fn fit(
         "nearest" => Rounding::Nearest,
         other => return Err(PyValueError::new_err(format!("rounding is 'lattice' or 'nearest', not '{other}'"))),
     };
-    let options = FitOptions { basis: parse_basis(basis)?, layout: parse_layout(layout)?, held_out, rounding, rejection: None };
+    let options =
+        FitOptions { basis: parse_basis(basis)?, layout: parse_layout(layout)?, held_out, rounding, rejection: None };
     let capture = capture_of(py, photos, lights)?;
     if let Some(&bad) = options.held_out.iter().find(|&&i| i >= capture.photos().len()) {
         return Err(PyValueError::new_err(format!(

@@ -1197,6 +1197,7 @@ impl ViewerApp {
 }
 
 /// How often the plugin watcher is asked for new builds while plugins are loaded.
+#[cfg(not(target_arch = "wasm32"))]
 const PLUGIN_POLL: Duration = Duration::from_millis(100);
 
 /// What the state holds before the first map arrives.

@@ -3,10 +3,7 @@
 //! browser windows. Everything the user does becomes a [`Command`] for
 //! [`ViewerApp::handle`]; the bindings are listed in [`crate::help`].
 
-use egui::{
-    Align2, Color32, Key, KeyboardShortcut, Modifiers, PointerButton, Rect, RichText, Role, Sense, Ui, UiBuilder,
-    WidgetInfo, pos2, vec2,
-};
+use egui::{Align2, Color32, Key, PointerButton, Rect, RichText, Role, Sense, Ui, UiBuilder, WidgetInfo, pos2, vec2};
 use ptm_core::Light;
 
 use crate::app::{LIGHT_NUDGE, ViewerApp, short_name};
@@ -590,6 +587,10 @@ impl ViewerApp {
     /// The keyboard bindings of [`crate::help::KEYS`].
     fn keyboard(&mut self, ui: &mut Ui) {
         let ctx = ui.ctx().clone();
+        // The file and quit shortcuts exist only where there are files and a window to close.
+        #[cfg(not(target_arch = "wasm32"))]
+        use egui::{KeyboardShortcut, Modifiers};
+        #[cfg(not(target_arch = "wasm32"))]
         let shortcut = |m: Modifiers, k: Key| ctx.input_mut(|i| i.consume_shortcut(&KeyboardShortcut::new(m, k)));
         // With Shift before without: a shortcut without Shift also matches with it.
         #[cfg(not(target_arch = "wasm32"))]

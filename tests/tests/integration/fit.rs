@@ -527,7 +527,8 @@ fn ptm_fit_refuses_absurd_lights_caps_threads_and_checks_memory_first() {
         "{stderr}"
     );
 
-    // --threads 100000 is capped (and finishes).
+    // --threads 100000 is refused at once as a usage error naming the allowed range (it used to
+    // hang); the cap is the one of every command (ptm-cli's ThreadArgs).
     let output = run_ptm([
         "fit".as_ref(),
         lp.as_os_str(),
@@ -538,11 +539,12 @@ fn ptm_fit_refuses_absurd_lights_caps_threads_and_checks_memory_first() {
         "--no-report".as_ref(),
     ]);
     let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(output.status.success() && stderr.contains("--threads 100000 capped at"), "{stderr}");
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--threads") && stderr.contains("256"), "{stderr}");
 
     // A budget below what 12 photographs of 8 × 5 need is refused before decoding, naming both
     // figures and the option.
-    std::fs::remove_file(&out).unwrap();
+    assert!(!out.exists());
     let output =
         run_ptm(["fit".as_ref(), lp.as_os_str(), "-o".as_ref(), out.as_os_str(), "--memory".as_ref(), "1K".as_ref()]);
     let stderr = String::from_utf8_lossy(&output.stderr);
