@@ -63,8 +63,9 @@ fn kind_of(path: &Path) -> Result<Kind> {
 /// Writes the normals. The 8-bit OpenGL PNG is the built-in `normals` effect over the whole map,
 /// so that it and the effect cannot drift apart; the other forms encode the same normal map.
 pub fn run(args: Args) -> Result<()> {
-    let kind = kind_of(&args.output)?;
+    // An output that is the input is refused first, whatever its name says.
     super::refuse_overwrite(&args.output, &[&args.file])?;
+    let kind = kind_of(&args.output)?;
     let map = Arc::new(super::open_map(&args.file)?);
     let spinner = super::progress::spinner(format!("computing the normals of {}", args.file.display()));
     let (w, h) = (map.width(), map.height());

@@ -86,10 +86,12 @@ struct Watched {
 /// let mut watcher = PluginWatcher::new()?;
 /// watcher.watch(Path::new("target/release/libmy_effect.so"))?;
 /// // Once per frame of the application:
-/// for PluginEvent::Reloaded { library, result } in watcher.poll() {
-///     match result {
-///         Ok(effects) => println!("{}: {} effects reloaded", library.display(), effects.len()),
-///         Err(e) => eprintln!("{e}"),
+/// for event in watcher.poll() {
+///     if let PluginEvent::Reloaded { library, result } = event {
+///         match result {
+///             Ok(effects) => println!("{}: {} effects reloaded", library.display(), effects.len()),
+///             Err(e) => eprintln!("{e}"),
+///         }
 ///     }
 /// }
 /// # Ok(()) }

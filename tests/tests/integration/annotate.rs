@@ -228,9 +228,9 @@ impl Reference {
         for y in 0..h {
             for x in 0..w {
                 let channels = if map.layout() == Layout::Rgb { 3 } else { 1 };
-                for ch in 0..channels {
+                for (ch, luma) in LUMA.iter().enumerate().take(channels) {
                     map.coefficients_at(ch, x as u32, y as u32, &mut a);
-                    let f = if channels == 3 { f64::from(LUMA[ch]) } else { 1.0 };
+                    let f = if channels == 3 { f64::from(*luma) } else { 1.0 };
                     for k in 0..terms {
                         source[k][y * w + x] += f * f64::from(a[k]);
                     }
