@@ -2,7 +2,7 @@
 //! dialogs, the preferences file and plugins. The rest of the viewer is target-independent and
 //! reaches these only through this module.
 //!
-//! On native targets ([`native`]) background work runs on threads; on `wasm32` the same calls
+//! On native targets (`platform/native.rs`) background work runs on threads; on `wasm32` the same calls
 //! run inline (the web build has no threads), and file access is left to the web entry point
 //! (`platform/web.rs`: bytes handed to [`crate::ViewerApp::open_bytes`]).
 
