@@ -32,7 +32,7 @@ fn text_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// Every `docs/NAME.md` named in `text`.
+/// Every document under docs/ (a `.md` file) named in `text`.
 fn cited_docs(text: &str) -> Vec<String> {
     let mut out = Vec::new();
     let mut rest = text;
@@ -59,7 +59,7 @@ fn every_cited_document_exists() {
     for file in files.iter().filter(|f| **f != this_file) {
         let Ok(text) = std::fs::read_to_string(file) else { continue };
         for doc in cited_docs(&text) {
-            // A document may also be cited relative to docs/ itself ("docs/x.md" from the README,
+            // A document may also be cited relative to docs/ itself (a repository-relative path from the README,
             // "x.md" between documents); the repository-relative form is what is checked here.
             if !root.join(&doc).is_file() {
                 missing.push(format!("{} cites {doc}", file.strip_prefix(&root).unwrap_or(file).display()));
