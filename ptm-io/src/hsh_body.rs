@@ -199,7 +199,7 @@ fn requantised_lrgb(map: &ReflectanceMap, terms: usize) -> UnitRgb<'static> {
     UnitRgb { terms, planes, scale, bias }
 }
 
-/// Writes the per-pixel interleaved body: rows top-down, each pixel R[terms] G[terms] B[terms].
+/// Writes the per-pixel interleaved body: rows top-down, each pixel `R[terms] G[terms] B[terms]`.
 pub(crate) fn write_interleaved(
     out: &mut dyn Write,
     planes: &[Cow<'_, [u8]>],

@@ -38,7 +38,7 @@ pub fn register_python(effect: Arc<dyn Effect>) -> Result<(), EffectError> {
     let mut effects = EFFECTS.write().unwrap_or_else(PoisonError::into_inner);
     let name = effect.info().name.clone();
     if effects.python.contains(&name) {
-        let mut fresh = EffectRegistry::new();
+        let mut fresh = EffectRegistry::empty();
         for e in effects.registry.iter().filter(|e| e.info().name != name) {
             fresh.register(Arc::clone(e))?;
         }

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use criterion::Criterion;
 use ptm_core::{Basis, FoldedWeights, Layout, Light, ReflectanceMap, synthetic};
 use ptm_plugin_template::expose_pixel;
-use ptm_transforms::kernels::{CHUNK, Scratch, Span, SpanKernel, pixels, render_spans};
+use ptm_transforms::bench_support::{CHUNK, Scratch, Span, SpanKernel, pixels, render_spans};
 use ptm_transforms::{
     Effect, EffectError, EffectInfo, EffectRegistry, Frame, Locality, ParamDesc, Params, Prepared, Region, Renderer,
     plugin_host,
@@ -137,7 +137,7 @@ struct Setup {
 impl Setup {
     fn new() -> Self {
         let map = Arc::new(synthetic::noise(1024, 1024, Basis::Ptm, Layout::Lrgb, 7).expect("generated map"));
-        let mut registry = EffectRegistry::new();
+        let mut registry = EffectRegistry::empty();
         plugin_host::load_into(&mut registry, &template_library()).expect("load the template plugin");
         let plugin_effect = registry.lookup("exposure").expect("exposure").clone();
         let builtin_effect: Arc<dyn Effect> = Arc::new(BuiltinExposure::new(plugin_effect.info()));

@@ -34,7 +34,7 @@ mod effect;
 pub mod effects;
 pub mod envmap;
 mod error;
-pub mod kernels;
+mod kernels;
 mod light_path;
 mod params;
 #[cfg(all(feature = "plugins", not(target_arch = "wasm32")))]
@@ -48,3 +48,10 @@ pub use light_path::LightPath;
 pub use params::{ParamDesc, ParamKind, ParamValue, Params};
 pub use registry::EffectRegistry;
 pub use renderer::Renderer;
+
+/// The span loops, for this crate's benchmarks (`benches/plugin_overhead.rs` times a plugin
+/// against the same loop shape): not part of the API, which is why the module is hidden.
+#[doc(hidden)]
+pub mod bench_support {
+    pub use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, pixels, render_spans};
+}

@@ -4,8 +4,9 @@ use std::sync::Arc;
 
 use crate::{Effect, EffectError};
 
-/// The effects available to a program: the built-ins, then any added (plugins).
-#[derive(Clone, Default)]
+/// The effects available to a program: the built-ins, then any added (plugins). As ptm-io's
+/// `Registry`: [`Default`] holds the built-ins, [`EffectRegistry::empty`] nothing.
+#[derive(Clone)]
 pub struct EffectRegistry {
     effects: Vec<Arc<dyn Effect>>,
 }
@@ -16,15 +17,21 @@ impl std::fmt::Debug for EffectRegistry {
     }
 }
 
+impl Default for EffectRegistry {
+    fn default() -> Self {
+        Self::with_builtins()
+    }
+}
+
 impl EffectRegistry {
-    /// An empty registry.
-    pub fn new() -> Self {
-        Self::default()
+    /// A registry with no effects.
+    pub fn empty() -> Self {
+        Self { effects: Vec::new() }
     }
 
     /// A registry holding every built-in effect, the default first.
     pub fn with_builtins() -> Self {
-        let mut r = Self::new();
+        let mut r = Self::empty();
         for e in crate::effects::builtins() {
             r.register(e).expect("built-in effect names are unique");
         }

@@ -302,7 +302,7 @@ mod tests {
         assert_eq!(s.params().get("ks"), Some(&ParamValue::Float(0.9)));
         assert!(!Arc::ptr_eq(s.effect(), EffectRegistry::with_builtins().get("specular").unwrap()));
         // The effect gone: the default takes over, and says so.
-        let mut only = EffectRegistry::new();
+        let mut only = EffectRegistry::empty();
         only.register(EffectRegistry::with_builtins().get("directional").unwrap().clone()).unwrap();
         assert!(s.set_registry(only).is_some_and(|m| m.contains("specular")));
         assert_eq!(s.effect().info().name, "directional");

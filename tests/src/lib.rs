@@ -30,16 +30,51 @@ pub fn ptm_fixtures() -> Vec<PathBuf> {
     out
 }
 
-/// The workspace's target directory (where cargo put this test binary).
+/// The profile directory of the workspace's target directory (`target/debug` or
+/// `target/release`, the profile this test binary was built in), where cargo puts binaries,
+/// examples and libraries. Asked of `cargo metadata` once, because the test binary itself may
+/// live elsewhere (a `build-dir` apart from the target directory).
 pub fn target_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("test binary path");
-    // target/<profile>/deps/integration-… → target/<profile>
-    exe.parent().and_then(Path::parent).expect("target profile directory").to_path_buf()
+    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test binary path");
+        // <build dir>/<profile>/deps/integration-… → <profile>
+        let profile = exe.parent().and_then(Path::parent).and_then(Path::file_name).expect("profile directory");
+        let output = Command::new(env!("CARGO"))
+            .args(["metadata", "--format-version", "1", "--no-deps"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .expect("run cargo metadata");
+        assert!(output.status.success(), "cargo metadata: {}", String::from_utf8_lossy(&output.stderr));
+        let metadata: serde_json::Value = serde_json::from_slice(&output.stdout).expect("cargo metadata's JSON");
+        let target = metadata["target_directory"].as_str().expect("cargo metadata names the target directory");
+        Path::new(target).join(profile)
+    })
+    .clone()
+}
+
+/// Whether this test binary was built in the release profile.
+fn release() -> bool {
+    target_dir().file_name().is_some_and(|n| n == "release")
+}
+
+/// Builds `target` (cargo's target selection, e.g. `["--bin", "ptm"]`) once per test process
+/// with the whole workspace's features (as `scripts/test.sh` built it, so that nothing compiles
+/// again: `-p PACKAGE` alone resolves other features and rebuilds the dependencies) in this
+/// test's profile, and returns `target_dir()/relative`.
+pub fn workspace_artifact(target: &[&str], relative: &str) -> PathBuf {
+    let mut cmd = Command::new(env!("CARGO"));
+    cmd.args(["build", "--quiet", "--workspace"]).args(target);
+    if release() {
+        cmd.arg("--release");
+    }
+    let status = cmd.status().expect("run cargo build");
+    assert!(status.success(), "cargo build {target:?} failed");
+    target_dir().join(relative)
 }
 
 /// Builds (once per test process) and returns the path of the `ptm` binary of this profile.
-/// `scripts/test.sh` has just built every target and names the binary in `PTM_TEST_BINARY`,
-/// because `cargo build -p ptm-cli` alone resolves other features and would build it again.
+/// `scripts/test.sh` has just built every binary and names it in `PTM_TEST_BINARY`.
 pub fn ptm_binary() -> PathBuf {
     static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     BUILT
@@ -49,16 +84,7 @@ pub fn ptm_binary() -> PathBuf {
             {
                 return prebuilt;
             }
-            let profile_dir = target_dir();
-            let release = profile_dir.file_name().is_some_and(|n| n == "release");
-            let mut cmd = Command::new(env!("CARGO"));
-            cmd.args(["build", "--quiet", "-p", "ptm-cli", "--bin", "ptm"]);
-            if release {
-                cmd.arg("--release");
-            }
-            let status = cmd.status().expect("run cargo build for the ptm binary");
-            assert!(status.success(), "cargo build -p ptm-cli failed");
-            profile_dir.join(format!("ptm{}", std::env::consts::EXE_SUFFIX))
+            workspace_artifact(&["--bin", "ptm"], &format!("ptm{}", std::env::consts::EXE_SUFFIX))
         })
         .clone()
 }

@@ -169,7 +169,7 @@ fn check(args: CheckArgs) -> Result<()> {
         plugin.effects.len()
     )?;
     let path = plugin.path.clone();
-    let mut listed = EffectRegistry::new();
+    let mut listed = EffectRegistry::empty();
     for effect in &plugin.effects {
         listed.register(Arc::clone(effect))?;
     }

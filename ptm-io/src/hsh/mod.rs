@@ -1,8 +1,8 @@
 //! RTIViewer's `.hsh` files (docs/formats.md §3.4): `#` comment lines, then a binary header of
 //! four little-endian int32 (width, height, bands, order), `order²` f32 minima and `order²` f32
-//! maxima, then the same body as `.rti` (rows top-down, each pixel R[terms] G[terms] B[terms]).
+//! maxima, then the same body as `.rti` (rows top-down, each pixel `R[terms] G[terms] B[terms]`).
 //! A value is min + byte / 255 · (max − min), so scale = max − min and bias = min in
-//! [`Quantisation::unit`] terms. RTIViewer ignores the band count and always reads three bands;
+//! [`Quantisation::unit`](ptm_core::Quantisation::unit) terms. RTIViewer ignores the band count and always reads three bands;
 //! so does this reader.
 //!
 //! `read.rs` holds the reader and `write.rs` the writer; the body they share with `.rti` is in

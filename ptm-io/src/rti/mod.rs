@@ -3,8 +3,8 @@
 //! The text header is `#` comment lines, then the RTI type (3 = HSH), `width height bands`, and
 //! `terms basis_type element_size`, with LF or CR/LF endings. Then come `terms` little-endian f32
 //! scales, `terms` f32 biases, and one byte per coefficient: rows top-down, each pixel
-//! R[terms] G[terms] B[terms]. A value is byte / 255 · scale + bias (on the 0..1 scale), which is
-//! [`Quantisation::unit`]. An XMP packet may follow the data; it is noted and skipped.
+//! `R[terms] G[terms] B[terms]`. A value is byte / 255 · scale + bias (on the 0..1 scale), which is
+//! [`Quantisation::unit`](ptm_core::Quantisation::unit). An XMP packet may follow the data; it is noted and skipped.
 //!
 //! Quirks followed because RTIViewer follows them: a term count of 1 or 2 is the order 2 or 3
 //! that some writers stored instead (4 and 9 terms); the basis type is not trusted (the data is

@@ -269,7 +269,7 @@ pub fn swap(
     {
         return Err(PluginError::NameTaken { path: library.to_path_buf(), name: taken.clone() });
     }
-    let mut swapped = EffectRegistry::new();
+    let mut swapped = EffectRegistry::empty();
     let mut placed = Vec::new();
     for effect in registry.iter() {
         let name = &effect.info().name;

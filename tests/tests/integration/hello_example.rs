@@ -3,18 +3,12 @@
 
 use std::process::Command;
 
-use ptm_tests::{fixture, run_ptm, target_dir};
+use ptm_tests::{fixture, run_ptm, workspace_artifact};
 
 #[test]
 fn hello_example_relights_a_ptm_into_a_png() {
-    let release = target_dir().file_name().is_some_and(|n| n == "release");
-    let mut build = Command::new(env!("CARGO"));
-    build.args(["build", "--quiet", "-p", "ptm-tests", "--example", "hello"]);
-    if release {
-        build.arg("--release");
-    }
-    assert!(build.status().expect("run cargo build").success(), "cargo build --example hello failed");
-    let example = target_dir().join("examples").join(format!("hello{}", std::env::consts::EXE_SUFFIX));
+    let example =
+        workspace_artifact(&["--example", "hello"], &format!("examples/hello{}", std::env::consts::EXE_SUFFIX));
 
     let dir = tempfile::tempdir().unwrap();
     let input = fixture("encoded-8x5/LRGB.ptm");
