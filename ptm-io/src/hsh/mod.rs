@@ -6,7 +6,7 @@
 //! so does this reader.
 //!
 //! `read.rs` holds the reader and `write.rs` the writer; the body they share with `.rti` is in
-//! [`crate::hsh_body`].
+//! `hsh_body` (crate-private).
 
 mod read;
 mod write;

@@ -11,7 +11,7 @@
 //! always per channel).
 //!
 //! `read.rs` holds the reader and `write.rs` the writer; the body they share with `.hsh` is in
-//! [`crate::hsh_body`].
+//! `hsh_body` (crate-private).
 
 mod read;
 mod write;

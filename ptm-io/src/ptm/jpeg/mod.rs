@@ -8,7 +8,7 @@
 //! samples. Decoded scanline 0 is the bottom image row; the model is top-down.
 //!
 //! The formats that no reader anywhere implements (JPEG-LS, the LUT formats, motion
-//! compensation) are refused with [`ReadErrorKind::Unsupported`] naming the reason.
+//! compensation) are refused with [`ReadErrorKind::Unsupported`](crate::ReadErrorKind::Unsupported) naming the reason.
 //!
 //! `read.rs` holds the reader (and the refusal of the formats nobody implements), `write.rs`
 //! the writer, `rebuild.rs` the prediction and side information that rebuild the planes.
