@@ -576,6 +576,12 @@ impl ReflectanceMap {
         self.normals.get().is_some()
     }
 
+    /// Drops the cached normals (they are computed again on next use): a benchmark measuring
+    /// each effect from a freshly opened map, or a host short of memory.
+    pub fn forget_normals(&mut self) {
+        self.normals.take();
+    }
+
     /// Row-major index of (x, y).
     #[inline]
     pub fn index(&self, x: u32, y: u32) -> usize {

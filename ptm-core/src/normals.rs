@@ -56,14 +56,25 @@ impl NormalMap {
     /// it). The results agree with [`NormalMap::compute_reference`] within 0.5° on every pixel
     /// (tested on real files, generated maps and random bytes).
     pub fn compute(map: &ReflectanceMap) -> Self {
-        let (width, height) = (map.width(), map.height());
-        let n = map.pixel_count();
+        let planes = Self::compute_rows(map, 0..map.height());
+        Self { width: map.width(), height: map.height(), planes }
+    }
+
+    /// The normals of rows `rows` only, as the three Q15 planes of those rows (row-major, the
+    /// first row first): the same solver and the same values as [`NormalMap::compute`], for a
+    /// caller that streams the normals through its own work instead of caching them whole on
+    /// the map (normal-usm on a map whose normals are not cached yet).
+    pub fn compute_rows(map: &ReflectanceMap, rows: std::ops::Range<u32>) -> [Vec<i16>; 3] {
+        let width = map.width() as usize;
+        let rows = rows.start.min(map.height()) as usize..rows.end.min(map.height()) as usize;
+        let n = rows.len() * width;
+        let first = rows.start * width;
         let mut planes = [vec![0i16; n], vec![0i16; n], vec![0i16; n]];
         let solver = BlockSolver::new(map);
         let [px, py, pz] = &mut planes;
         type BandPlanes<'p> = ((&'p mut [i16], &'p mut [i16]), &'p mut [i16]);
         let do_band = |(b, ((bx, by), bz)): (usize, BandPlanes<'_>)| {
-            BandRun { solver: &solver, start: b * BAND, out: [bx, by, bz] }.run();
+            BandRun { solver: &solver, start: first + b * BAND, out: [bx, by, bz] }.run();
         };
         #[cfg(feature = "parallel")]
         {
@@ -76,7 +87,7 @@ impl NormalMap {
         }
         #[cfg(not(feature = "parallel"))]
         px.chunks_mut(BAND).zip(py.chunks_mut(BAND)).zip(pz.chunks_mut(BAND)).enumerate().for_each(do_band);
-        Self { width, height, planes }
+        planes
     }
 
     /// The normals by the reference solver, one pixel at a time in double precision, with the
@@ -659,6 +670,22 @@ fn mat_vec(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rows_computed_alone_are_the_rows_of_the_whole_map() {
+        for basis in [Basis::Ptm, Basis::Hsh { order: 3 }] {
+            let (w, h) = (67usize, 41u32);
+            let map = crate::synthetic::noise(w as u32, h, basis, crate::Layout::Lrgb, 3).unwrap();
+            let whole = NormalMap::compute(&map);
+            for rows in [0..h, 5..6, 17..40, 40..41] {
+                let part = NormalMap::compute_rows(&map, rows.clone());
+                let span = rows.start as usize * w..rows.end as usize * w;
+                for (p, all) in part.iter().zip(whole.planes()) {
+                    assert!(p[..] == all[span.clone()], "{basis:?} rows {rows:?}");
+                }
+            }
+        }
+    }
 
     /// The angle between two vectors of any length (quantised normals are not exactly unit).
     fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {

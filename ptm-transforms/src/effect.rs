@@ -36,6 +36,15 @@ pub struct EffectInfo {
     pub locality: Locality,
 }
 
+impl EffectInfo {
+    /// The control named `name`, under its current name or a name it had before
+    /// ([`Params::RENAMED`]).
+    pub fn param(&self, name: &str) -> Option<&ParamDesc> {
+        let name = Params::current_name(&self.name, name);
+        self.params.iter().find(|d| d.name == name)
+    }
+}
+
 /// The part of the map to render, and at what resolution.
 ///
 /// Output pixel (i, j) shows map pixel (x + i·step, y + j·step); the output is

@@ -105,6 +105,23 @@ pub enum EffectError {
         /// What went wrong, naming the resource.
         message: String,
     },
+    /// The preparation would need more memory than may be used (`crate::memory`): refused
+    /// before allocating.
+    #[error(
+        "effect '{effect}' needs {needed} for its {what}, more than the {limit} that may be used; free memory, \
+         use a smaller map or region, or set the limit with {}=BYTES",
+        crate::memory::LIMIT_VARIABLE
+    )]
+    OutOfMemory {
+        /// The effect.
+        effect: String,
+        /// What the memory is for.
+        what: String,
+        /// The bytes needed, as text.
+        needed: String,
+        /// The limit, as text.
+        limit: String,
+    },
     /// The effect reported a failure of its own (plugins use this).
     #[error("effect '{effect}' failed: {message}")]
     Failed {

@@ -32,15 +32,16 @@ pub mod blur;
 pub mod colour_map;
 mod effect;
 pub mod effects;
-pub mod envmap;
 mod error;
 pub mod kernels;
 mod light_path;
+pub mod memory;
 mod params;
 #[cfg(all(feature = "plugins", not(target_arch = "wasm32")))]
 pub mod plugin_host;
 mod registry;
 mod renderer;
+pub mod sphere_map;
 
 pub use effect::{Effect, EffectInfo, Frame, Locality, Prepared, Region};
 pub use error::EffectError;

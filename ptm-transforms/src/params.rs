@@ -259,6 +259,18 @@ impl std::fmt::Display for ParamValue {
 pub struct Params(BTreeMap<String, ParamValue>);
 
 impl Params {
+    /// Parameters that were renamed, as (effect, old name, new name): saved view states and
+    /// command lines may still carry the old names, which [`Params::resolve`] and
+    /// [`crate::EffectInfo::param`] accept. (Each name had named two things: the environment
+    /// effect and its choice of scene; the effect and normal-usm's fill light.)
+    pub const RENAMED: &[(&str, &str, &str)] =
+        &[("environment", "environment", "scene"), ("normal-usm", "environment", "fill")];
+
+    /// The current name of parameter `name` of `effect` (itself unless it was renamed).
+    pub fn current_name<'a>(effect: &str, name: &'a str) -> &'a str {
+        Self::RENAMED.iter().find(|(e, old, _)| *e == effect && *old == name).map_or(name, |(_, _, new)| new)
+    }
+
     /// Every parameter at its default.
     pub fn defaults(descs: &[ParamDesc]) -> Self {
         Self(descs.iter().map(|d| (d.name.clone(), d.default.clone())).collect())
@@ -267,6 +279,12 @@ impl Params {
     /// Completes `given` with defaults and checks every value against its descriptor; names
     /// that the effect does not have are an error.
     pub fn resolve(effect: &str, descs: &[ParamDesc], given: &Params) -> Result<Self, EffectError> {
+        let renamed = given.0.keys().any(|k| Self::current_name(effect, k) != k.as_str());
+        let given = &if renamed {
+            Self(given.0.iter().map(|(k, v)| (Self::current_name(effect, k).to_owned(), v.clone())).collect())
+        } else {
+            given.clone()
+        };
         if let Some(unknown) = given.0.keys().find(|k| !descs.iter().any(|d| &d.name == *k)) {
             return Err(EffectError::UnknownParam {
                 effect: effect.to_owned(),

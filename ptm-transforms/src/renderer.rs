@@ -88,6 +88,12 @@ impl std::fmt::Debug for Renderer {
 }
 
 impl Renderer {
+    /// Drops every kept preparation (a renderer still alive keeps its own): for a benchmark
+    /// measuring each effect's memory alone, or a host short of memory.
+    pub fn release_kept() {
+        PREPARED.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clear();
+    }
+
     /// Checks that the effect supports the map, completes and checks the parameters, and runs
     /// the effect's preparation, or reuses the one made for the same effect, map and parameters
     /// if it is still kept (the module documentation says which are).

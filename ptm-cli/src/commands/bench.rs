@@ -1,6 +1,8 @@
 //! `ptm bench [FILE] [--size N] [--layout L] [--basis B] [--threads T]`: times the normal
 //! solver and every effect, and compares them with a streaming baseline measured in the same
-//! run.
+//! run; and measures each effect's peak heap (preparation and frames) with a counting
+//! allocator, in MB and as a multiple of the map's coefficient bytes plus the output buffer
+//! (docs/safety.md states the targets).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -11,6 +13,15 @@ use ptm_core::{Basis, Layout, NormalMap, ReflectanceMap};
 use ptm_transforms::{EffectRegistry, Frame, LightPath, Params, Region, Renderer, baseline};
 
 use crate::outln;
+
+/// The heap of the `ptm` binary, counted: every allocation adds its size and every release
+/// takes it off, so the peak between two resets is what a step of the bench held at most.
+/// Two relaxed atomic operations per allocation; the pixel loops do not allocate.
+#[global_allocator]
+static HEAP: peak_alloc::PeakAlloc = peak_alloc::PeakAlloc;
+
+/// Bytes per MB in the table (decimal, as the map sizes in the docs).
+const MB: f64 = 1e6;
 
 /// Arguments of `ptm bench`.
 #[derive(clap::Args)]
@@ -57,10 +68,10 @@ pub fn run(args: Args) -> Result<()> {
             ptm_core::synthetic::noise(args.size, args.size, basis, layout, 7)?
         }
     };
-    let map = Arc::new(map);
+    let mut map = Arc::new(map);
     let min_time = Duration::from_secs_f64(args.seconds.clamp(0.01, 600.0));
     let registry = args.plugins.registry()?;
-    args.threads.install(|| table(&registry, &map, min_time, args.only.as_deref(), rayon::current_num_threads()))
+    args.threads.install(|| table(&registry, &mut map, min_time, args.only.as_deref(), rayon::current_num_threads()))
 }
 
 /// Frame times of one effect (or the baseline): run at least `min_time` and 3 frames.
@@ -79,13 +90,15 @@ fn time_frames(min_time: Duration, mut frame: impl FnMut(usize) -> Result<()>) -
 
 fn table(
     registry: &EffectRegistry,
-    map: &Arc<ReflectanceMap>,
+    map: &mut Arc<ReflectanceMap>,
     min_time: Duration,
     only: Option<&str>,
     threads: usize,
 ) -> Result<()> {
     let pixels = map.pixel_count() as f64;
     let bytes = baseline::bytes_per_pixel(map);
+    // The map's own pixel data (coefficients and colour), before any normals are cached.
+    let coefficient_bytes: usize = map.planes().iter().chain(map.albedo()).map(Vec::len).sum();
     outln!(
         "{} × {} {} {} map, {} thread(s); median frame of ≥ {:.1} s each",
         map.width(),
@@ -96,41 +109,62 @@ fn table(
         min_time.as_secs_f64()
     );
     let mut out = vec![0u8; map.pixel_count() * 4];
+    let own = (coefficient_bytes + out.len()) as f64;
+    outln!(
+        "peak: heap during preparation and frames, map and output included; × (map + out) is over the map's {:.1} MB \
+         of coefficients plus the {:.1} MB output (target ≤ {:.2}, i.e. 2 × map + out)",
+        coefficient_bytes as f64 / MB,
+        out.len() as f64 / MB,
+        (2 * coefficient_bytes + out.len()) as f64 / own,
+    );
+    let mut run_peak = 0usize;
+    // Starts the measurement of one row: the peak so far is kept for the run, then reset.
+    let mut start_peak = || {
+        run_peak = run_peak.max(HEAP.peak_usage());
+        HEAP.reset_peak_usage();
+    };
+    start_peak();
     let base = time_frames(min_time, |_| {
         baseline::stream(map, &mut out);
         Ok(())
     })?;
+    let base_peak = HEAP.peak_usage();
     let base_median = median(&base);
     outln!(
-        "{:<22} {:>10} {:>10} {:>10} {:>13} {:>11}",
+        "{:<22} {:>10} {:>10} {:>10} {:>13} {:>11} {:>9} {:>12}",
         "effect",
         "Mpixel/s",
         "ms/frame",
         "× baseline",
         "× directional",
-        "prepare ms"
+        "prepare ms",
+        "peak MB",
+        "× (map + out)"
     );
-    let row = |name: &str, times: &[f64], directional: Option<f64>, prepare: Option<f64>| {
+    let row = |name: &str, times: &[f64], directional: Option<f64>, prepare: Option<f64>, peak: usize| {
         let m = median(times);
         outln!(
-            "{:<22} {:>10.1} {:>10.2} {:>10.2} {:>13} {:>11}",
+            "{:<22} {:>10.1} {:>10.2} {:>10.2} {:>13} {:>11} {:>9.1} {:>12.2}",
             name,
             pixels / m / 1e6,
             m * 1e3,
             base_median / m,
             directional.map_or("".to_owned(), |d| format!("{:.2}", m / d)),
             prepare.map_or("".to_owned(), |p| format!("{:.0}", p * 1e3)),
+            peak as f64 / MB,
+            peak as f64 / own,
         );
     };
-    row(&format!("baseline ({bytes} B/px)"), &base, None, None);
+    row(&format!("baseline ({bytes} B/px)"), &base, None, None, base_peak);
     // The normals are computed once per map and cached on it: this is the preparation that
     // specular, environment, diffuse gain, normal-usm and the normals view share.
     if only.is_none_or(|o| "normals (prepare)".contains(o)) {
+        start_peak();
         let times = time_frames(min_time, |_| {
             std::hint::black_box(NormalMap::compute(map));
             Ok(())
         })?;
-        row("normals (prepare)", &times, None, Some(median(&times)));
+        row("normals (prepare)", &times, None, Some(median(&times)), HEAP.peak_usage());
     }
     let path = LightPath::lissajous_seed();
     let region = Region::full(map);
@@ -144,6 +178,13 @@ fn table(
             outln!("{:<22} (skipped: {why})", info.name);
             continue;
         }
+        // Each effect starts from the map as opened: no preparation of an earlier effect kept
+        // and no normals cached, so its prepare time and its peak are its own.
+        Renderer::release_kept();
+        if let Some(map) = Arc::get_mut(map) {
+            map.forget_normals();
+        }
+        start_peak();
         let t = Instant::now();
         let renderer = Renderer::new(Arc::clone(effect), Arc::clone(map), &Params::default())?;
         let prepare = t.elapsed().as_secs_f64();
@@ -152,13 +193,21 @@ fn table(
             renderer.render_into(&frame, &mut out)?;
             Ok(())
         })?;
+        let peak = HEAP.peak_usage();
+        drop(renderer);
         if info.name == "directional" {
             directional = Some(median(&times));
         }
         if only.is_none_or(|o| info.name.contains(o)) {
-            row(&info.name, &times, directional, Some(prepare));
+            row(&info.name, &times, directional, Some(prepare), peak);
         }
     }
+    start_peak();
+    outln!(
+        "whole run: peak {:.1} MB = {:.2} × the map's coefficient bytes (target ≤ 2.5 ×)",
+        run_peak as f64 / MB,
+        run_peak as f64 / coefficient_bytes as f64
+    );
     Ok(())
 }
 

@@ -45,7 +45,7 @@ pub struct Args {
     threads: super::ThreadArgs,
     /// The memory the photographs and the fit may use, in bytes (suffixes K, M, G, T and KiB,
     /// MiB, GiB, TiB); default: 80% of the memory available now.
-    #[arg(long, value_parser = parse_bytes, value_name = "BYTES")]
+    #[arg(long, value_parser = ptm_transforms::memory::parse_bytes, value_name = "BYTES")]
     memory: Option<u64>,
     /// Photographs to leave out of the fit, by name or 1-based position in the light file
     /// (comma-separated or repeated); the report gives the error on them.
@@ -85,36 +85,6 @@ fn parse_basis(text: &str) -> Result<Basis, String> {
             .ok_or_else(|| format!("'{text}': HSH orders are hsh1 to hsh4")),
         _ => Err(format!("'{text}' is not a basis: use ptm, hsh2 or hsh3")),
     }
-}
-
-/// Parses a byte count such as `600M`, `2.5G` or `1GiB`.
-fn parse_bytes(text: &str) -> Result<u64, String> {
-    let t = text.trim();
-    let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
-    let (number, unit) = t.split_at(split);
-    let factor: f64 = match unit.trim().to_ascii_lowercase().as_str() {
-        "" | "b" => 1.0,
-        "k" | "kb" => 1e3,
-        "m" | "mb" => 1e6,
-        "g" | "gb" => 1e9,
-        "t" | "tb" => 1e12,
-        "kib" => 1024.0,
-        "mib" => 1024f64.powi(2),
-        "gib" => 1024f64.powi(3),
-        "tib" => 1024f64.powi(4),
-        _ => return Err(format!("'{text}': expected bytes such as 600M, 2G or 1GiB")),
-    };
-    let value: f64 = number.parse().map_err(|_| format!("'{text}': expected bytes such as 600M, 2G or 1GiB"))?;
-    Ok((value * factor) as u64)
-}
-
-/// 80% of MemAvailable (Linux); without /proc/meminfo, no limit.
-fn default_memory() -> u64 {
-    let available = std::fs::read_to_string("/proc/meminfo").ok().and_then(|text| {
-        let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-        line.split_whitespace().nth(1)?.parse::<u64>().ok()
-    });
-    available.map_or(u64::MAX, |kib| kib * 1024 / 5 * 4)
 }
 
 /// The colour layout a format holds, and whether it fits the basis.
@@ -183,7 +153,7 @@ fn fit_and_write(args: &Args) -> Result<()> {
         loading.set_length(total);
         loading.set_position(done);
     };
-    let memory = args.memory.unwrap_or_else(default_memory);
+    let memory = args.memory.unwrap_or_else(ptm_transforms::memory::available);
     let capture = Capture::load_within(&args.lights, memory, Some(&report_loading))?;
     loading.finish_and_clear();
     for w in capture.warnings() {
@@ -282,19 +252,5 @@ fn print_gap(report: &QualityReport, ceiling: &QualityReport) {
                 best.psnr - ours.psnr
             );
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn byte_counts() {
-        assert_eq!(parse_bytes("600M"), Ok(600_000_000));
-        assert_eq!(parse_bytes("1GiB"), Ok(1 << 30));
-        assert_eq!(parse_bytes("2.5 G"), Ok(2_500_000_000));
-        assert_eq!(parse_bytes("123"), Ok(123));
-        assert!(parse_bytes("lots").is_err() && parse_bytes("5 parsecs").is_err());
     }
 }

@@ -56,12 +56,10 @@ pub fn parse_params(registry: &EffectRegistry, effect: &str, pairs: &[String]) -
     let mut params = Params::default();
     for pair in pairs {
         let (key, value) = pair.split_once('=').with_context(|| format!("--param takes KEY=VALUE, found '{pair}'"))?;
-        let desc = info.params.iter().find(|d| d.name == key.trim()).ok_or_else(|| {
-            ptm_transforms::EffectError::UnknownParam {
-                effect: info.name.clone(),
-                name: key.trim().to_owned(),
-                known: info.params.iter().map(|d| d.name.clone()).collect(),
-            }
+        let desc = info.param(key.trim()).ok_or_else(|| ptm_transforms::EffectError::UnknownParam {
+            effect: info.name.clone(),
+            name: key.trim().to_owned(),
+            known: info.params.iter().map(|d| d.name.clone()).collect(),
         })?;
         params.set(desc.name.clone(), desc.parse(&info.name, value)?);
     }

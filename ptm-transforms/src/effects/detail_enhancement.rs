@@ -28,7 +28,7 @@ use std::sync::{Arc, Mutex};
 
 use ptm_core::{Layout, Light, MAX_TERMS, ReflectanceMap};
 
-use super::highpass::LUMA;
+use super::usm::LUMA;
 use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, render_spans};
 use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared, blur};
 

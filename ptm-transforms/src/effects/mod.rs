@@ -4,19 +4,16 @@ use std::sync::Arc;
 
 use crate::Effect;
 
-mod coefficient_usm;
 mod detail_enhancement;
 mod diffuse_gain;
 mod directional;
-mod envmap;
-mod highpass;
-mod image_usm;
-mod luminance_usm;
+mod environment;
 mod normal_usm;
 mod normals;
 mod point_light;
 pub mod shared;
 mod specular;
+mod usm;
 
 /// Every built-in effect, the default (directional light) first.
 pub fn builtins() -> Vec<Arc<dyn Effect>> {
@@ -25,12 +22,12 @@ pub fn builtins() -> Vec<Arc<dyn Effect>> {
         Arc::new(specular::Specular::new()),
         Arc::new(diffuse_gain::DiffuseGain::new()),
         Arc::new(point_light::PointLight::new()),
-        Arc::new(envmap::EnvironmentMap::new()),
+        Arc::new(environment::EnvironmentMap::new()),
         Arc::new(normals::Normals::new()),
         Arc::new(normal_usm::NormalUsm::new()),
-        Arc::new(image_usm::ImageUsm::new()),
-        Arc::new(luminance_usm::LuminanceUsm::new()),
-        Arc::new(coefficient_usm::CoefficientUsm::new()),
+        Arc::new(usm::Usm::new(usm::Source::Image)),
+        Arc::new(usm::Usm::new(usm::Source::Luminance)),
+        Arc::new(usm::Usm::new(usm::Source::Coefficients)),
         Arc::new(detail_enhancement::DetailEnhancement::new()),
     ]
 }

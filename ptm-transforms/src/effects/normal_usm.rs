@@ -1,18 +1,20 @@
 //! Normal unsharp masking: sharpens the recovered normals and shades with them (RTIViewer's
 //! `normalenhanc.cpp`, docs/peer-viewers.md §3.5).
 
+use std::borrow::Cow;
 use std::ops::Range;
 use std::sync::Arc;
 
-use ptm_core::{FoldedWeights, NORMAL_ONE, ReflectanceMap};
+use ptm_core::{FoldedWeights, NORMAL_ONE, NormalMap, ReflectanceMap};
 
-use super::highpass::{GAIN, RADIUS, usm_params};
-use super::shared::{ambient_param, lit_weights};
+use super::shared::{KD, ambient_param, lit_weights};
+use super::usm::{GAIN, RADIUS, usm_params};
+use crate::blur::BoxStream;
 use crate::kernels::{CHUNK, PerPixel, Scratch, Span, SpanKernel, read_normals, render_spans};
-use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared, blur};
+use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared, memory};
 
-const KD: &str = "kd";
-const ENVIRONMENT: &str = "environment";
+/// Light from all around (RTIViewer calls it the environment term; `environment` here before).
+const FILL: &str = "fill";
 
 /// n_s = normalise(blur(n)), n_e = normalise(n + g·(n − n_s)) (precomputed), then per frame
 /// d = (k_d · clamp(n_e·l, 0, 1) + env) / (k_d + env) multiplies the PTM lighting.
@@ -34,8 +36,8 @@ impl NormalUsm {
             1.0,
         ));
         params.push(ParamDesc::float(
-            ENVIRONMENT,
-            "Environment",
+            FILL,
+            "Fill light",
             "Light from all around that the sharpened shading does not change.",
             0.1,
             2.0,
@@ -62,25 +64,78 @@ impl Effect for NormalUsm {
 
     fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
         let (w, h) = (map.width() as usize, map.height() as usize);
-        let planes = map.normals().planes();
-        let normal: [Vec<f32>; 3] = planes.map(|p| p.iter().map(|&v| f32::from(v) / NORMAL_ONE).collect());
-        let smooth = normal.clone().map(|mut p| {
-            blur::box_blur(&mut p, w, h, params.int(RADIUS).max(1) as usize, 5);
-            p
-        });
+        let radius = params.int(RADIUS).max(1) as usize;
+        // Rows per step: at least the blur's lag, so that a row comes out of the blur while its
+        // band or the one before is at hand.
+        let band_rows = (PASSES * radius + 1).max(64);
+        let per_step =
+            3 * (BoxStream::bytes_for(w, radius, PASSES) + 2 * band_rows * w * 4) + 2 * 3 * band_rows * w * 2;
+        memory::check(&self.info.name, "sharpened normals", (w * h * 6 + per_step) as u64)?;
+        // Normals already cached on the map are used; otherwise they are computed a band at a
+        // time and not kept, so that the preparation never holds both whole sets of normals.
+        let cached = map.has_normals().then(|| map.normals().planes());
+        let normals_of = |rows: Range<usize>| -> [Cow<'_, [i16]>; 3] {
+            match cached {
+                Some(planes) => planes.map(|p| Cow::Borrowed(&p[rows.start * w..rows.end * w])),
+                None => NormalMap::compute_rows(map, rows.start as u32..rows.end as u32).map(Cow::Owned),
+            }
+        };
         let g = params.float(GAIN);
         let mut sharp = [vec![0i16; w * h], vec![0i16; w * h], vec![0i16; w * h]];
-        for i in 0..w * h {
-            let n = [normal[0][i], normal[1][i], normal[2][i]];
-            let s = unit([smooth[0][i], smooth[1][i], smooth[2][i]]);
-            let e = unit([0, 1, 2].map(|c| n[c] + g * (n[c] - s[c])));
-            for c in 0..3 {
-                sharp[c][i] = (e[c] * NORMAL_ONE).round() as i16;
+        // The three normal planes stream through their blurs (in parallel, a band of rows at a
+        // time); each smoothed row meets its normal row as it comes out, so no float plane is
+        // ever held whole.
+        let mut streams: [BoxStream; 3] = std::array::from_fn(|_| BoxStream::new(w, h, radius, PASSES));
+        let mut smooth: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(band_rows * w));
+        let mut previous: Option<(usize, [Cow<'_, [i16]>; 3])> = None;
+        let mut first = 0;
+        for start in (0..h).step_by(band_rows) {
+            let rows = start..(start + band_rows).min(h);
+            let band = normals_of(rows.clone());
+            let blur_band = |(stream, (plane, out)): (&mut BoxStream, (&[i16], &mut Vec<f32>))| {
+                out.clear();
+                let mut row = vec![0.0f32; w];
+                for y in 0..rows.len() {
+                    for (r, &v) in row.iter_mut().zip(&plane[y * w..(y + 1) * w]) {
+                        *r = f32::from(v) / NORMAL_ONE;
+                    }
+                    stream.push(&row, &mut |_, blurred| out.extend_from_slice(blurred));
+                }
+            };
+            let jobs = streams.iter_mut().zip(band.iter().map(|p| &p[..]).zip(smooth.iter_mut()));
+            #[cfg(feature = "parallel")]
+            {
+                use rayon::prelude::*;
+                jobs.collect::<Vec<_>>().into_par_iter().for_each(blur_band);
             }
+            #[cfg(not(feature = "parallel"))]
+            jobs.for_each(blur_band);
+            // Every stream let out the same rows: `first` onwards.
+            let done = smooth[0].len() / w.max(1);
+            for (r, j) in (first..first + done).enumerate() {
+                let (normals, row) = match &previous {
+                    Some((p, planes)) if j < start => (planes, j - p),
+                    _ => (&band, j - start),
+                };
+                for x in 0..w {
+                    let (i, o) = (row * w + x, r * w + x);
+                    let n = [0, 1, 2].map(|c| f32::from(normals[c][i]) / NORMAL_ONE);
+                    let s = unit([smooth[0][o], smooth[1][o], smooth[2][o]]);
+                    let e = unit([0, 1, 2].map(|c| n[c] + g * (n[c] - s[c])));
+                    for c in 0..3 {
+                        sharp[c][j * w + x] = (e[c] * NORMAL_ONE).round() as i16;
+                    }
+                }
+            }
+            first += done;
+            previous = Some((start, band));
         }
         Ok(Box::new(PreparedNormalUsm { map: Arc::clone(map), params: params.clone(), sharp }))
     }
 }
+
+/// Box passes of the normals' blur (RTIViewer's five).
+const PASSES: usize = 5;
 
 fn unit([x, y, z]: [f32; 3]) -> [f32; 3] {
     let len = (x * x + y * y + z * z).sqrt();
@@ -96,7 +151,7 @@ struct PreparedNormalUsm {
 impl Prepared for PreparedNormalUsm {
     fn render(&self, frame: &Frame, rows: Range<u32>, out: &mut [u8]) -> Result<(), EffectError> {
         let map = &*self.map;
-        let (kd, env) = (self.params.float(KD), self.params.float(ENVIRONMENT));
+        let (kd, env) = (self.params.float(KD), self.params.float(FILL));
         let kernel = NormalUsmKernel {
             map,
             weights: lit_weights(map, frame.light, &self.params),

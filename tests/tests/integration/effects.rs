@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use ptm_core::{Basis, Layout, Light, ReflectanceMap, synthetic};
-use ptm_transforms::envmap::{Pyramid, SphereMap, generated_pyramid, sphere_coordinates};
+use ptm_transforms::sphere_map::{Pyramid, SphereMap, generated_pyramid, sphere_coordinates};
 use ptm_transforms::{EffectRegistry, Frame, ParamKind, ParamValue, Params, Region, Renderer};
 
 const LUMA: [f32; 3] = [0.299, 0.587, 0.114];
@@ -622,4 +622,39 @@ mod cli {
         assert!(e.contains("takes no image"), "{e}");
         assert!(!e.contains("panicked"), "{e}");
     }
+}
+
+/// The parameters renamed so that one name means one thing (`environment` was an effect, its
+/// choice of scene and normal-usm's fill light) keep their old names working, for saved view
+/// states and command lines: the old name gives the same pixels as the new one.
+#[test]
+fn renamed_parameters_accept_their_old_names() {
+    let registry = EffectRegistry::with_builtins();
+    let map = surface_map();
+    for (effect, old, new, value) in [
+        ("environment", "environment", "scene", ParamValue::Choice("studio".into())),
+        ("normal-usm", "environment", "fill", ParamValue::Float(1.3)),
+    ] {
+        let info = registry.lookup(effect).unwrap().info();
+        assert_eq!(info.param(old).map(|d| d.name.as_str()), Some(new));
+        assert!(info.params.iter().all(|d| d.name != old), "{effect} still has a parameter '{old}'");
+        let by_old = render(effect, &map, &with(&[(old, value.clone())]), Light::new(0.3, 0.2));
+        let by_new = render(effect, &map, &with(&[(new, value.clone())]), Light::new(0.3, 0.2));
+        let default = render(effect, &map, &Params::default(), Light::new(0.3, 0.2));
+        assert_eq!(by_old, by_new, "{effect}");
+        assert_ne!(by_old, default, "{effect}: the value was not used");
+    }
+    let out = std::env::temp_dir().join(format!("ptm-renamed-{}.png", std::process::id()));
+    let result = ptm_tests::run_ptm([
+        "render".as_ref(),
+        ptm_tests::fixture("encoded-8x5/LRGB.ptm").as_os_str(),
+        "--effect".as_ref(),
+        "normal-usm".as_ref(),
+        "--param".as_ref(),
+        "environment=0.7".as_ref(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
+    let _ = std::fs::remove_file(&out);
+    assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
 }

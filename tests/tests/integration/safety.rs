@@ -304,3 +304,35 @@ fn thread_counts_are_capped() {
         assert!(err.contains("100000") && err.contains("1..=256"), "{command}: {err}");
     }
 }
+
+/// An effect whose preparation would need more memory than may be used refuses before
+/// allocating, naming the figure and the limit, and writes nothing (the limit set here by
+/// `PTM_MEMORY_LIMIT`; by default 80 % of the memory available). The 16384² case is a unit
+/// test on the figure from the dimensions (`effects::usm`): no such map is built.
+#[test]
+fn an_effect_past_the_memory_limit_is_refused_before_allocating() {
+    let (dir, coin) = with_coin();
+    let out = dir.path().join("out.png");
+    for effect in ["coefficient-usm", "image-usm", "normal-usm", "environment"] {
+        let result = Command::new(ptm_binary())
+            .args(["render".as_ref(), coin.as_os_str(), "--effect".as_ref(), effect.as_ref(), "-o".as_ref()])
+            .arg(&out)
+            .env("PTM_MEMORY_LIMIT", "100")
+            .output()
+            .unwrap();
+        let text = stderr(&result);
+        assert_eq!(result.status.code(), Some(1), "{effect}: {text}");
+        assert!(text.contains(effect) && text.contains("needs") && text.contains("100 B"), "{effect}: {text}");
+        assert!(text.contains("PTM_MEMORY_LIMIT"), "{text}");
+        assert!(!out.exists(), "{effect} wrote its output");
+    }
+    // Within the limit the same renders work.
+    let result = Command::new(ptm_binary())
+        .args(["render".as_ref(), coin.as_os_str(), "--effect".as_ref(), "coefficient-usm".as_ref(), "-o".as_ref()])
+        .arg(&out)
+        .env("PTM_MEMORY_LIMIT", "1G")
+        .output()
+        .unwrap();
+    assert!(result.status.success(), "{}", stderr(&result));
+    assert!(out.exists());
+}

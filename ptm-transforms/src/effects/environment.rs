@@ -7,10 +7,10 @@ use ptm_core::ReflectanceMap;
 
 use super::shared::{Phong, ambient_param, phong_params};
 use super::specular::PhongPrepared;
-use crate::envmap::{GENERATED, Pyramid, generated_pyramid, sphere_coordinates};
-use crate::{Effect, EffectError, EffectInfo, Locality, ParamDesc, Params, Prepared};
+use crate::sphere_map::{GENERATED, Pyramid, generated_pyramid, sphere_coordinates};
+use crate::{Effect, EffectError, EffectInfo, Locality, ParamDesc, Params, Prepared, memory};
 
-const ENVIRONMENT: &str = "environment";
+const SCENE: &str = "scene";
 const IMAGE: &str = "image";
 const REFLECTANCE: &str = "reflectance";
 const ROTATION: &str = "rotation";
@@ -30,7 +30,13 @@ impl EnvironmentMap {
         let mut params = vec![ambient_param()];
         params.extend(phong_params(0.8, 0.4, 30.0));
         params.extend([
-            ParamDesc::choice(ENVIRONMENT, "Environment", "A generated environment map.", &GENERATED, 0),
+            ParamDesc::choice(
+                SCENE,
+                "Scene",
+                "A generated environment map (called `environment` before).",
+                &GENERATED,
+                0,
+            ),
             ParamDesc::path(IMAGE, "Image", "A sphere-map image (PNG or JPEG) to use instead of the generated ones."),
             ParamDesc::float(
                 REFLECTANCE,
@@ -80,12 +86,15 @@ impl Effect for EnvironmentMap {
     }
 
     fn prepare(&self, map: &Arc<ReflectanceMap>, params: &Params) -> Result<Box<dyn Prepared>, EffectError> {
+        // Three colour bytes per pixel, and the normals (six bytes) unless they are cached.
+        let per_pixel = if map.has_normals() { 3 } else { 9 };
+        memory::check(&self.info.name, "environment colours and normals", (map.pixel_count() * per_pixel) as u64)?;
         let path = params.text(IMAGE);
         let loaded;
         let pyramid: &Pyramid = if path.is_empty() {
-            generated_pyramid(params.text(ENVIRONMENT)).ok_or_else(|| EffectError::Resource {
+            generated_pyramid(params.text(SCENE)).ok_or_else(|| EffectError::Resource {
                 effect: self.info.name.clone(),
-                message: format!("no generated environment map '{}'", params.text(ENVIRONMENT)),
+                message: format!("no generated environment map '{}'", params.text(SCENE)),
             })?
         } else {
             loaded = Pyramid::new(load(&self.info.name, path)?);
@@ -102,13 +111,13 @@ impl Effect for EnvironmentMap {
 }
 
 #[cfg(feature = "image-files")]
-fn load(effect: &str, path: &str) -> Result<crate::envmap::SphereMap, EffectError> {
-    crate::envmap::SphereMap::from_file(std::path::Path::new(path))
+fn load(effect: &str, path: &str) -> Result<crate::sphere_map::SphereMap, EffectError> {
+    crate::sphere_map::SphereMap::from_file(std::path::Path::new(path))
         .map_err(|message| EffectError::Resource { effect: effect.to_owned(), message })
 }
 
 #[cfg(not(feature = "image-files"))]
-fn load(effect: &str, path: &str) -> Result<crate::envmap::SphereMap, EffectError> {
+fn load(effect: &str, path: &str) -> Result<crate::sphere_map::SphereMap, EffectError> {
     Err(EffectError::Resource {
         effect: effect.to_owned(),
         message: format!("cannot read {path}: this build has no image support (feature `image-files`)"),
