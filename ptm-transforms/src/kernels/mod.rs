@@ -5,8 +5,9 @@
 //!   ([`render_spans`]);
 //! - [`sum`]: the weighted sum of coefficient planes and the stores to RGBA bytes;
 //! - [`relight`]: the one-pass relighting loops of LRGB and RGB maps;
-//! - [`scratch`]: [`Scratch`], the per-span buffers, and the relighting of a span through them;
-//! - [`paired`]: the 8-bit paired planes of the unsharp-masking modes.
+//! - [`scratch`]: [`Scratch`], the per-span buffers, and the relighting of a span through them.
+//!
+//! (The unsharp-masking modes' 8-bit paired planes live beside their engine, `effects::usm::planes`.)
 //!
 //! Per span, each plane is read as one contiguous slice (or gathered into a small stack buffer
 //! when the region is reduced), and the loops run over whole slices of equal length, so that
@@ -14,13 +15,11 @@
 //! no heap traffic. The module is private to the crate; the benchmarks reach the few items they
 //! time through `ptm_transforms::bench_support`.
 
-pub mod paired;
 pub mod relight;
 pub mod scratch;
 pub mod span;
 pub mod sum;
 
-pub use paired::{MAX_PAIRS, PairWeights, PairedPlanes, sum_pairs};
 pub use relight::{DetailMix, PerPixel};
 pub use scratch::Scratch;
 pub use span::{CHUNK, Span, SpanKernel, render_spans};

@@ -63,7 +63,7 @@ pub fn render_spans<K: SpanKernel>(map_width: u32, region: &Region, rows: Range<
 /// AVX2 with FMA, if the processor has them, detected once (detection tests a dozen features,
 /// which would cost more than a span's work).
 #[cfg(target_arch = "x86_64")]
-pub(super) fn v3() -> Option<pulp::x86::V3> {
+pub(crate) fn v3() -> Option<pulp::x86::V3> {
     static V3: std::sync::OnceLock<Option<pulp::x86::V3>> = std::sync::OnceLock::new();
     *V3.get_or_init(pulp::x86::V3::try_new)
 }

@@ -4,15 +4,9 @@
 
 use ptm_core::MAX_TERMS;
 
-use crate::kernels::{CHUNK, Span};
-
-/// AVX2 with FMA, if the processor has them, detected once (detection tests a dozen features,
-/// which would cost more than a span's work).
 #[cfg(target_arch = "x86_64")]
-fn v3() -> Option<pulp::x86::V3> {
-    static V3: std::sync::OnceLock<Option<pulp::x86::V3>> = std::sync::OnceLock::new();
-    *V3.get_or_init(pulp::x86::V3::try_new)
-}
+use crate::kernels::span::v3;
+use crate::kernels::{CHUNK, Span};
 
 /// Most pairs of terms a basis has (sixteen terms).
 pub const MAX_PAIRS: usize = MAX_TERMS / 2;
