@@ -1,11 +1,12 @@
-//! The 8-bit paired planes of the unsharp-masking modes' high-pass detail, and their weighted sum
-//! as 16-bit integer multiply-adds.
+//! The unsharp-masking modes' high-pass planes: signed values at 8 bits with a scale per row
+//! and term, two terms to a pixel, and their weighted sum under a light as 16-bit integer
+//! multiply-adds (`vpmaddwd` on AVX2).
 
 use ptm_core::MAX_TERMS;
 
 #[cfg(target_arch = "x86_64")]
-use super::span::v3;
-use super::span::{CHUNK, Span};
+use crate::kernels::span::v3;
+use crate::kernels::{CHUNK, Span};
 
 /// Most pairs of terms a basis has (sixteen terms).
 pub const MAX_PAIRS: usize = MAX_TERMS / 2;
@@ -30,24 +31,42 @@ pub struct PairedPlanes {
 }
 
 impl PairedPlanes {
-    /// Quantises `planes` (one per term, `width × height` values each, rows top-down).
+    /// Quantises `planes` (one per term, `width × height` values each, rows top-down): what the
+    /// streamed build must equal (the preparation itself fills [`PairPlane`]s row by row).
+    #[cfg(test)]
     pub fn quantise(planes: &[Vec<f32>], width: usize) -> Self {
-        let terms = planes.len();
         let n = planes.first().map_or(0, Vec::len);
         let height = n.checked_div(width).unwrap_or(0);
-        let mut pairs = vec![vec![[0i8; 2]; n]; terms.div_ceil(2)];
-        let mut scale = vec![1.0f32; height * terms];
-        for (k, values) in planes.iter().enumerate() {
-            for (y, row) in values.chunks_exact(width.max(1)).enumerate() {
-                let largest = row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-                let step = if largest > 0.0 { largest / 127.0 } else { 1.0 };
-                scale[y * terms + k] = step;
-                for (pair, &v) in pairs[k / 2][y * width..(y + 1) * width].iter_mut().zip(row) {
-                    pair[k % 2] = (v / step).round().clamp(-127.0, 127.0) as i8;
+        let pairs = planes
+            .chunks(2)
+            .map(|pair| {
+                let mut plane = PairPlane::new(width, height);
+                for (slot, values) in pair.iter().enumerate() {
+                    for (y, row) in values.chunks_exact(width.max(1)).enumerate() {
+                        plane.set_row(slot, y, row);
+                    }
                 }
+                plane
+            })
+            .collect();
+        Self::from_pairs(pairs, planes.len())
+    }
+
+    /// Assembles the planes of `terms` terms from their pairs (terms 2p and 2p + 1 in `pairs[p]`).
+    pub fn from_pairs(pairs: Vec<PairPlane>, terms: usize) -> Self {
+        let height = pairs.first().map_or(0, |p| p.scale[0].len());
+        let mut scale = vec![1.0f32; height * terms];
+        for y in 0..height {
+            for k in 0..terms {
+                scale[y * terms + k] = pairs[k / 2].scale[k % 2][y];
             }
         }
-        Self { pairs, scale, terms }
+        Self { pairs: pairs.into_iter().map(|p| p.values).collect(), scale, terms }
+    }
+
+    /// Bytes that the planes of `terms` terms over `pixels` pixels in `rows` rows hold.
+    pub fn bytes_for(pixels: usize, rows: usize, terms: usize) -> usize {
+        terms.div_ceil(2) * pixels * 2 + rows * terms * 4
     }
 
     /// Bytes held.
@@ -73,6 +92,34 @@ impl PairedPlanes {
             pairs[k / 2][k % 2] = (f / unit).round() as i16;
         }
         PairWeights { pairs, len: terms.div_ceil(2), unit }
+    }
+}
+
+/// One plane of [`PairedPlanes`] (two terms to a pixel) with its two terms' row scales, filled
+/// row by row: the planes are built as the blurred rows come out, never from whole float planes.
+pub struct PairPlane {
+    values: Vec<[i8; 2]>,
+    /// Per slot (term 2p, 2p + 1), the step of each row.
+    scale: [Vec<f32>; 2],
+    width: usize,
+}
+
+impl PairPlane {
+    /// A plane of zeros for a `width × height` map (a missing second term stays 0).
+    pub fn new(width: usize, height: usize) -> Self {
+        Self { values: vec![[0; 2]; width * height], scale: [vec![1.0; height], vec![1.0; height]], width }
+    }
+
+    /// Quantises row `y` of the term in `slot` (0 or 1): 8 bits with the row's own step, the
+    /// largest magnitude mapped to ±127.
+    pub fn set_row(&mut self, slot: usize, y: usize, row: &[f32]) {
+        let largest = row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let step = if largest > 0.0 { largest / 127.0 } else { 1.0 };
+        self.scale[slot][y] = step;
+        let width = self.width;
+        for (pair, &v) in self.values[y * width..(y + 1) * width].iter_mut().zip(row) {
+            pair[slot] = (v / step).round().clamp(-127.0, 127.0) as i8;
+        }
     }
 }
 
@@ -142,7 +189,7 @@ fn paired_sum_avx2<const P: usize>(
 /// The span's values of `planes` under the light weights `weights` into `out[..span.len]`.
 /// `row` keeps the integer weights of the last row: a row's spans share them.
 #[inline(always)]
-pub fn sum_pairs(
+pub(crate) fn sum_pairs(
     span: Span,
     (planes, weights): (&PairedPlanes, &[f32]),
     row: &mut Option<(u32, PairWeights)>,
