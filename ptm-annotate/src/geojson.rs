@@ -84,6 +84,16 @@ pub fn export_string(set: &Annotations) -> String {
     serde_json::to_string_pretty(&export(set)).expect("JSON values always print")
 }
 
+/// Where an image's GeoJSON export goes: `IMAGE.annotations.geojson` beside it.
+pub fn export_path(image: &std::path::Path) -> std::path::PathBuf {
+    crate::store::beside(image, ".annotations.geojson")
+}
+
+/// Writes the export to `path` atomically (the old file stays whole on any failure).
+pub fn save(set: &Annotations, path: &std::path::Path) -> Result<(), crate::AnnotationError> {
+    crate::store::write_file(path, export_string(set).as_bytes())
+}
+
 #[cfg(test)]
 mod tests {
     use ptm_core::Light;

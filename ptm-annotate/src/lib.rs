@@ -10,7 +10,8 @@
 //!   effect and parameters) it was made under.
 //! - Measurement: [`Shape::length`], [`Shape::area`], and a [`Scale`] (real units per pixel,
 //!   set from a segment of known length) that turns them into [`Measurement`]s.
-//! - [`geojson::export`]: the annotations as GeoJSON-like JSON in pixel coordinates.
+//! - [`geojson::export`]: the annotations as GeoJSON-like JSON in pixel coordinates
+//!   ([`geojson::save`] writes it beside the image).
 //! - [`raster::draw`]: the annotations and a scale bar drawn into an RGBA8 image, as
 //!   `ptm render --annotations` and the viewer's snapshots do, with a small built-in bitmap
 //!   font for labels ([`font`]).
@@ -38,4 +39,4 @@ mod store;
 
 pub use measure::{Measurement, Scale, format_number};
 pub use model::{Annotation, Annotations, Colour, MadeUnder, Point, Shape};
-pub use store::{AnnotationError, annotations_path, write_atomically};
+pub use store::{AnnotationError, annotations_path};

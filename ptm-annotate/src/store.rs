@@ -1,7 +1,7 @@
-//! The annotations file beside the image: RON, written to a temporary file and renamed into
-//! place, so that a crash or a full disk never leaves half a file where the old one was.
+//! The annotations file beside the image: RON, written through `ptm_io::atomic` (a temporary
+//! file renamed into place), so that a crash or a full disk never leaves half a file where the
+//! old one was.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use thiserror::Error;
@@ -48,8 +48,13 @@ pub enum AnnotationError {
 /// Where an image's annotations live: `IMAGE.annotations.ron` beside it (as the viewer keeps
 /// `IMAGE.bookmarks.ron`).
 pub fn annotations_path(image: &Path) -> PathBuf {
+    beside(image, ".annotations.ron")
+}
+
+/// `IMAGE` + `suffix`: a file that belongs to the image, in its directory.
+pub(crate) fn beside(image: &Path, suffix: &str) -> PathBuf {
     let mut name = image.as_os_str().to_owned();
-    name.push(".annotations.ron");
+    name.push(suffix);
     PathBuf::from(name)
 }
 
@@ -94,31 +99,16 @@ impl Annotations {
             AnnotationError::Write { problem, .. } => AnnotationError::Write { file: file.clone(), problem },
             other => other,
         })?;
-        write_atomically(path, text.as_bytes()).map_err(|source| AnnotationError::Io { file, source })
+        write_file(path, text.as_bytes())
     }
 }
 
-/// Writes `bytes` to a temporary file beside `path` and renames it over `path`.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let temp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| {
-        {
-            // Closed before the rename (a scope rather than `drop`: on wasm `File` has no Drop).
-            let mut f = std::fs::OpenOptions::new().write(true).create_new(true).open(&temp)?;
-            f.write_all(bytes)?;
-            f.sync_all()?;
-        }
-        std::fs::rename(&temp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&temp);
-    }
-    result
+/// Writes `bytes` to `path` atomically ([`ptm_io::atomic::write_atomically`]); an error names
+/// the file.
+pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), AnnotationError> {
+    use std::io::Write;
+    ptm_io::atomic::write_atomically(path, |out| out.write_all(bytes))
+        .map_err(|source| AnnotationError::Io { file: path.display().to_string(), source })
 }
 
 #[cfg(test)]

@@ -523,7 +523,8 @@ impl ReflectanceMap {
         let i = self.index(x, y);
         let terms = self.basis.term_count();
         for (k, o) in out[..terms].iter_mut().enumerate() {
-            *o = self.quantisation.affine(channel, k).apply(self.coefficients[channel * terms + k][i]);
+            // `plane`, not an index of its own: a sampled map's channels may share one set of planes.
+            *o = self.quantisation.affine(channel, k).apply(self.plane(channel, k)[i]);
         }
     }
 

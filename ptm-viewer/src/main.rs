@@ -8,6 +8,7 @@ use ptm_viewer::{ViewerApp, ViewerOptions};
 const USAGE: &str = "\
 usage: ptm-viewer [FILE]... [--effect NAME] [--param NAME=VALUE]... [--light LU,LV] [--no-restore]
                   [--plugin PATH]... [--plugin-dir DIR] [--size WxH] [--screenshot OUT.png]
+                  [--with-annotations]
        ptm-viewer --bench [--side N] [--moves N] [--size WxH]
 
   FILE               a map to open (PTM, RTI/HSH, Relight directory); several open one after
@@ -18,6 +19,8 @@ usage: ptm-viewer [FILE]... [--effect NAME] [--param NAME=VALUE]... [--light LU,
   --light LU,LV      the light direction, e.g. --light 0.5,-0.3
   --no-restore       do not restore the last session
   --screenshot OUT   render the first view, save a screenshot of the window as PNG, exit
+  --with-annotations draw the image's annotations and scale bar into snapshots (the default
+                     of 'In snapshots') and into the --screenshot, which otherwise has none
   --plugin PATH      load an effect plugin, or every plugin in a directory (repeatable);
                      the entries of PTM_PLUGIN_PATH are loaded too
   --plugin-dir DIR   load every plugin in a directory
@@ -33,6 +36,7 @@ struct Args {
     light: Option<ptm_core::Light>,
     no_restore: bool,
     screenshot: Option<PathBuf>,
+    with_annotations: bool,
     plugins: Vec<PathBuf>,
     plugin_dir: Option<PathBuf>,
     size: Option<[f32; 2]>,
@@ -68,6 +72,7 @@ fn parse_args() -> anyhow::Result<Args> {
                 args.light = Some(ptm_core::Light::new(lu, lv));
             }
             Some("--no-restore") => args.no_restore = true,
+            Some("--with-annotations") => args.with_annotations = true,
             Some("--bench") => args.bench = true,
             Some("--side") => args.side = Some(value("--side")?.to_string_lossy().parse().context("--side")?),
             Some("--moves") => args.moves = Some(value("--moves")?.to_string_lossy().parse().context("--moves")?),
@@ -137,6 +142,8 @@ fn main() -> anyhow::Result<()> {
     let size = args.size.unwrap_or([1280.0, 800.0]);
     let mut plugins = plugins_from_env();
     plugins.extend(args.plugins);
+    let annotations =
+        ptm_viewer::annotations::AnnotationOverlay::from_command_line(args.with_annotations, args.screenshot.is_some());
     let options = ViewerOptions {
         files: args.files,
         effect: args.effect,
@@ -162,7 +169,7 @@ fn main() -> anyhow::Result<()> {
         native,
         Box::new(|cc| {
             let mut app = ViewerApp::new(&cc.egui_ctx, options);
-            app.add_overlay(Box::new(ptm_viewer::annotations::AnnotationOverlay::default()));
+            app.add_overlay(Box::new(annotations));
             Ok(Box::new(app))
         }),
     )

@@ -101,6 +101,12 @@ pub trait ImageOverlay {
         let _ = ui;
     }
 
+    /// Commands for the viewer that the overlay's controls asked for since the last call
+    /// (restoring the view an annotation was made under); the viewer applies them in order.
+    fn take_commands(&mut self) -> Vec<crate::Command> {
+        Vec::new()
+    }
+
     /// What to draw into full-resolution snapshots, if anything.
     fn snapshot_layer(&self) -> Option<SnapshotLayer> {
         None

@@ -276,6 +276,10 @@ impl ViewerApp {
             ui.heading(overlay.name().to_owned());
             overlay.controls(ui);
         }
+        let commands: Vec<Command> = self.overlays.iter_mut().flat_map(|o| o.take_commands()).collect();
+        for command in commands {
+            self.handle(command);
+        }
     }
 
     fn bookmark_controls(&mut self, ui: &mut Ui) {

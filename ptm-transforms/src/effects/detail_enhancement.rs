@@ -5,8 +5,9 @@
 //! docs/annotations.md).
 //!
 //! The surface is seen under a set of sampled lights s (a ring at one elevation or a
-//! hemisphere). Each image I_s = Σ_k w_k(s) v_k (v_k the term planes of the luminance, or of
-//! the luma for RGB maps) is split into a base B_s = GF(I_s), a guided filter of radius
+//! hemisphere). Each image I_s = Σ_j W_j(s) P_j (the luminance, or the luma of RGB maps, as a
+//! weighted sum of source planes P_j with the weights of the map's own basis, sampled bases
+//! included: `Sources`) is split into a base B_s = GF(I_s), a guided filter of radius
 //! `scale` whose guide G is the surface under an overhead light, and a detail D_s = I_s − B_s.
 //! Per tile, each sampled light gets a score k1·S_s/max S + k2·Y_s/max Y, S a sharpness
 //! (energy of the Laplacian or of the Sobel gradient) and Y the mean brightness, as in
@@ -16,20 +17,20 @@
 //! current light L.
 //!
 //! Why it is cheap per frame: with a fixed guide the guided filter is linear in its input, so
-//! D_s = Σ_k w_k(s) h_k with the high-pass planes h_k = v_k − GF(v_k), computed once per
+//! D_s = Σ_j W_j(s) h_j with the high-pass planes h_j = P_j − GF(P_j), computed once per
 //! parameter change. The sharpness of a tile is a quadratic form in the light's weights
 //! (S = wᵀ Q w, Q summed over the tile's pixels) and its mean brightness is linear, so the
 //! scores of every sampled light are known after one pass over the map. A frame is then the
 //! directional light plus one weighted sum of the high-pass planes, whose per-pixel weights
-//! (gain · Σ_s α_s w(s) − w(L)) are interpolated between tile centres.
+//! (gain · Σ_s α_s W(s) − W(L)) are interpolated between tile centres.
 
 use std::ops::Range;
 use std::sync::{Arc, Mutex};
 
-use ptm_core::{Layout, Light, MAX_TERMS, ReflectanceMap};
+use ptm_core::{Layout, Light, ReflectanceMap};
 
 use super::highpass::LUMA;
-use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, render_spans};
+use crate::kernels::{CHUNK, DetailMix, PerPixel, Scratch, Span, SpanKernel, render_spans};
 use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared, blur};
 
 /// Parameter names.
@@ -204,35 +205,87 @@ fn sampled_lights(count: usize, elevation_deg: f32, hemisphere: bool) -> Vec<Lig
         .collect()
 }
 
-/// The byte → value tables of every term, one per colour channel (each plane has its own scale
-/// and bias; LRGB and LUM maps repeat their one channel).
-fn value_tables(map: &ReflectanceMap) -> Vec<[[f32; 256]; 3]> {
-    let q = map.quantisation();
-    let channels = map.layout().coefficient_channels();
-    (0..map.basis().term_count())
-        .map(|k| {
-            [0, 1, 2].map(|c| {
-                let a = q.affine(c.min(channels - 1), k);
-                std::array::from_fn(|b| a.apply(b as u8))
-            })
-        })
-        .collect()
+/// One plane of the source: its value is Σ factor · (the value of term `term` in `channel`) over
+/// `values`, and its weight under a light is Σ factor · w_{channel, term}(light) over `weights`.
+#[derive(Clone, Debug)]
+struct SourcePlane {
+    term: usize,
+    values: Vec<(usize, f32)>,
+    weights: Vec<(usize, f32)>,
 }
 
-/// Values of term `k` of the source (the luminance; the luma of the three channels for RGB maps)
-/// for pixels `pixels` of the map, into `out`.
-fn source_values(map: &ReflectanceMap, tables: &[[[f32; 256]; 3]], k: usize, pixels: Range<usize>, out: &mut [f32]) {
-    let t = &tables[k];
-    if map.layout() == Layout::Rgb {
-        let [r, g, b] = [0, 1, 2].map(|c| &map.plane(c, k)[pixels.clone()]);
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = LUMA[0] * t[0][usize::from(r[i])]
-                + LUMA[1] * t[1][usize::from(g[i])]
-                + LUMA[2] * t[2][usize::from(b[i])];
-        }
-    } else {
-        for (o, &b) in out.iter_mut().zip(&map.plane(0, k)[pixels]) {
-            *o = t[0][usize::from(b)];
+/// The planes whose weighted sum is the source image (the luminance; the luma of RGB maps) under
+/// any light: Y(L) = Σ_j W_j(L) · P_j, the weights W_j taken from the map's own weights (the
+/// function every renderer uses, [`ReflectanceMap::weights`]). With a formula basis (PTM, HSH,
+/// SH) every channel has the same weights, so the luma of each term is one plane. A sampled
+/// basis (Relight's RBF or bilinear PCA) weights each colour channel differently: its planes are
+/// the channels' own, each weighted by its luma factor times that channel's weight, and one set
+/// serves when the three channels share their planes and quantisation.
+struct Sources {
+    planes: Vec<SourcePlane>,
+    /// Per term, the byte → value table of each colour channel (each plane has its own scale
+    /// and bias; LRGB and LUM maps repeat their one channel).
+    tables: Vec<[[f32; 256]; 3]>,
+}
+
+impl Sources {
+    fn new(map: &ReflectanceMap) -> Self {
+        let terms = map.basis().term_count();
+        let q = map.quantisation();
+        let channels = map.layout().coefficient_channels();
+        let tables = (0..terms)
+            .map(|k| {
+                [0, 1, 2].map(|c| {
+                    let a = q.affine(c.min(channels - 1), k);
+                    std::array::from_fn(|b| a.apply(b as u8))
+                })
+            })
+            .collect();
+        let one = vec![(0, 1.0)];
+        let luma: Vec<(usize, f32)> = LUMA.iter().copied().enumerate().collect();
+        let each = |values: &[(usize, f32)], weights: &[(usize, f32)]| {
+            (0..terms).map(|term| SourcePlane { term, values: values.to_vec(), weights: weights.to_vec() }).collect()
+        };
+        let planes = if map.layout() != Layout::Rgb {
+            each(&one, &one)
+        } else if map.basis().is_formula() {
+            each(&luma, &one)
+        } else if map.planes().len() == terms && q.is_shared() {
+            each(&one, &luma)
+        } else {
+            (0..3)
+                .flat_map(|c| {
+                    (0..terms).map(move |term| SourcePlane {
+                        term,
+                        values: vec![(c, 1.0)],
+                        weights: vec![(c, LUMA[c])],
+                    })
+                })
+                .collect()
+        };
+        Self { planes, tables }
+    }
+
+    fn len(&self) -> usize {
+        self.planes.len()
+    }
+
+    /// The weight of every source plane under `light`.
+    fn weights(&self, map: &ReflectanceMap, light: Light) -> Vec<f32> {
+        let w = map.weights(light);
+        self.planes.iter().map(|p| p.weights.iter().map(|&(c, f)| f * w[c].as_slice()[p.term]).sum()).collect()
+    }
+
+    /// Values of source plane `j` for pixels `pixels` of the map, into `out`.
+    fn values(&self, map: &ReflectanceMap, j: usize, pixels: Range<usize>, out: &mut [f32]) {
+        let p = &self.planes[j];
+        let t = &self.tables[p.term];
+        out.fill(0.0);
+        for &(c, f) in &p.values {
+            let table = &t[c];
+            for (o, &b) in out.iter_mut().zip(&map.plane(c, p.term)[pixels.clone()]) {
+                *o += f * table[usize::from(b)];
+            }
         }
     }
 }
@@ -248,8 +301,8 @@ fn map_indices<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T
     (0..n).map(f).collect()
 }
 
-/// The high-pass planes h_k = v_k − GF(v_k), 16 bits a value with a scale per row and term
-/// (value = q · `scale[y · terms + k]`).
+/// The high-pass planes h_j = P_j − GF(P_j) of the source planes, 16 bits a value with a scale
+/// per row and plane (value = q · `scale[y · terms + j]`).
 struct DetailPlanes {
     planes: Vec<Vec<i16>>,
     scale: Vec<f32>,
@@ -260,19 +313,19 @@ impl DetailPlanes {
     /// Guided filter of every term's plane, with the overhead-lit source as the guide (He, Sun
     /// and Tang, "Guided Image Filtering", 2010: q = mean(a)·G + mean(b) with
     /// a = cov(G, p) / (var(G) + ε) and b = mean(p) − a·mean(G), box means of radius r).
-    fn build(map: &ReflectanceMap, tables: &[[[f32; 256]; 3]], radius: usize) -> Self {
+    fn build(map: &ReflectanceMap, sources: &Sources, radius: usize) -> Self {
         let (w, h) = (map.width() as usize, map.height() as usize);
         let n = w * h;
-        let terms = map.basis().term_count();
-        let overhead = map.basis().weights(Light::OVERHEAD);
+        let terms = sources.len();
+        let overhead = sources.weights(map, Light::OVERHEAD);
         let mean = |mut p: Vec<f32>| {
             blur::box_blur(&mut p, w, h, radius, 1);
             p
         };
         let mut value = vec![0.0f32; n];
         let mut guide = vec![0.0f32; n];
-        for (k, &wk) in overhead.as_slice().iter().enumerate() {
-            source_values(map, tables, k, 0..n, &mut value);
+        for (k, &wk) in overhead.iter().enumerate() {
+            sources.values(map, k, 0..n, &mut value);
             guide.iter_mut().zip(&value).for_each(|(g, v)| *g += wk * v / 255.0);
         }
         let guide_mean = mean(guide.clone());
@@ -283,7 +336,7 @@ impl DetailPlanes {
         let mut planes = Vec::with_capacity(terms);
         let mut scale = vec![1.0f32; h * terms];
         for k in 0..terms {
-            source_values(map, tables, k, 0..n, &mut value);
+            sources.values(map, k, 0..n, &mut value);
             let value_mean = mean(value.clone());
             let product_mean = mean(value.iter().zip(&guide).map(|(v, g)| v * g).collect());
             let mut a = product_mean;
@@ -343,15 +396,10 @@ impl Tiles {
 }
 
 /// Per tile, the sums that score any light: the sharpness as a quadratic form in the light's
-/// weights (upper triangle of Q, row by row) and the mean of each term's values.
-fn tile_statistics(
-    map: &ReflectanceMap,
-    tables: &[[[f32; 256]; 3]],
-    tiles: Tiles,
-    gradient: bool,
-) -> Vec<(Vec<f32>, Vec<f32>)> {
+/// weights (upper triangle of Q, row by row) and the mean of each source plane's values.
+fn tile_statistics(map: &ReflectanceMap, sources: &Sources, tiles: Tiles, gradient: bool) -> Vec<(Vec<f32>, Vec<f32>)> {
     let (w, h) = (map.width() as usize, map.height() as usize);
-    let terms = map.basis().term_count();
+    let terms = sources.len();
     let pairs = terms * (terms + 1) / 2;
     let bands = map_indices(tiles.rows, |ty| {
         let (y0, y1) = (ty * tiles.size, ((ty + 1) * tiles.size).min(h));
@@ -361,7 +409,7 @@ fn tile_statistics(
         let band_rows = last - first;
         let mut values = vec![0.0f32; terms * band_rows * w];
         for (k, plane) in values.chunks_exact_mut(band_rows * w).enumerate() {
-            source_values(map, tables, k, first * w..last * w, plane);
+            sources.values(map, k, first * w..last * w, plane);
         }
         let at = |k: usize, x: isize, y: isize| {
             let x = x.clamp(0, w as isize - 1) as usize;
@@ -369,7 +417,7 @@ fn tile_statistics(
             values[(k * band_rows + y) * w + x]
         };
         let mut out = vec![(vec![0.0f32; pairs], vec![0.0f32; terms]); tiles.columns];
-        let mut d = [[0.0f32; MAX_TERMS]; 2];
+        let mut d = [vec![0.0f32; terms], vec![0.0f32; terms]];
         for y in y0..y1 {
             let yi = y as isize;
             for x in 0..w {
@@ -435,12 +483,17 @@ fn tile_scores(stats: &[(Vec<f32>, Vec<f32>)], weights: &[Vec<f32>], k1: f32, k2
 
 struct PreparedDetail {
     map: Arc<ReflectanceMap>,
+    sources: Sources,
     detail: DetailPlanes,
     tiles: Tiles,
     /// The sampled lights' directions and basis weights.
     lights: Vec<([f32; 3], Vec<f32>)>,
     /// `lights.len()` scores per tile, row by row.
     scores: Vec<f32>,
+    /// Per map column, the first of the two tile columns whose centres bracket it, and the
+    /// blend towards the second ([`Tiles::bracket`]): the same for every row and frame.
+    x_column: Vec<u32>,
+    x_blend: Vec<f32>,
     dynamic: bool,
     gain: f32,
     threshold: f32,
@@ -452,19 +505,22 @@ struct PreparedDetail {
 
 impl PreparedDetail {
     fn new(map: &Arc<ReflectanceMap>, params: &Params) -> Self {
-        let tables = value_tables(map);
+        let sources = Sources::new(map);
         let tiles = Tiles::new(map, params.int(TILE).max(1) as usize);
         let lights = sampled_lights(
             params.int(LIGHTS).max(1) as usize,
             params.float(ELEVATION),
             params.text(SAMPLING) == "hemisphere",
         );
-        let weights: Vec<Vec<f32>> = lights.iter().map(|&l| map.basis().weights(l).as_slice().to_vec()).collect();
-        let stats = tile_statistics(map, &tables, tiles, params.text(SHARPNESS) == "gradient");
+        let weights: Vec<Vec<f32>> = lights.iter().map(|&l| sources.weights(map, l)).collect();
+        let stats = tile_statistics(map, &sources, tiles, params.text(SHARPNESS) == "gradient");
         let scores = tile_scores(&stats, &weights, params.float(K1), params.float(K2));
         Self {
             map: Arc::clone(map),
-            detail: DetailPlanes::build(map, &tables, params.int(SCALE).max(1) as usize),
+            detail: DetailPlanes::build(map, &sources, params.int(SCALE).max(1) as usize),
+            sources,
+            x_column: (0..map.width()).map(|x| tiles.bracket(x, tiles.columns).0 as u32).collect(),
+            x_blend: (0..map.width()).map(|x| tiles.bracket(x, tiles.columns).2).collect(),
             tiles,
             lights: lights.iter().map(|l| l.direction()).zip(weights).collect(),
             scores,
@@ -476,11 +532,10 @@ impl PreparedDetail {
         }
     }
 
-    /// Per tile, `terms` weights of the high-pass planes: gain · Σ_s α_s w(s) − w(light).
+    /// Per tile, one weight per high-pass plane: gain · Σ_s α_s W(s) − W(light).
     fn tile_weights(&self, light: Light) -> Vec<f32> {
         let terms = self.detail.terms;
-        let current = self.map.basis().weights(light);
-        let current = current.as_slice();
+        let current = self.sources.weights(&self.map, light);
         let n = self.lights.len();
         // Closeness of each sampled light to the current one, relative to the closest, so that
         // the largest is 1 and a narrow spread cannot make them all vanish.
@@ -497,22 +552,22 @@ impl PreparedDetail {
             vec![1.0; n]
         };
         let mut out = Vec::with_capacity(self.scores.len() / n.max(1) * terms);
-        let mut mix = [0.0f32; MAX_TERMS];
+        let mut mix = vec![0.0f32; terms];
         for scores in self.scores.chunks_exact(n) {
             let best = scores.iter().fold(0.0f32, |a, &b| a.max(b));
             let floor = self.threshold * best;
-            mix[..terms].fill(0.0);
+            mix.fill(0.0);
             let mut total = 0.0;
             for ((&score, c), (_, w)) in scores.iter().zip(&closeness).zip(&self.lights) {
                 if score >= floor {
                     // A tile where every score is 0 (no detail, no light) mixes all lights alike.
                     let alpha = c * if best > 0.0 { score } else { 1.0 };
                     total += alpha;
-                    mix[..terms].iter_mut().zip(w).for_each(|(m, w)| *m += alpha * w);
+                    mix.iter_mut().zip(w).for_each(|(m, w)| *m += alpha * w);
                 }
             }
             let inv = if total > 0.0 { self.gain / total } else { 0.0 };
-            out.extend(mix[..terms].iter().zip(current).map(|(m, c)| m * inv - c));
+            out.extend(mix.iter().zip(&current).map(|(m, c)| m * inv - c));
         }
         out
     }
@@ -539,43 +594,109 @@ impl Prepared for PreparedDetail {
             weights: map.quantisation().fold_channels(&map.weights(frame.light)),
             prepared: self,
             tile_weights: self.cached_tile_weights(frame.light),
-            row: None,
-            row_weights: Vec::new(),
+            region: frame.region,
+            band: None,
+            top: Vec::new(),
+            towards: Vec::new(),
             scratch: Scratch::default(),
+            gather: vec![[0; CHUNK]; self.detail.terms],
             delta: [0.0; CHUNK],
-            blend: [0.0; CHUNK],
-            column: [0; CHUNK],
         };
         render_spans(map.width(), &frame.region, rows, out, kernel);
         Ok(())
     }
 }
 
+/// The most source planes a map can have (a sampled RGB map with a set of planes per channel).
+const MAX_SOURCES: usize = 3 * ptm_core::MAX_TERMS;
+
 struct DetailKernel<'a> {
     map: &'a ReflectanceMap,
     weights: [ptm_core::FoldedWeights; 3],
     prepared: &'a PreparedDetail,
     tile_weights: Arc<Vec<f32>>,
-    /// The row whose weights `row_weights` holds.
-    row: Option<u32>,
-    /// Per tile column, the tile weights blended to this row and multiplied by the row's scale.
-    row_weights: Vec<f32>,
+    region: crate::Region,
+    /// The tile row whose centre is at or above the current output rows (the band between
+    /// two tile-row centres), whose weights `top` and `towards` hold.
+    band: Option<usize>,
+    /// Per plane and output column (`[k · output width + j]`), the weight at the band's upper
+    /// tile-row centre, blended between tile-column centres.
+    top: Vec<f32>,
+    /// The same at the lower centre, minus `top`: the weight of a row a fraction f down the
+    /// band is top + f · towards.
+    towards: Vec<f32>,
     scratch: Scratch,
+    /// The span's values of each high-pass plane when the region is reduced.
+    gather: Vec<[i16; CHUNK]>,
     delta: [f32; CHUNK],
-    blend: [f32; CHUNK],
-    column: [u32; CHUNK],
 }
 
 impl DetailKernel<'_> {
-    fn prepare_row(&mut self, y: u32) {
+    /// The per-column weights of the band between tile-row centres `first` and `second`.
+    fn prepare_band(&mut self, first: usize, second: usize) {
         let p = self.prepared;
         let (terms, columns) = (p.detail.terms, p.tiles.columns);
-        let (first, second, f) = p.tiles.bracket(y, p.tiles.rows);
-        let scale = &p.detail.scale[y as usize * terms..][..terms];
-        let (a, b) = (&self.tile_weights[first * columns * terms..], &self.tile_weights[second * columns * terms..]);
-        self.row_weights.clear();
-        self.row_weights.extend((0..columns * terms).map(|i| (a[i] + f * (b[i] - a[i])) * scale[i % terms]));
-        self.row = Some(y);
+        let width = self.region.output_width() as usize;
+        let step = self.region.step.max(1) as usize;
+        let at = |row: usize, k: usize, j: usize| {
+            let x = self.region.x as usize + j * step;
+            let (c0, f) = (p.x_column[x] as usize, p.x_blend[x]);
+            let c1 = (c0 + 1).min(columns - 1);
+            let (a, b) = (
+                self.tile_weights[(row * columns + c0) * terms + k],
+                self.tile_weights[(row * columns + c1) * terms + k],
+            );
+            a + f * (b - a)
+        };
+        self.top.clear();
+        self.towards.clear();
+        for k in 0..terms {
+            for j in 0..width {
+                let top = at(first, k, j);
+                self.top.push(top);
+                self.towards.push(at(second, k, j) - top);
+            }
+        }
+        self.band = Some(first);
+    }
+}
+
+/// The detail of a span: delta = Σ_k h_k · s_k · (top_k + f · towards_k), with h_k the span's
+/// values of high-pass plane k, s_k its scale on this row and f the row's place in its band;
+/// every plane read once per pixel in one pass over contiguous slices. `K` planes, known at
+/// compile time for the common counts so that the two sums stay in registers.
+#[inline(always)]
+fn span_delta<const K: usize>(
+    planes: &[&[i16]],
+    (top, towards): (&[&[f32]], &[&[f32]]),
+    scale: &[f32],
+    f: f32,
+    out: &mut [f32],
+) {
+    let n = out.len();
+    let h: [&[i16]; K] = std::array::from_fn(|k| &planes[k][..n]);
+    let t: [&[f32]; K] = std::array::from_fn(|k| &top[k][..n]);
+    let d: [&[f32]; K] = std::array::from_fn(|k| &towards[k][..n]);
+    let s: [f32; K] = std::array::from_fn(|k| scale[k]);
+    for (i, o) in out.iter_mut().enumerate() {
+        let (mut at, mut down) = (0.0, 0.0);
+        for k in 0..K {
+            let v = f32::from(h[k][i]) * s[k];
+            at += v * t[k][i];
+            down += v * d[k][i];
+        }
+        *o = at + f * down;
+    }
+}
+
+/// [`span_delta`] for any number of planes, plane by plane.
+#[inline(always)]
+fn span_delta_any(planes: &[&[i16]], (top, towards): (&[&[f32]], &[&[f32]]), scale: &[f32], f: f32, out: &mut [f32]) {
+    out.fill(0.0);
+    for (((h, t), d), &s) in planes.iter().zip(top).zip(towards).zip(scale) {
+        for (((o, &h), &t), &d) in out.iter_mut().zip(*h).zip(*t).zip(*d) {
+            *o += f32::from(h) * s * (t + f * d);
+        }
     }
 }
 
@@ -584,47 +705,43 @@ impl SpanKernel for DetailKernel<'_> {
     fn span(&mut self, span: Span, out: &mut [u8]) {
         let map = self.map;
         let n = span.len;
-        if self.row != Some(span.y) {
-            self.prepare_row(span.y);
-        }
         let p = self.prepared;
-        let tiles = p.tiles;
         let terms = p.detail.terms;
-        // Runs of output pixels between the same two tile centres: there the weights are
-        // linear in the blend factor, so each term is one multiply-add per pixel.
-        let delta = &mut self.delta[..n];
-        delta.fill(0.0);
-        for (i, (c, f)) in self.column[..n].iter_mut().zip(&mut self.blend[..n]).enumerate() {
-            let (first, _, blend) = tiles.bracket(span.x + (i * span.step) as u32, tiles.columns);
-            (*c, *f) = (first as u32, blend);
+        let (first, second, f) = p.tiles.bracket(span.y, p.tiles.rows);
+        if self.band != Some(first) {
+            self.prepare_band(first, second);
         }
-        let mut i = 0;
-        while i < n {
-            let first = self.column[i] as usize;
-            let second = (first + 1).min(tiles.columns - 1);
-            let end = i + self.column[i..n].iter().take_while(|&&c| c as usize == first).count();
-            let (a, b) = (&self.row_weights[first * terms..][..terms], &self.row_weights[second * terms..][..terms]);
-            let blend = &self.blend[i..end];
-            for (k, plane) in p.detail.planes.iter().enumerate() {
-                let (wa, wd) = (a[k], b[k] - a[k]);
-                let run = &mut delta[i..end];
-                if span.step == 1 {
-                    let values = &plane[span.start + i..span.start + end];
-                    for ((d, f), &v) in run.iter_mut().zip(blend).zip(values) {
-                        *d += f32::from(v) * (wa + f * wd);
-                    }
-                } else {
-                    for (j, (d, f)) in run.iter_mut().zip(blend).enumerate() {
-                        *d += f32::from(plane[span.start + (i + j) * span.step]) * (wa + f * wd);
-                    }
-                }
-            }
-            i = end;
+        let width = self.region.output_width() as usize;
+        let j = (span.x - self.region.x) as usize / self.region.step.max(1) as usize;
+        let mut planes: [&[i16]; MAX_SOURCES] = [&[]; MAX_SOURCES];
+        let mut top: [&[f32]; MAX_SOURCES] = [&[]; MAX_SOURCES];
+        let mut towards: [&[f32]; MAX_SOURCES] = [&[]; MAX_SOURCES];
+        for (k, ((slot, plane), buf)) in planes.iter_mut().zip(&p.detail.planes).zip(self.gather.iter_mut()).enumerate()
+        {
+            *slot = span.read(plane, buf);
+            top[k] = &self.top[k * width + j..][..n];
+            towards[k] = &self.towards[k * width + j..][..n];
+        }
+        let weights = (&top[..terms], &towards[..terms]);
+        let (planes, scale) = (&planes[..terms], &p.detail.scale[span.y as usize * terms..][..terms]);
+        let delta = &mut self.delta[..n];
+        match terms {
+            4 => span_delta::<4>(planes, weights, scale, f, delta),
+            6 => span_delta::<6>(planes, weights, scale, f, delta),
+            9 => span_delta::<9>(planes, weights, scale, f, delta),
+            16 => span_delta::<16>(planes, weights, scale, f, delta),
+            _ => span_delta_any(planes, weights, scale, f, delta),
+        }
+        let delta = &self.delta[..n];
+        // LRGB: the detail goes into the luminance inside the one-pass relighting.
+        let into_luminance = DetailMix { into_luminance: 1.0, added: 0.0 };
+        if self.scratch.relight_lrgb(map, &self.weights, PerPixel::Detail(delta, into_luminance), span, out) {
+            return;
         }
         self.scratch.light(map, &self.weights, span);
         let channels = if map.layout() == Layout::Rgb { 3 } else { 1 };
         for lit in self.scratch.lit.iter_mut().take(channels) {
-            lit[..n].iter_mut().zip(delta.iter()).for_each(|(l, d)| *l += d);
+            lit[..n].iter_mut().zip(delta).for_each(|(l, d)| *l += d);
         }
         self.scratch.store_lit(map, span, out);
     }

@@ -107,6 +107,18 @@ enum Gesture {
 pub enum PanelAction {
     /// Export the annotations as GeoJSON-like JSON.
     ExportGeoJson,
+    /// Show the view a mark was made under again: its effect, parameters and light.
+    RestoreView(MadeUnder),
+}
+
+/// The viewer's commands that show `view` again: its effect, that effect's parameters as they
+/// were (the others back to their defaults), and its light.
+pub fn restore_commands(view: &MadeUnder) -> Vec<crate::Command> {
+    use crate::Command;
+    let mut commands = vec![Command::SetEffect(view.effect.clone()), Command::ResetParams];
+    commands.extend(view.params.iter().map(|(name, value)| Command::SetParam(name.to_owned(), value.clone())));
+    commands.push(Command::SetLight(view.light));
+    commands
 }
 
 /// The annotations of the image on show and the state of the tools.
@@ -132,6 +144,8 @@ pub struct AnnotationLayer {
     pub scale_length: String,
     /// The unit typed for the scale.
     pub scale_unit: String,
+    /// The scale typed as a number of units per pixel.
+    pub units_per_pixel: String,
     /// The text of new labels.
     pub label_text: String,
     /// Whether the scale bar is drawn (on screen and in snapshots).
@@ -142,6 +156,8 @@ pub struct AnnotationLayer {
     pub message: Option<String>,
     gesture: Gesture,
     hover: Option<Point>,
+    /// The view on show when the tools last had the pointer (a kept ruler records it).
+    view: Option<MadeUnder>,
 }
 
 impl Default for AnnotationLayer {
@@ -164,12 +180,14 @@ impl AnnotationLayer {
             scale_segment: None,
             scale_length: String::new(),
             scale_unit: "mm".into(),
+            units_per_pixel: String::new(),
             label_text: "Label".into(),
             show_scale_bar: true,
             changed: false,
             message: None,
             gesture: Gesture::Idle,
             hover: None,
+            view: None,
         }
     }
 
@@ -179,6 +197,9 @@ impl AnnotationLayer {
         self.hover = response.hover_pos().map(|p| to_map(&t, p));
         if !self.active {
             return false;
+        }
+        if self.view.as_ref() != Some(made_under) {
+            self.view = Some(made_under.clone());
         }
         let tolerance = f64::from(PICK_POINTS / t.zoom().max(1e-6));
         let typing = ui.text_edit_focused();
@@ -361,6 +382,19 @@ impl AnnotationLayer {
         }
     }
 
+    /// Sets the scale from the typed number of units per pixel and the typed unit.
+    pub fn apply_typed_scale(&mut self) {
+        let value = self.units_per_pixel.trim().replace(',', ".").parse::<f64>().unwrap_or(f64::NAN);
+        match Scale::new(value, &self.scale_unit) {
+            Ok(scale) => {
+                self.set.scale = Some(scale);
+                self.changed = true;
+                self.message = None;
+            }
+            Err(e) => self.message = Some(e.to_string()),
+        }
+    }
+
     /// The ruler's length, with the scale's units when set.
     pub fn ruler_measurement(&self) -> Option<Measurement> {
         self.ruler.map(|(a, b)| Measurement::of(&Shape::Polyline(vec![a, b]), self.set.scale.as_ref()))
@@ -502,7 +536,8 @@ impl AnnotationLayer {
                 if ui.small_button("Keep").on_hover_text("Keep the ruler as a line annotation.").clicked()
                     && let Some((a, b)) = self.ruler.take()
                 {
-                    let id = self.set.add(Shape::Polyline(vec![a, b]), self.colour, "ruler");
+                    let id =
+                        self.set.add_made_under(Shape::Polyline(vec![a, b]), self.colour, "ruler", self.view.clone());
                     self.selected = Some(id);
                     self.changed = true;
                 }
@@ -546,6 +581,13 @@ impl AnnotationLayer {
                     ))
                     .small(),
                 );
+                if ui
+                    .button("Restore view")
+                    .on_hover_text("Show the effect, its parameters and the light this mark was made under.")
+                    .clicked()
+                {
+                    action = Some(PanelAction::RestoreView(under.clone()));
+                }
             }
             let note = ui.label("Note").id;
             self.changed |= ui.text_edit_multiline(&mut a.note).labelled_by(note).changed();
@@ -596,6 +638,16 @@ impl AnnotationLayer {
                 ui.add(egui::TextEdit::singleline(&mut self.scale_unit).desired_width(40.0)).labelled_by(unit);
                 if ui.button("Apply scale").clicked() {
                     self.apply_scale();
+                }
+            });
+            ui.horizontal(|ui| {
+                let typed = ui.label("or units per pixel").id;
+                let field = ui
+                    .add(egui::TextEdit::singleline(&mut self.units_per_pixel).desired_width(60.0))
+                    .labelled_by(typed);
+                let entered = field.lost_focus() && ui.input(|i| i.key_pressed(Key::Enter));
+                if ui.button("Set").clicked() || entered {
+                    self.apply_typed_scale();
                 }
             });
         }
@@ -652,20 +704,45 @@ fn is_convex(points: &[Pos2]) -> bool {
 
 /// The annotation layer as the viewer's overlay: it loads `IMAGE.annotations.ron` when a map
 /// is shown, saves it (atomically) after every change, claims the pointer while *Annotate* is
-/// on, and draws into snapshots when *In snapshots* is on.
-#[derive(Debug, Default)]
+/// on, draws the marks on the image while *Show marks* is on, and into snapshots when *In
+/// snapshots* is on.
+#[derive(Debug)]
 pub struct AnnotationOverlay {
     /// The marks and tools.
     pub layer: AnnotationLayer,
     /// The image whose annotations these are; `None` for the sample (nothing is saved).
     pub image: Option<std::path::PathBuf>,
+    /// Whether the marks (and the scale bar) are drawn on the image.
+    pub shown: bool,
     /// Whether snapshots include the marks and the scale bar.
     pub in_snapshots: bool,
     /// The last save or load problem.
     pub problem: Option<String>,
+    /// Commands for the viewer (restoring a mark's view), taken by [`ImageOverlay::take_commands`].
+    commands: Vec<crate::Command>,
+}
+
+impl Default for AnnotationOverlay {
+    fn default() -> Self {
+        Self {
+            layer: AnnotationLayer::default(),
+            image: None,
+            shown: true,
+            in_snapshots: false,
+            problem: None,
+            commands: Vec::new(),
+        }
+    }
 }
 
 impl AnnotationOverlay {
+    /// The overlay as the command line sets it up: `--with-annotations` turns *In snapshots* on
+    /// and, in a `--screenshot` run, draws the marks and the scale bar into the screenshot,
+    /// which otherwise shows the image alone.
+    pub fn from_command_line(with_annotations: bool, screenshot: bool) -> Self {
+        Self { shown: with_annotations || !screenshot, in_snapshots: with_annotations, ..Self::default() }
+    }
+
     /// Writes the annotations beside the image if they changed and no drag is under way.
     pub fn save_if_changed(&mut self) {
         if !self.layer.changed || self.layer.gesture != Gesture::Idle {
@@ -683,14 +760,11 @@ impl AnnotationOverlay {
             self.problem = Some("the sample has no file to export beside".into());
             return;
         };
-        let mut name = image.as_os_str().to_owned();
-        name.push(".annotations.geojson");
-        let path = std::path::PathBuf::from(name);
-        let text = ptm_annotate::geojson::export_string(&self.layer.set);
-        self.problem = match ptm_annotate::write_atomically(&path, text.as_bytes()) {
-            Ok(()) => Some(format!("exported {}", path.display())),
-            Err(e) => Some(format!("{}: {e}", path.display())),
-        };
+        let path = ptm_annotate::geojson::export_path(image);
+        self.problem = Some(match ptm_annotate::geojson::save(&self.layer.set, &path) {
+            Ok(()) => format!("exported {}", path.display()),
+            Err(e) => e.to_string(),
+        });
     }
 }
 
@@ -700,7 +774,9 @@ impl ImageOverlay for AnnotationOverlay {
     }
 
     fn paint(&mut self, ctx: &OverlayContext<'_>) {
-        self.layer.paint(ctx.painter, ctx.transform, ctx.transform.image_rect);
+        if self.shown || self.layer.active {
+            self.layer.paint(ctx.painter, ctx.transform, ctx.transform.image_rect);
+        }
         self.save_if_changed();
     }
 
@@ -714,13 +790,20 @@ impl ImageOverlay for AnnotationOverlay {
     }
 
     fn controls(&mut self, ui: &mut Ui) {
-        if self.layer.panel(ui) == Some(PanelAction::ExportGeoJson) {
-            self.export_geojson();
+        match self.layer.panel(ui) {
+            Some(PanelAction::ExportGeoJson) => self.export_geojson(),
+            Some(PanelAction::RestoreView(view)) => self.commands.extend(restore_commands(&view)),
+            None => {}
         }
+        ui.checkbox(&mut self.shown, "Show marks").on_hover_text("Draw the marks and the scale bar on the image.");
         ui.checkbox(&mut self.in_snapshots, "In snapshots");
         if let Some(p) = &self.problem {
             ui.label(egui::RichText::new(p).small());
         }
+    }
+
+    fn take_commands(&mut self) -> Vec<crate::Command> {
+        std::mem::take(&mut self.commands)
     }
 
     fn snapshot_layer(&self) -> Option<SnapshotLayer> {

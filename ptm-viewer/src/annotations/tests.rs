@@ -272,3 +272,173 @@ fn snapshots_carry_the_marks_and_the_scale_bar() {
     layer.draw_into(&mut reduced, w, h, raster::Placement::region(0, 0, 2));
     assert_eq!(at(&reduced, 25, 5), vec![230, 40, 40, 255]);
 }
+
+#[test]
+fn a_typed_scale_sets_the_units_and_the_ruler_uses_them() {
+    let mut h = bench();
+    turn_on(&mut h);
+    choose(&mut h, Tool::Scale);
+    h.get_by_label("or units per pixel").focus();
+    h.run();
+    h.get_by_label("or units per pixel").type_text("0,25");
+    h.run();
+    h.get_by_label("Set").click();
+    h.run();
+    let scale = h.state().layer.set.scale.clone().expect("a typed scale");
+    assert!((scale.units_per_pixel - 0.25).abs() < 1e-12 && scale.unit == "mm", "{scale:?}");
+    assert!(h.query_by_label_contains("Scale: 0.25 mm per pixel").is_some());
+    choose(&mut h, Tool::Ruler);
+    let (a, b) = (screen(&h, 10.0, 10.0), screen(&h, 40.0, 50.0));
+    drag(&mut h, a, b);
+    let m = h.state().layer.ruler_measurement().unwrap();
+    assert!((m.length_pixels - 50.0).abs() < 0.01, "{m:?}");
+    assert!((m.length_units.unwrap() - 12.5).abs() < 1e-3, "{m:?}");
+    assert!(h.query_by_label_contains("= 12.5 mm").is_some());
+    // The typed scale is saved with the marks.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("x.annotations.ron");
+    h.state().layer.set.save(&file).unwrap();
+    assert_eq!(Annotations::load(&file).unwrap().scale, Some(scale.clone()));
+    // Nothing usable typed: a message, and the scale stays.
+    h.state_mut().layer.units_per_pixel = "-3".into();
+    choose(&mut h, Tool::Scale);
+    h.get_by_label("Set").click();
+    h.run();
+    assert!(h.state().layer.message.as_deref().is_some_and(|m| m.contains("-3")), "{:?}", h.state().layer.message);
+    assert_eq!(h.state().layer.set.scale, Some(scale));
+}
+
+/// The viewer itself, with the annotation overlay as `ptm-viewer` adds it, showing a generated
+/// 128 × 96 map saved as `map.ptm` in `dir` beside its annotations file.
+mod in_the_viewer {
+    use std::path::{Path, PathBuf};
+    use std::time::{Duration, Instant};
+
+    use egui_kittest::Harness;
+    use egui_kittest::kittest::Queryable;
+    use ptm_annotate::{Annotations, Colour, MadeUnder, Point, Shape};
+    use ptm_core::Light;
+    use ptm_transforms::{ParamValue, Params};
+
+    use crate::annotations::AnnotationOverlay;
+    use crate::{ViewerApp, ViewerOptions};
+
+    const RECTANGLE: Colour = Colour([20, 240, 60, 255]);
+
+    /// Writes the map and its annotations: a green rectangle from (10, 8) to (40, 30) made under
+    /// `specular` with a gain of 2.5 at light (0.5, −0.3), and a scale of 0.1 mm per pixel.
+    fn map_with_annotations(dir: &Path) -> PathBuf {
+        let map = ptm_core::synthetic::from_normals(
+            128,
+            96,
+            |x, y| {
+                let (dx, dy) = ((x as f32 - 64.0) / 160.0, (y as f32 - 48.0) / 160.0);
+                [dx, dy, (1.0 - dx * dx - dy * dy).sqrt()]
+            },
+            |_, _| [120, 120, 120],
+        )
+        .unwrap();
+        let path = dir.join("map.ptm");
+        ptm_io::Registry::with_builtins().save(&map, &path, "LRGB", &ptm_io::WriteOptions::default()).unwrap();
+        let mut params = Params::default();
+        params.set("ks", ParamValue::Float(0.9));
+        let mut set =
+            Annotations { scale: Some(ptm_annotate::Scale::new(0.1, "mm").unwrap()), ..Annotations::default() };
+        set.add_made_under(
+            Shape::Rectangle { from: Point::new(10.0, 8.0), to: Point::new(40.0, 30.0) },
+            RECTANGLE,
+            "chip",
+            Some(MadeUnder { light: Light::new(0.5, -0.3), effect: "specular".into(), params }),
+        );
+        set.save(&ptm_annotate::annotations_path(&path)).unwrap();
+        path
+    }
+
+    fn viewer(file: PathBuf, overlay: AnnotationOverlay) -> Harness<'static, ViewerApp> {
+        let options = ViewerOptions { files: vec![file], hide_frame_time: true, ..ViewerOptions::default() };
+        let mut h = Harness::builder().with_size([1100.0, 1500.0]).build_eframe(move |cc| {
+            let mut app = ViewerApp::new(&cc.egui_ctx, options);
+            app.add_overlay(Box::new(overlay));
+            app
+        });
+        settle(&mut h);
+        assert!(h.state().file().is_some_and(|f| f.ends_with("map.ptm")), "{:?}", h.state().file());
+        h
+    }
+
+    fn settle(h: &mut Harness<'static, ViewerApp>) {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            h.run_steps(2);
+            h.state_mut().wait_for_render();
+            h.run_steps(2);
+            if !h.state().is_busy() {
+                return;
+            }
+            assert!(Instant::now() < deadline, "the viewer stayed busy");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    fn snapshot(h: &mut Harness<'static, ViewerApp>, dir: &Path, name: &str) -> image::RgbaImage {
+        let out = dir.join(name);
+        h.state_mut().save_snapshot(&out);
+        settle(h);
+        image::open(&out).expect("the snapshot is a PNG").to_rgba8()
+    }
+
+    #[test]
+    fn with_annotations_snapshots_carry_the_marks_and_the_scale_bar() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = map_with_annotations(dir.path());
+        // As `ptm-viewer FILE --with-annotations` sets it up.
+        let mut h = viewer(file.clone(), AnnotationOverlay::from_command_line(true, false));
+        let with = snapshot(&mut h, dir.path(), "with.png");
+        assert_eq!(with.dimensions(), (128, 96));
+        // The rectangle's top edge runs along row 8, its left edge along column 10.
+        assert_eq!(with.get_pixel(25, 8).0, RECTANGLE.0, "top edge");
+        assert_eq!(with.get_pixel(10, 20).0, RECTANGLE.0, "left edge");
+        assert_ne!(with.get_pixel(25, 20).0, RECTANGLE.0, "inside is the image");
+        // The scale bar: white, in the bottom-left corner.
+        let white =
+            (0..64).flat_map(|x| (60..96).map(move |y| (x, y))).filter(|&(x, y)| with.get_pixel(x, y).0 == [255; 4]);
+        assert!(white.count() > 10, "a scale bar");
+        // Without the flag the checkbox starts off, and snapshots are the image alone.
+        let mut h = viewer(file, AnnotationOverlay::from_command_line(false, false));
+        let without = snapshot(&mut h, dir.path(), "without.png");
+        assert_ne!(without.get_pixel(25, 8).0, RECTANGLE.0);
+        assert_eq!(without.get_pixel(100, 5), with.get_pixel(100, 5), "the same render away from the marks");
+        h.get_by_label("In snapshots").click();
+        h.run();
+        let ticked = snapshot(&mut h, dir.path(), "ticked.png");
+        assert_eq!(ticked, with, "ticking the box is the flag");
+    }
+
+    #[test]
+    fn a_screenshot_run_shows_the_marks_only_with_the_flag() {
+        assert!(AnnotationOverlay::from_command_line(true, true).shown);
+        assert!(!AnnotationOverlay::from_command_line(false, true).shown);
+        assert!(AnnotationOverlay::from_command_line(false, false).shown, "a normal run shows them");
+    }
+
+    #[test]
+    fn restore_view_brings_back_the_effect_parameters_and_light_of_a_mark() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = map_with_annotations(dir.path());
+        let mut h = viewer(file, AnnotationOverlay::default());
+        assert_eq!(h.state().effect_name(), "directional");
+        h.get_by_label("#1 rectangle — chip").click();
+        h.run();
+        h.get_by_label("Restore view").click();
+        settle(&mut h);
+        assert_eq!(h.state().effect_name(), "specular");
+        assert_eq!(h.state().light(), Light::new(0.5, -0.3));
+        assert_eq!(h.state().params().get("ks"), Some(&ParamValue::Float(0.9)));
+        // The other parameters of the effect are its defaults, as when the mark was made.
+        let registry = ptm_transforms::EffectRegistry::with_builtins();
+        let defaults = Params::defaults(&registry.lookup("specular").unwrap().info().params);
+        for (name, value) in h.state().params().iter().filter(|(n, _)| *n != "ks") {
+            assert_eq!(defaults.get(name), Some(value), "{name}");
+        }
+    }
+}
