@@ -18,7 +18,7 @@ pub fn value_to_py<'py>(py: Python<'py>, value: &ParamValue) -> PyResult<Bound<'
         ParamValue::Float(v) => f64::from(*v).into_bound_py_any(py),
         ParamValue::Int(v) => v.into_bound_py_any(py),
         ParamValue::Bool(v) => v.into_bound_py_any(py),
-        ParamValue::Choice(v) | ParamValue::Path(v) => v.into_bound_py_any(py),
+        ParamValue::Choice(v) | ParamValue::Path(v) | ParamValue::Text(v) => v.into_bound_py_any(py),
         ParamValue::Colour([r, g, b]) => (*r, *g, *b).into_bound_py_any(py),
     }
 }
@@ -35,7 +35,7 @@ pub fn value_from_py(effect: &str, desc: &ParamDesc, value: &Bound<'_, PyAny>) -
         ParamKind::Bool => value.extract::<bool>().ok().map(ParamValue::Bool),
         ParamKind::Colour => value.extract::<(u8, u8, u8)>().ok().map(|(r, g, b)| ParamValue::Colour([r, g, b])),
         ParamKind::Path => value.extract::<PathBuf>().ok().map(|p| ParamValue::Path(p.display().to_string())),
-        ParamKind::Choice { .. } => None,
+        ParamKind::Choice { .. } | ParamKind::Text => None,
     };
     let Some(value) = converted else {
         // A value of another kind: the descriptor's own check words the message.
@@ -92,6 +92,7 @@ pub fn param_dict<'py>(py: Python<'py>, desc: &ParamDesc) -> PyResult<Bound<'py,
         }
         ParamKind::Colour => "colour",
         ParamKind::Path => "path",
+        ParamKind::Text => "text",
     };
     d.set_item("kind", kind)?;
     d.set_item("default", value_to_py(py, &desc.default)?)?;

@@ -39,6 +39,8 @@ pub enum ParamKind {
     Colour,
     /// A file path (for example an environment-map image); empty means none.
     Path,
+    /// A line of text (a label, a formula, a list of values), passed as is; never a file.
+    Text,
 }
 
 /// A parameter value.
@@ -56,6 +58,8 @@ pub enum ParamValue {
     Colour([u8; 3]),
     /// For [`ParamKind::Path`].
     Path(String),
+    /// For [`ParamKind::Text`].
+    Text(String),
 }
 
 /// One control of an effect.
@@ -140,6 +144,17 @@ impl ParamDesc {
         }
     }
 
+    /// A text parameter.
+    pub fn text(name: &str, label: &str, description: &str, default: &str) -> Self {
+        Self {
+            name: name.into(),
+            label: label.into(),
+            description: description.into(),
+            kind: ParamKind::Text,
+            default: ParamValue::Text(default.into()),
+        }
+    }
+
     /// Checks that `value` has this parameter's kind and lies in its range.
     pub fn check(&self, effect: &str, value: &ParamValue) -> Result<(), EffectError> {
         let out_of_range = |shown: String| EffectError::ParamOutOfRange {
@@ -166,7 +181,8 @@ impl ParamDesc {
             }
             (ParamKind::Bool, ParamValue::Bool(_))
             | (ParamKind::Colour, ParamValue::Colour(_))
-            | (ParamKind::Path, ParamValue::Path(_)) => {}
+            | (ParamKind::Path, ParamValue::Path(_))
+            | (ParamKind::Text, ParamValue::Text(_)) => {}
             _ => {
                 return Err(EffectError::ParamKindMismatch {
                     effect: effect.to_owned(),
@@ -179,7 +195,7 @@ impl ParamDesc {
     }
 
     /// Parses a command-line value (`1.5`, `7`, `true`, an option name, `#rrggbb` or
-    /// `r,g,b`, a path) for this parameter, and checks its range.
+    /// `r,g,b`, a path, a text taken as is) for this parameter, and checks its range.
     pub fn parse(&self, effect: &str, text: &str) -> Result<ParamValue, EffectError> {
         let bad = || EffectError::BadParamValue {
             effect: effect.to_owned(),
@@ -199,6 +215,7 @@ impl ParamDesc {
             ParamKind::Choice { .. } => ParamValue::Choice(text_t.to_owned()),
             ParamKind::Colour => ParamValue::Colour(parse_colour(text_t).ok_or_else(bad)?),
             ParamKind::Path => ParamValue::Path(text.to_owned()),
+            ParamKind::Text => ParamValue::Text(text.to_owned()),
         };
         self.check(effect, &value)?;
         Ok(value)
@@ -213,6 +230,7 @@ impl ParamDesc {
             ParamKind::Choice { options } => options.join(", "),
             ParamKind::Colour => "#rrggbb or r,g,b".to_owned(),
             ParamKind::Path => "a file path".to_owned(),
+            ParamKind::Text => "any text".to_owned(),
         }
     }
 
@@ -224,6 +242,7 @@ impl ParamDesc {
             ParamKind::Choice { .. } => "one of the listed options",
             ParamKind::Colour => "a colour (#rrggbb or r,g,b)",
             ParamKind::Path => "a file path",
+            ParamKind::Text => "a text",
         }
     }
 }
@@ -247,7 +266,7 @@ impl std::fmt::Display for ParamValue {
             ParamValue::Float(v) => write!(f, "{v}"),
             ParamValue::Int(v) => write!(f, "{v}"),
             ParamValue::Bool(v) => write!(f, "{v}"),
-            ParamValue::Choice(v) | ParamValue::Path(v) => f.write_str(v),
+            ParamValue::Choice(v) | ParamValue::Path(v) | ParamValue::Text(v) => f.write_str(v),
             ParamValue::Colour([r, g, b]) => write!(f, "#{r:02x}{g:02x}{b:02x}"),
         }
     }
@@ -321,10 +340,10 @@ impl Params {
         matches!(self.0.get(name), Some(ParamValue::Bool(true)))
     }
 
-    /// A choice or path value; empty when absent.
+    /// A choice, path or text value; empty when absent.
     pub fn text(&self, name: &str) -> &str {
         match self.0.get(name) {
-            Some(ParamValue::Choice(v) | ParamValue::Path(v)) => v,
+            Some(ParamValue::Choice(v) | ParamValue::Path(v) | ParamValue::Text(v)) => v,
             _ => "",
         }
     }
@@ -372,5 +391,11 @@ mod tests {
         assert_eq!(d[2].parse("e", "#0080ff").unwrap(), ParamValue::Colour([0, 128, 255]));
         assert_eq!(d[2].parse("e", "1, 2,3").unwrap(), ParamValue::Colour([1, 2, 3]));
         assert!(d[2].parse("e", "1,2").is_err());
+        // A text is taken as is: spaces, '=' and ',' kept.
+        let label = ParamDesc::text("label", "Label", "Shown.", "");
+        assert_eq!(label.parse("e", " a = b, c ").unwrap(), ParamValue::Text(" a = b, c ".into()));
+        assert!(matches!(label.check("e", &ParamValue::Path("x".into())), Err(EffectError::ParamKindMismatch { .. })));
+        let p = Params::resolve("e", &[label], &Params::default()).unwrap();
+        assert_eq!(p.text("label"), "");
     }
 }

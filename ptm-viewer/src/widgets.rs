@@ -129,6 +129,14 @@ fn param_control(
             });
             (committed && path != before).then_some(ParamValue::Path(path))
         }
+        (ParamKind::Text, ParamValue::Text(mut text)) => {
+            let before = text.clone();
+            ui.label(&desc.label).on_hover_text(hint);
+            let response = ui.add(egui::TextEdit::singleline(&mut text).desired_width(200.0));
+            response.widget_info(|| WidgetInfo::labeled(Role::TextInput, true, &desc.label));
+            // As a path: the text counts when the field is left (or Enter), not at every key.
+            (response.lost_focus() && text != before).then_some(ParamValue::Text(text))
+        }
         // A value of the wrong kind (an old saved state): show nothing, keep the default.
         _ => None,
     }

@@ -19,7 +19,9 @@
 //!
 //! Fields appended to [`EffectDescriptor`] (scalar output, a prepare step), to
 //! [`ParamDescriptor`] (a default text) and to [`RenderRequest`] (texts, prepared state, the
-//! scalar output buffer); the [`PARAM_PATH`] kind; the [`PrepareRequest`] call. A 1.1 host
+//! scalar output buffer, and last the host-provided inputs: ambient, point light, the count of
+//! non-finite colours); the [`PARAM_PATH`] and [`PARAM_TEXT`] kinds; the [`FLAG_AMBIENT`] and
+//! [`FLAG_POINT_LIGHT`] flags; the [`PrepareRequest`] call. A 1.1 host
 //! reads a 1.0 plugin's shorter structures and gives it the 1.0 request, whose fields are the
 //! first ones of the 1.1 request; a 1.0 host refuses a 1.1 plugin by its version.
 
@@ -74,9 +76,17 @@ pub const FLAG_THREAD_SAFE: u32 = 1 << 1;
 pub const FLAG_FOLLOWS_LIGHT: u32 = 1 << 2;
 /// Effect flag: the effect reads the surface normals, so the host must pass them.
 pub const FLAG_NEEDS_NORMALS: u32 = 1 << 3;
+/// 1.1 effect flag: the host adds its `ambient` parameter (as its built-in lighting effects
+/// have it) and passes the value in [`RenderRequest::ambient`].
+pub const FLAG_AMBIENT: u32 = 1 << 4;
+/// 1.1 effect flag: the host adds its `height` parameter (as its built-in point light has it)
+/// and passes the light's position in [`RenderRequest::point_light`] and the height in
+/// [`RenderRequest::light_height`].
+pub const FLAG_POINT_LIGHT: u32 = 1 << 5;
 /// Every flag ABI 1.x defines; the host refuses others (a newer plugin would be refused by
 /// version first).
-pub const KNOWN_FLAGS: u32 = FLAG_POINTWISE | FLAG_THREAD_SAFE | FLAG_FOLLOWS_LIGHT | FLAG_NEEDS_NORMALS;
+pub const KNOWN_FLAGS: u32 =
+    FLAG_POINTWISE | FLAG_THREAD_SAFE | FLAG_FOLLOWS_LIGHT | FLAG_NEEDS_NORMALS | FLAG_AMBIENT | FLAG_POINT_LIGHT;
 
 /// Most effects one library may declare.
 pub const MAX_EFFECTS: usize = 64;
@@ -213,6 +223,9 @@ pub const PARAM_COLOUR: u32 = 4;
 /// 1.1: a file path (UTF-8; empty means none), default in [`ParamDescriptor::default_text`];
 /// passed in [`RenderRequest::texts`] (the f64 value is 0).
 pub const PARAM_PATH: u32 = 5;
+/// 1.1: a line of text (UTF-8, for a label, a formula, a list of values), passed as a
+/// [`PARAM_PATH`] is; the host does not treat it as a file.
+pub const PARAM_TEXT: u32 = 6;
 
 /// One control of an effect.
 #[repr(C)]
@@ -240,7 +253,7 @@ pub struct ParamDescriptor {
     pub options: *const *const c_char,
     /// For choices: the number of options (1..=[`MAX_OPTIONS`]).
     pub option_count: usize,
-    /// 1.1: for path parameters, the default text (null means empty).
+    /// 1.1: for path and text parameters, the default text (null means empty).
     pub default_text: *const c_char,
 }
 
@@ -379,8 +392,8 @@ pub struct RenderRequest {
     pub error_capacity: usize,
     /// Services of the host.
     pub host: *const HostServices,
-    /// 1.1: per parameter, its text (path parameters) or null (other kinds); null if the
-    /// effect has no text parameters.
+    /// 1.1: per parameter, its text (path and text parameters) or null (other kinds); null if
+    /// the effect has none.
     pub texts: *const *const c_char,
     /// 1.1: what the effect's `prepare` stored for these parameter values, or null.
     pub state: *const c_void,
@@ -389,7 +402,30 @@ pub struct RenderRequest {
     pub scalar_out: *mut f32,
     /// 1.1: values in `scalar_out`.
     pub scalar_len: usize,
+    // The host-provided inputs below were appended within 1.1: a plugin reads them only when
+    // `struct_size` covers them (a host built before them passes the shorter request, and
+    // refuses the flags that ask for them).
+    /// 1.1, [`FLAG_AMBIENT`]: the ambient term, 0..1: the fraction of the surface's response to
+    /// an overhead light (lu = lv = 0) added to every pixel, as the built-in effects add it.
+    /// 0 for effects without the flag.
+    pub ambient: f32,
+    /// 1.1, [`FLAG_POINT_LIGHT`]: where the light stands for this frame, as the built-in point
+    /// light places it: x = W·(1 + lu)/2 and y = H·(1 + lv)/2 in map pixels from the left and
+    /// bottom edges (y up, so the light disc maps onto the image), z = `light_height` × the
+    /// map's longer side. Zero for effects without the flag.
+    pub point_light: [f32; 3],
+    /// 1.1, [`FLAG_POINT_LIGHT`]: the light's height above the surface in units of the map's
+    /// longer side (the `height` parameter). 0 for effects without the flag.
+    pub light_height: f32,
+    /// 1.1: where the plugin stores the number of output pixels whose colour was not finite
+    /// (NaN or infinite before the conversion to bytes); the host reports them once per frame.
+    /// Null from a host that does not count.
+    pub non_finite: *mut usize,
 }
+
+/// The size of the first [`RenderRequest`] of ABI 1.1 (up to `scalar_len`): a plugin needs at
+/// least this, and reads the fields after it only when `struct_size` covers them.
+pub const RENDER_REQUEST_1_1_SIZE: usize = std::mem::offset_of!(RenderRequest, ambient);
 
 /// The size of a [`RenderRequest`] of ABI 1.0 (up to `host`): what a 1.0 plugin checks for.
 pub const RENDER_REQUEST_1_0_SIZE: usize = std::mem::offset_of!(RenderRequest, texts);

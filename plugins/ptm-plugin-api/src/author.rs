@@ -117,6 +117,12 @@ pub struct EffectSpec {
     pub needs_normals: bool,
     /// Colours, or one number per pixel.
     pub output: Output,
+    /// (ABI 1.1) Whether the host adds its `ambient` parameter and passes the value
+    /// ([`RenderInput::ambient`]).
+    pub ambient: bool,
+    /// (ABI 1.1) Whether the host adds its `height` parameter and passes the point light's
+    /// position ([`RenderInput::point_light`]).
+    pub point_light: bool,
 }
 
 impl EffectSpec {
@@ -132,6 +138,8 @@ impl EffectSpec {
             follows_light: true,
             needs_normals: false,
             output: Output::Rgba,
+            ambient: false,
+            point_light: false,
         }
     }
 
@@ -175,6 +183,24 @@ impl EffectSpec {
         self
     }
 
+    /// (ABI 1.1) Asks the host for the ambient term: it adds its `ambient` control (the one
+    /// every built-in lighting effect has, 0..1, default 0), so that name is taken, and
+    /// passes the value to every render ([`RenderInput::ambient`],
+    /// [`RenderInput::weights_with_ambient`]).
+    pub fn with_ambient(mut self) -> Self {
+        self.ambient = true;
+        self
+    }
+
+    /// (ABI 1.1) Asks the host for a point light: it adds its `height` control (the built-in
+    /// point light's: the light's height in units of the map's longer side, 0.02..5, default
+    /// 0.5), so that name is taken, and passes the light's position for each frame
+    /// ([`RenderInput::point_light`], [`RenderInput::point_light_direction`]).
+    pub fn with_point_light(mut self) -> Self {
+        self.point_light = true;
+        self
+    }
+
     pub(crate) fn flags(&self) -> u32 {
         let mut flags = 0;
         if self.locality == Locality::Pointwise {
@@ -188,6 +214,12 @@ impl EffectSpec {
         }
         if self.needs_normals {
             flags |= abi::FLAG_NEEDS_NORMALS;
+        }
+        if self.ambient {
+            flags |= abi::FLAG_AMBIENT;
+        }
+        if self.point_light {
+            flags |= abi::FLAG_POINT_LIGHT;
         }
         flags
     }
@@ -251,6 +283,12 @@ pub enum ParamSpecKind {
         /// Starting path.
         default: String,
     },
+    /// (ABI 1.1) A line of text (UTF-8): a label, a formula, a list of values. The host
+    /// passes it as is and, unlike a path, never treats it as a file.
+    Text {
+        /// Starting text.
+        default: String,
+    },
 }
 
 impl ParamSpec {
@@ -288,6 +326,11 @@ impl ParamSpec {
     /// [`PluginEffect::prepare`], once per change, not per frame).
     pub fn path(name: &str, label: &str, description: &str, default: &str) -> Self {
         Self::new(name, label, description, ParamSpecKind::Path { default: default.to_owned() })
+    }
+
+    /// (ABI 1.1) A line of text, read with [`PrepareInput::text`].
+    pub fn text(name: &str, label: &str, description: &str, default: &str) -> Self {
+        Self::new(name, label, description, ParamSpecKind::Text { default: default.to_owned() })
     }
 }
 
@@ -401,6 +444,11 @@ impl FoldedWeights {
         FoldedWeights(out)
     }
 
+    /// `self + other`, term by term: the weights of the sum of two lights' values.
+    pub fn plus(&self, other: &FoldedWeights) -> FoldedWeights {
+        self.minus(&other.scaled(-1.0))
+    }
+
     /// `self · factor`.
     pub fn scaled(&self, factor: f32) -> FoldedWeights {
         let mut out = self.0;
@@ -462,7 +510,7 @@ pub struct PrepareInput<'a> {
     pub(crate) model: ModelData<'a>,
     pub(crate) spec: &'a EffectSpec,
     pub(crate) params: &'a [f64],
-    /// Per parameter: the text of path parameters, empty for the others.
+    /// Per parameter: the text of path and text parameters, empty for the others.
     pub(crate) texts: Vec<&'a str>,
 }
 
@@ -477,6 +525,11 @@ pub struct RenderInput<'a> {
     pub(crate) rows: Range<u32>,
     pub(crate) host: Option<&'a abi::HostServices>,
     pub(crate) state: Option<&'a (dyn std::any::Any + Send + Sync)>,
+    pub(crate) ambient: f32,
+    pub(crate) point_light: [f32; 3],
+    pub(crate) light_height: f32,
+    /// Output pixels of this call whose colour was not finite ([`Pixel`]).
+    pub(crate) non_finite: std::sync::atomic::AtomicUsize,
 }
 
 impl<'a> std::ops::Deref for RenderInput<'a> {
@@ -656,12 +709,22 @@ impl<'a> PrepareInput<'a> {
     /// The text of path parameter `name` (empty means none).
     pub fn path(&self, name: &str) -> &'a str {
         match self.param_value(name) {
-            (_, ParamSpecKind::Path { .. }) => {
-                let i = self.spec.params.iter().position(|p| p.name == name).unwrap_or(0);
-                self.texts.get(i).copied().unwrap_or("")
-            }
+            (_, ParamSpecKind::Path { .. }) => self.text_of(name),
             _ => panic!("parameter '{name}' of effect '{}' is not a path", self.spec.name),
         }
+    }
+
+    /// (ABI 1.1) The value of text parameter `name`.
+    pub fn text(&self, name: &str) -> &'a str {
+        match self.param_value(name) {
+            (_, ParamSpecKind::Text { .. }) => self.text_of(name),
+            _ => panic!("parameter '{name}' of effect '{}' is not a text", self.spec.name),
+        }
+    }
+
+    fn text_of(&self, name: &str) -> &'a str {
+        let i = self.spec.params.iter().position(|p| p.name == name).unwrap_or(0);
+        self.texts.get(i).copied().unwrap_or("")
     }
 }
 
@@ -674,6 +737,57 @@ impl<'a> RenderInput<'a> {
     /// The folded weights of the frame's light.
     pub fn weights(&self) -> &FoldedWeights {
         &self.weights
+    }
+
+    /// (ABI 1.1, [`EffectSpec::with_ambient`]) The ambient term, 0..1 (the host's `ambient`
+    /// control): the fraction of the surface's response to an overhead light that reaches
+    /// every pixel alike. 0 for effects that did not ask for it.
+    pub fn ambient(&self) -> f32 {
+        self.ambient
+    }
+
+    /// (ABI 1.1) The frame's weights plus [`Self::ambient`] × the overhead light's: the light
+    /// the built-in effects relight with, since both are linear in the coefficients. The
+    /// frame's own weights when the ambient is 0.
+    pub fn weights_with_ambient(&self) -> Result<FoldedWeights, String> {
+        if self.ambient == 0.0 {
+            return Ok(self.weights);
+        }
+        Ok(self.weights.plus(&self.weights_for(0.0, 0.0)?.scaled(self.ambient)))
+    }
+
+    /// (ABI 1.1, [`EffectSpec::with_point_light`]) Where the light stands for this frame, as
+    /// the built-in point light places it: x = W·(1 + lu)/2 and y = H·(1 + lv)/2 in map pixels
+    /// from the left and *bottom* edges (y up, so the light control's disc maps onto the
+    /// image), z = [`Self::light_height`] × the map's longer side, in pixels. Zero for effects
+    /// that did not ask for it.
+    pub fn point_light(&self) -> [f32; 3] {
+        self.point_light
+    }
+
+    /// (ABI 1.1, [`EffectSpec::with_point_light`]) The light's height above the surface in
+    /// units of the map's longer side (the host's `height` control).
+    pub fn light_height(&self) -> f32 {
+        self.light_height
+    }
+
+    /// (ABI 1.1, [`EffectSpec::with_point_light`]) The unit direction (lu, lv, lw) from the
+    /// centre of map pixel (x, y) (rows top-down, as [`PrepareInput::index`]) to the point
+    /// light, as the built-in point light computes it per pixel; pass it to
+    /// [`Self::weights_for`] or use it with [`PrepareInput::normal`].
+    pub fn point_light_direction(&self, x: u32, y: u32) -> [f32; 3] {
+        let [lx, ly, lz] = self.point_light;
+        let dx = lx - (x as f32 + 0.5);
+        let dy = ly - (self.model.height as f32 - (y as f32 + 0.5));
+        let length = (dx * dx + dy * dy + lz * lz).sqrt();
+        if length > 0.0 { [dx / length, dy / length, lz / length] } else { [0.0, 0.0, 1.0] }
+    }
+
+    /// (ABI 1.1) Adds `pixels` to the count of output pixels whose colour was not finite, for
+    /// an effect that converts its own floats to bytes (the fill helpers count the floats
+    /// their closures return). The host warns once per frame with the total.
+    pub fn count_non_finite(&self, pixels: usize) {
+        self.non_finite.fetch_add(pixels, std::sync::atomic::Ordering::Relaxed);
     }
 
     /// The folded weights of another light (lu, lv), computed by the host for this map's
@@ -707,7 +821,15 @@ impl<'a> RenderInput<'a> {
     /// `pixel` included, is compiled for AVX2 where the processor has it, so an effect built on
     /// this costs what the same code built into the host costs (`cargo bench -p ptm-transforms
     /// --bench plugin_overhead`).
-    pub fn fill_relit(&self, out: &mut [u8], weights: &FoldedWeights, pixel: impl FnMut(usize, [f32; 3]) -> [u8; 4]) {
+    ///
+    /// `pixel` returns RGBA8 bytes, or floats on the 0..255 scale (see [`Pixel`]), which the
+    /// loop rounds as [`to_byte`] does and of which it counts those that are not finite.
+    pub fn fill_relit<P: Pixel>(
+        &self,
+        out: &mut [u8],
+        weights: &FoldedWeights,
+        pixel: impl FnMut(usize, [f32; 3]) -> P,
+    ) {
         let pixel = OneLight(pixel);
         crate::simd::dispatch(FillRelit { input: self, out, weights: [weights], brightness: false, pixel });
     }
@@ -716,11 +838,11 @@ impl<'a> RenderInput<'a> {
     /// receives the pixel's relit colour under each of `weights`, computed in the same
     /// vectorised span loops. For effects that compare lights (a raking pair, the change
     /// between two lights): much faster than calling [`PrepareInput::relit_rgb`] per pixel and light.
-    pub fn fill_relit_lights<const N: usize>(
+    pub fn fill_relit_lights<P: Pixel, const N: usize>(
         &self,
         out: &mut [u8],
         weights: [&FoldedWeights; N],
-        pixel: impl FnMut(usize, [[f32; 3]; N]) -> [u8; 4],
+        pixel: impl FnMut(usize, [[f32; 3]; N]) -> P,
     ) {
         let pixel = Lights(pixel);
         crate::simd::dispatch(FillRelit { input: self, out, weights, brightness: false, pixel });
@@ -729,26 +851,29 @@ impl<'a> RenderInput<'a> {
     /// Like [`Self::fill_relit_lights`], with each pixel's brightness under each light (as
     /// [`PrepareInput::brightness`] gives it) instead of its colour: for analyses of how the surface
     /// responds to light, where colour does not matter.
-    pub fn fill_brightness_lights<const N: usize>(
+    pub fn fill_brightness_lights<P: Pixel, const N: usize>(
         &self,
         out: &mut [u8],
         weights: [&FoldedWeights; N],
-        pixel: impl FnMut(usize, [f32; N]) -> [u8; 4],
+        pixel: impl FnMut(usize, [f32; N]) -> P,
     ) {
         let pixel = Brightness(pixel);
         crate::simd::dispatch(FillRelit { input: self, out, weights, brightness: true, pixel });
     }
 
     /// Fills `out` for a pointwise effect: calls `pixel(index)` with the map index of every
-    /// output pixel of this call's rows, in output order, and stores the RGBA it returns.
-    pub fn fill_pointwise(&self, out: &mut [u8], mut pixel: impl FnMut(usize) -> [u8; 4]) {
+    /// output pixel of this call's rows, in output order, and stores the RGBA it returns
+    /// (bytes, or floats on the 0..255 scale: see [`Pixel`]).
+    pub fn fill_pointwise<P: Pixel>(&self, out: &mut [u8], mut pixel: impl FnMut(usize) -> P) {
         let width = self.region.output_width() as usize;
+        let mut non_finite = 0;
         for (row, j) in out.chunks_exact_mut(width * 4).zip(self.rows()) {
             let y = self.region.source_row(j);
             for (i, px) in row.as_chunks_mut::<4>().0.iter_mut().enumerate() {
-                *px = pixel(self.index(self.region.source_column(i as u32), y));
+                non_finite += pixel(self.index(self.region.source_column(i as u32), y)).store(px);
             }
         }
+        self.count_non_finite(non_finite);
     }
 
     /// (ABI 1.1) Fills `out` for a scalar effect: calls `value(index)` with the map index of
@@ -779,42 +904,85 @@ struct FillRelit<'i, 'a, 'o, F, const N: usize> {
     pixel: F,
 }
 
-/// The author's per-pixel closure as [`FillRelit`] calls it. The adapters below own the
-/// closure: one reached through a `&mut` (a wrapping closure, or a borrowed one) kept LLVM
-/// from vectorising the pixel loop across pixels, and the template ran 3 to 7 times slower.
+/// What the per-pixel closure of a fill helper ([`RenderInput::fill_relit`] and the others)
+/// returns: RGBA8 bytes (`[u8; 4]`), or (ABI 1.1) a colour as floats on the 0..255 scale,
+/// `[f32; 4]` RGBA or `[f32; 3]` RGB (opaque), which the helper rounds as [`to_byte`] does.
+/// A float colour with a channel that is not finite (NaN, ±∞) is stored magenta and counted;
+/// the host reports the count once per frame, so a formula that divides by zero shows instead
+/// of giving a silent black image.
+pub trait Pixel: Copy {
+    /// Stores the colour in `px`; returns 1 if it was not finite, else 0.
+    fn store(self, px: &mut [u8; 4]) -> usize;
+}
+
+impl Pixel for [u8; 4] {
+    #[inline(always)]
+    fn store(self, px: &mut [u8; 4]) -> usize {
+        *px = self;
+        0
+    }
+}
+
+/// The colour a non-finite float colour is stored as: the host's for non-finite scalars.
+const NON_FINITE: [u8; 4] = [255, 0, 255, 255];
+
+impl Pixel for [f32; 4] {
+    #[inline(always)]
+    fn store(self, px: &mut [u8; 4]) -> usize {
+        // `(v − v) == 0` holds exactly for finite v (∞ − ∞ and NaN − NaN are NaN): one
+        // vector-friendly test for both kinds.
+        let finite = self.iter().all(|v| *v - *v == 0.0);
+        *px = if finite { self.map(to_byte) } else { NON_FINITE };
+        usize::from(!finite)
+    }
+}
+
+impl Pixel for [f32; 3] {
+    #[inline(always)]
+    fn store(self, px: &mut [u8; 4]) -> usize {
+        let [r, g, b] = self;
+        [r, g, b, 255.0].store(px)
+    }
+}
+
+/// The author's per-pixel closure as [`FillRelit`] calls it, storing what it returns. The
+/// adapters below own the closure: one reached through a `&mut` (a wrapping closure, or a
+/// borrowed one) kept LLVM from vectorising the pixel loop across pixels, and the template
+/// ran 3 to 7 times slower.
 trait PixelFn<const N: usize> {
-    fn call(&mut self, index: usize, lights: [[f32; 3]; N]) -> [u8; 4];
+    /// Stores the pixel's colour in `px`; 1 if it was not finite.
+    fn call(&mut self, index: usize, lights: [[f32; 3]; N], px: &mut [u8; 4]) -> usize;
 }
 
 /// `fill_relit`: one light, its colour.
 struct OneLight<F>(F);
-impl<F: FnMut(usize, [f32; 3]) -> [u8; 4]> PixelFn<1> for OneLight<F> {
+impl<P: Pixel, F: FnMut(usize, [f32; 3]) -> P> PixelFn<1> for OneLight<F> {
     #[inline(always)]
-    fn call(&mut self, index: usize, [rgb]: [[f32; 3]; 1]) -> [u8; 4] {
-        (self.0)(index, rgb)
+    fn call(&mut self, index: usize, [rgb]: [[f32; 3]; 1], px: &mut [u8; 4]) -> usize {
+        (self.0)(index, rgb).store(px)
     }
 }
 
 /// `fill_relit_lights`: the colour under each light.
 struct Lights<F>(F);
-impl<F: FnMut(usize, [[f32; 3]; N]) -> [u8; 4], const N: usize> PixelFn<N> for Lights<F> {
+impl<P: Pixel, F: FnMut(usize, [[f32; 3]; N]) -> P, const N: usize> PixelFn<N> for Lights<F> {
     #[inline(always)]
-    fn call(&mut self, index: usize, lights: [[f32; 3]; N]) -> [u8; 4] {
-        (self.0)(index, lights)
+    fn call(&mut self, index: usize, lights: [[f32; 3]; N], px: &mut [u8; 4]) -> usize {
+        (self.0)(index, lights).store(px)
     }
 }
 
 /// `fill_brightness_lights`: the brightness under each light (the first of the three values).
 struct Brightness<F>(F);
-impl<F: FnMut(usize, [f32; N]) -> [u8; 4], const N: usize> PixelFn<N> for Brightness<F> {
+impl<P: Pixel, F: FnMut(usize, [f32; N]) -> P, const N: usize> PixelFn<N> for Brightness<F> {
     #[inline(always)]
-    fn call(&mut self, index: usize, lights: [[f32; 3]; N]) -> [u8; 4] {
+    fn call(&mut self, index: usize, lights: [[f32; 3]; N], px: &mut [u8; 4]) -> usize {
         // A loop, not `array::map`: that is a call per pixel in the author's crate.
         let mut brightness = [0.0; N];
         for (b, [first, _, _]) in brightness.iter_mut().zip(lights) {
             *b = first;
         }
-        (self.0)(index, brightness)
+        (self.0)(index, brightness).store(px)
     }
 }
 
@@ -831,6 +999,7 @@ impl<F: PixelFn<N>, const N: usize> crate::simd::PixelLoop for FillRelit<'_, '_,
         let step = region.step as usize;
         let mut gather = [[0u8; SPAN]; abi::MAX_TERMS];
         let mut rgb = [[[0.0f32; SPAN]; 3]; N];
+        let mut non_finite = 0;
         for (row, j) in out.chunks_exact_mut(width * 4).zip(input.rows()) {
             let y = region.source_row(j);
             for (c, span) in row.chunks_mut(SPAN * 4).enumerate() {
@@ -847,7 +1016,7 @@ impl<F: PixelFn<N>, const N: usize> crate::simd::PixelLoop for FillRelit<'_, '_,
                     for (i, px) in pixels {
                         let mut values = [[0.0; 3]; N];
                         values[0] = [r[i], g[i], b[i]];
-                        *px = pixel.call(first + i * step, values);
+                        non_finite += pixel.call(first + i * step, values, px);
                     }
                 } else {
                     for (i, px) in pixels {
@@ -855,11 +1024,12 @@ impl<F: PixelFn<N>, const N: usize> crate::simd::PixelLoop for FillRelit<'_, '_,
                         for (v, [r, g, b]) in values.iter_mut().zip(&rgb) {
                             *v = [r[i], g[i], b[i]];
                         }
-                        *px = pixel.call(first + i * step, values);
+                        non_finite += pixel.call(first + i * step, values, px);
                     }
                 }
             }
         }
+        input.count_non_finite(non_finite);
     }
 }
 

@@ -138,9 +138,10 @@ fn export(plugin: Plugin) -> Result<Exported, String> {
                     (abi::PARAM_COLOUR, 0.0, f64::from(0xFF_FFFFu32), 1.0, f64::from(packed))
                 }
                 ParamSpecKind::Path { .. } => (abi::PARAM_PATH, 0.0, 0.0, 0.0, 0.0),
+                ParamSpecKind::Text { .. } => (abi::PARAM_TEXT, 0.0, 0.0, 0.0, 0.0),
             };
             let default_text = match &p.kind {
-                ParamSpecKind::Path { default } => text(default)?,
+                ParamSpecKind::Path { default } | ParamSpecKind::Text { default } => text(default)?,
                 _ => std::ptr::null(),
             };
             let options: Vec<*const c_char> = match &p.kind {
@@ -304,10 +305,11 @@ extern "C" fn render_trampoline(instance: *const c_void, request: *const RenderR
     // `EffectSlot` owned by the exported statics, never freed.
     let slot = unsafe { &*(instance as *const EffectSlot) };
     // SAFETY: the host passes a request valid for the duration of the call (ABI rule); a 1.0
-    // host cannot load this 1.1 library (version check), so the whole request is there, which
-    // `struct_size` confirms before any field is used.
+    // host cannot load this 1.1 library (version check), so at least the first 1.1 request is
+    // there, which `struct_size` confirms before any field is used. `views` reads the fields
+    // appended later only when `struct_size` covers them.
     let request = unsafe { &*request };
-    if request.struct_size < size_of::<RenderRequest>() {
+    if request.struct_size < abi::RENDER_REQUEST_1_1_SIZE {
         return abi::STATUS_BAD_REQUEST;
     }
     guarded((request.error, request.error_capacity), || {
@@ -319,7 +321,14 @@ extern "C" fn render_trampoline(instance: *const c_void, request: *const RenderR
         match out {
             Out::Rgba(out) => slot.effect.render(&input, out).map_err(failed),
             Out::Scalar(out) => slot.effect.render_scalar(&input, out).map_err(failed),
+        }?;
+        let non_finite = input.non_finite.into_inner();
+        if non_finite > 0 && request.struct_size >= size_of::<RenderRequest>() && !request.non_finite.is_null() {
+            // SAFETY: the host's counter for this call (ABI rule: valid for the call, not
+            // shared with another call); `struct_size` says the field is there.
+            unsafe { *request.non_finite += non_finite };
         }
+        Ok(())
     })
 }
 
@@ -550,6 +559,12 @@ unsafe fn views<'a>(request: &'a RenderRequest, spec: &'a EffectSpec) -> Result<
     // SAFETY: null, or a `Box<State>` this library's `prepare` made and the host keeps
     // unreleased while it renders with it.
     let state = unsafe { (request.state as *const State).as_ref() }.map(|b| &**b);
+    // The host inputs appended within 1.1: absent (zero) from a host built before them.
+    let (ambient, point_light, light_height) = if request.struct_size >= size_of::<RenderRequest>() {
+        (request.ambient, request.point_light, request.light_height)
+    } else {
+        (0.0, [0.0; 3], 0.0)
+    };
     let input = RenderInput {
         base,
         light: request.light,
@@ -558,6 +573,10 @@ unsafe fn views<'a>(request: &'a RenderRequest, spec: &'a EffectSpec) -> Result<
         rows: request.first_row..request.first_row + request.row_count,
         host,
         state,
+        ambient,
+        point_light,
+        light_height,
+        non_finite: std::sync::atomic::AtomicUsize::new(0),
     };
     Ok((input, out))
 }
@@ -679,6 +698,10 @@ mod tests {
             state: std::ptr::null(),
             scalar_out: std::ptr::null_mut(),
             scalar_len: 0,
+            ambient: 0.0,
+            point_light: [0.0; 3],
+            light_height: 0.0,
+            non_finite: std::ptr::null_mut(),
         };
         report((request.error, request.error_capacity), "abcdé!");
         // "abcd" + the two bytes of é would need 7 bytes with the NUL: é is dropped whole.

@@ -11,8 +11,10 @@
 //! the parameter values); ABI 1.1 adds [`PluginEffect::prepare`] (work per parameter change,
 //! read back as [`RenderInput::state`] through a [`PrepareInput`]), scalar output
 //! ([`EffectSpec::scalar`], [`PluginEffect::render_scalar`], coloured by the host through a
-//! [`ColourMap`]), path parameters and several lights per span
-//! ([`RenderInput::fill_relit_lights`]). [`testing::TestModel`] runs an effect without the host.
+//! [`ColourMap`]), path and text parameters, several lights per span
+//! ([`RenderInput::fill_relit_lights`]), the host's ambient term and point light
+//! ([`EffectSpec::with_ambient`], [`EffectSpec::with_point_light`]) and float colours whose
+//! non-finite values are counted ([`Pixel`]). [`testing::TestModel`] runs an effect without the host.
 //!
 //! The ABI itself is in [`abi`]: plain C types, a version function the host calls first, and
 //! `struct_size` fields so that structures can grow in later minor versions. Nothing of the
@@ -56,7 +58,7 @@ pub mod testing;
 pub use author::Weights;
 pub use author::{
     Basis, Coefficients, ColourMap, EffectSpec, FoldedWeights, Layout, Locality, Output, ParamSpec, ParamSpecKind,
-    PluginEffect, PrepareInput, Quantisation, Region, RenderInput, State, to_byte,
+    Pixel, PluginEffect, PrepareInput, Quantisation, Region, RenderInput, State, to_byte,
 };
 pub use export::{ExportCell, Plugin};
 

@@ -62,7 +62,8 @@ impl TestModel {
     }
 
     /// Renders the whole map with `effect` under light (lu, lv), the parameters at their
-    /// defaults except those named in `params` (values encoded as the ABI passes them).
+    /// defaults except those named in `params` (values encoded as the ABI passes them; the
+    /// host's `ambient` and `height` too, for effects that ask for them).
     pub fn render(
         &self,
         effect: impl PluginEffect,
@@ -98,8 +99,9 @@ impl TestModel {
         self.run(effect, (lu, lv), params, 1, true).map(|(_, values)| values)
     }
 
-    /// Calls `effect` as the host does: prepare, render, release. Path parameters get their
-    /// defaults.
+    /// Calls `effect` as the host does: prepare, render, release. Path and text parameters get
+    /// their defaults; the host's `ambient` and `height` controls (for effects that ask for
+    /// them) may be given in `params` by those names.
     fn run(
         &self,
         effect: impl PluginEffect,
@@ -122,7 +124,7 @@ impl TestModel {
                     ParamSpecKind::Colour { default: [r, g, b] } => {
                         f64::from(u32::from(*r) << 16 | u32::from(*g) << 8 | u32::from(*b))
                     }
-                    ParamSpecKind::Path { .. } => 0.0,
+                    ParamSpecKind::Path { .. } | ParamSpecKind::Text { .. } => 0.0,
                 })
             })
             .collect();
@@ -130,7 +132,9 @@ impl TestModel {
             .params
             .iter()
             .map(|p| match &p.kind {
-                ParamSpecKind::Path { default } => std::ffi::CString::new(default.as_str()).unwrap_or_default(),
+                ParamSpecKind::Path { default } | ParamSpecKind::Text { default } => {
+                    std::ffi::CString::new(default.as_str()).unwrap_or_default()
+                }
                 _ => std::ffi::CString::default(),
             })
             .collect();
@@ -181,6 +185,19 @@ impl TestModel {
         let mut out = if scalar { Vec::new() } else { vec![0u8; pixels * 4] };
         let mut values_out = if scalar { vec![0.0f32; pixels] } else { Vec::new() };
         let mut error = [0u8; 1024];
+        // The host's own controls of effects that ask for them, given in `params` by their
+        // names, at the host's defaults otherwise.
+        let host_value =
+            |name: &str, default: f32| params.iter().find(|(n, _)| *n == name).map_or(default, |(_, v)| *v as f32);
+        let ambient = if spec.ambient { host_value("ambient", 0.0) } else { 0.0 };
+        let light_height = if spec.point_light { host_value("height", 0.5) } else { 0.0 };
+        let point_light = if spec.point_light {
+            let (w, h) = (self.width as f32, self.height as f32);
+            [w * (1.0 + lu) / 2.0, h * (1.0 + lv) / 2.0, light_height * w.max(h)]
+        } else {
+            [0.0; 3]
+        };
+        let mut non_finite = 0usize;
         let request = abi::RenderRequest {
             struct_size: size_of::<abi::RenderRequest>(),
             model: &model,
@@ -200,6 +217,10 @@ impl TestModel {
             state: std::ptr::null(),
             scalar_out: if scalar { values_out.as_mut_ptr() } else { std::ptr::null_mut() },
             scalar_len: if scalar { values_out.len() } else { 0 },
+            ambient,
+            point_light,
+            light_height,
+            non_finite: &mut non_finite,
         };
         let failed = |status, error: &[u8]| {
             let len = error.iter().position(|&b| b == 0).unwrap_or(0);

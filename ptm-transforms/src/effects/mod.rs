@@ -14,7 +14,7 @@ mod image_usm;
 mod luminance_usm;
 mod normal_usm;
 mod normals;
-mod point_light;
+pub(crate) mod point_light;
 pub mod shared;
 mod specular;
 

@@ -10,7 +10,8 @@ use super::shared::{AMBIENT, ambient_param};
 use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, pixels, render_spans, rgba};
 use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared};
 
-const HEIGHT: &str = "height";
+/// The name of the light's height control (plugins that ask for a point light get it too).
+pub(crate) const HEIGHT: &str = "height";
 const FALLOFF: &str = "falloff";
 
 /// The light stands at image position x = W·(1 + lu)/2, y = H·(1 − lv)/2 (the frame's light
@@ -34,7 +35,7 @@ impl PointLight {
                     .into(),
                 params: vec![
                     ambient_param(),
-                    ParamDesc::float(HEIGHT, "Height", "The light's height above the surface, in units of the image's longer side.", 0.02, 5.0, 0.01, 0.5),
+                    height_param(),
                     ParamDesc::bool(FALLOFF, "Fall-off", "Dims the light with the square of its distance (1 right under it).", false),
                 ],
                 follows_light: true,
@@ -42,6 +43,19 @@ impl PointLight {
             },
         }
     }
+}
+
+/// The light's height control: in units of the image's longer side.
+pub(crate) fn height_param() -> ParamDesc {
+    ParamDesc::float(
+        HEIGHT,
+        "Height",
+        "The light's height above the surface, in units of the image's longer side.",
+        0.02,
+        5.0,
+        0.01,
+        0.5,
+    )
 }
 
 impl Effect for PointLight {

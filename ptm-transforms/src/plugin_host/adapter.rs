@@ -36,9 +36,13 @@ struct Callable {
     needs_normals: bool,
     /// Held during each call of an effect that is not thread-safe.
     serial: Option<Mutex<()>>,
-    /// The parameters the plugin declared (the first of the effect's; the host's scalar
-    /// parameters follow them).
+    /// The parameters the plugin declared (the first of the effect's; the host's input and
+    /// scalar parameters follow them).
     own_params: usize,
+    /// ABI 1.1: the host inputs the effect asked for ([`abi::FLAG_AMBIENT`],
+    /// [`abi::FLAG_POINT_LIGHT`]).
+    ambient: bool,
+    point_light: bool,
     /// ABI 1.1: scalar output, coloured here.
     scalar: Option<ScalarOutput>,
     /// ABI 1.1: the prepare step and the release of what it makes.
@@ -90,6 +94,14 @@ pub(crate) fn adapt(raw: RawEffect, origin: Arc<Origin>) -> Arc<dyn Effect> {
     description.push_str(&format!("(Plugin '{}', {}.)", origin.plugin, origin.path.display()));
     let own_params = raw.params.len();
     let mut params = raw.params;
+    let ambient = raw.flags & abi::FLAG_AMBIENT != 0;
+    let point_light = raw.flags & abi::FLAG_POINT_LIGHT != 0;
+    if ambient {
+        params.push(crate::effects::shared::ambient_param());
+    }
+    if point_light {
+        params.push(crate::effects::point_light::height_param());
+    }
     if let Some(scalar) = raw.scalar {
         params.extend(scalar_params(scalar));
     }
@@ -109,6 +121,8 @@ pub(crate) fn adapt(raw: RawEffect, origin: Arc<Origin>) -> Arc<dyn Effect> {
         needs_normals: raw.flags & abi::FLAG_NEEDS_NORMALS != 0,
         serial: (!thread_safe).then(|| Mutex::new(())),
         own_params,
+        ambient,
+        point_light,
         scalar: raw.scalar,
         prepare: raw.prepare,
     };
@@ -140,14 +154,14 @@ impl Effect for AdaptedEffect {
         let own = &self.info.params[..self.callable.own_params];
         let values =
             own.iter().map(|d| encode(&d.kind, params.get(&d.name).unwrap_or(&d.default))).collect::<Vec<f64>>();
-        // Path values as C strings (a NUL inside a path cannot be passed: refused here).
+        // Path and text values as C strings (a NUL inside cannot be passed: refused here).
         let mut text_storage = Vec::new();
         for d in own {
             let text = match (&d.kind, params.get(&d.name).unwrap_or(&d.default)) {
-                (ParamKind::Path, ParamValue::Path(p)) => {
+                (ParamKind::Path, ParamValue::Path(p)) | (ParamKind::Text, ParamValue::Text(p)) => {
                     Some(CString::new(p.as_str()).map_err(|_| EffectError::Failed {
                         effect: self.info.name.clone(),
-                        message: format!("the path of parameter '{}' contains a NUL byte", d.name),
+                        message: format!("the value of parameter '{}' contains a NUL byte", d.name),
                     })?)
                 }
                 _ => None,
@@ -209,6 +223,12 @@ impl Effect for AdaptedEffect {
             state: std::ptr::null(),
             range,
             non_finite: AtomicUsize::new(0),
+            ambient: if self.callable.ambient { params.float(crate::effects::shared::AMBIENT) } else { 0.0 },
+            light_height: if self.callable.point_light {
+                params.float(crate::effects::point_light::HEIGHT)
+            } else {
+                0.0
+            },
         };
         if let Some((prepare, _)) = self.callable.prepare {
             let mut error = [0u8; ERROR_CAPACITY];
@@ -291,12 +311,16 @@ struct PreparedPlugin {
     state: *const c_void,
     /// Scalar effects: the colour map and range the values are shown with.
     range: Option<(ColourMap, ScalarRange)>,
-    /// Values that were not finite since the last frame's report.
+    /// Values (scalar effects) or pixels (colour effects) that were not finite since the last
+    /// frame's report.
     non_finite: AtomicUsize,
+    /// The host inputs' values under these parameters (0 when not asked for).
+    ambient: f32,
+    light_height: f32,
 }
 
 impl PreparedPlugin {
-    /// The texts array for a request: null when no parameter is a path.
+    /// The texts array for a request: null when no parameter is a path or a text.
     fn texts_ptr(&self) -> *const *const c_char {
         if self.texts.iter().all(|t| t.is_null()) { std::ptr::null() } else { self.texts.as_ptr() }
     }
@@ -362,6 +386,12 @@ impl Prepared for PreparedPlugin {
         };
         let mut error = [0u8; ERROR_CAPACITY];
         let mut scalars = if self.range.is_some() { vec![0.0f32; out.len() / 4] } else { Vec::new() };
+        let point_light = if self.callable.point_light {
+            crate::effects::point_light::light_position(&self.map, frame.light, self.light_height)
+        } else {
+            [0.0; 3]
+        };
+        let mut non_finite = 0usize;
         let request = abi::RenderRequest {
             struct_size: size_of::<abi::RenderRequest>(),
             model: &self.model,
@@ -387,6 +417,10 @@ impl Prepared for PreparedPlugin {
             state: self.state,
             scalar_out: if scalars.is_empty() { std::ptr::null_mut() } else { scalars.as_mut_ptr() },
             scalar_len: scalars.len(),
+            ambient: self.ambient,
+            point_light,
+            light_height: self.light_height,
+            non_finite: &mut non_finite,
         };
         let call = self.callable.render;
         let status = {
@@ -404,20 +438,24 @@ impl Prepared for PreparedPlugin {
         if status != abi::STATUS_OK {
             return Err(self.callable.failure(status, &error));
         }
-        if let Some((colour_map, range)) = self.range {
-            let bad = colour_map.fill(&scalars, range, out);
-            if bad > 0 {
-                self.non_finite.fetch_add(bad, Ordering::Relaxed);
-            }
+        // Scalar effects: the values counted here; colour effects: the pixels the plugin's
+        // fill helpers counted (a 1.0 plugin leaves the counter at 0).
+        let bad = match self.range {
+            Some((colour_map, range)) => colour_map.fill(&scalars, range, out),
+            None => non_finite,
+        };
+        if bad > 0 {
+            self.non_finite.fetch_add(bad, Ordering::Relaxed);
         }
         Ok(())
     }
 
     fn take_warning(&self) -> Option<String> {
         let bad = self.non_finite.swap(0, Ordering::Relaxed);
+        let what = if self.range.is_some() { "value(s)" } else { "pixel colour(s)" };
         (bad > 0).then(|| {
             format!(
-                "effect '{}' computed {bad} value(s) that are not numbers (NaN or infinite), shown in magenta [plugin {}]",
+                "effect '{}' computed {bad} {what} that are not numbers (NaN or infinite), shown in magenta [plugin {}]",
                 self.callable.name,
                 self.callable.origin.path.display()
             )

@@ -55,6 +55,12 @@ pub(crate) struct ScalarOutput {
 /// The parameters the host adds to a scalar effect (so a plugin may not declare them).
 pub(crate) use crate::colour_map::SCALAR_PARAMS;
 
+/// The parameters the host adds to an effect with an input flag (so it may not declare them).
+pub(crate) const HOST_INPUT_PARAMS: [(u32, &str); 2] = [
+    (abi::FLAG_AMBIENT, crate::effects::shared::AMBIENT),
+    (abi::FLAG_POINT_LIGHT, crate::effects::point_light::HEIGHT),
+];
+
 /// Reads a structure of which the plugin filled `size` bytes: the fields past them (added by a
 /// later minor version than the plugin's) are zero, which every structure of the ABI defines
 /// as "absent" (null pointers, no function, 0 values).
@@ -260,6 +266,11 @@ unsafe fn read_effect(ptr: *const EffectDescriptor, index: usize) -> Result<RawE
         }
         other => return Err(problem(place, format!("unknown output kind {other}"))),
     };
+    for (flag, name) in HOST_INPUT_PARAMS {
+        if e.flags & flag != 0 && params.iter().any(|p| p.name == name) {
+            return Err(problem(place, format!("the parameter name '{name}' is the host's for the input it asks for")));
+        }
+    }
     let prepare = e.prepare.map(|p| (p, e.release));
     Ok(RawEffect { name, label, description, params, flags: e.flags, instance: e.instance, render, scalar, prepare })
 }
@@ -338,6 +349,7 @@ unsafe fn read_param(ptr: *const ParamDescriptor, place: &str) -> Result<ParamDe
         }
         abi::PARAM_COLOUR => ParamKind::Colour,
         abi::PARAM_PATH => ParamKind::Path,
+        abi::PARAM_TEXT => ParamKind::Text,
         other => return Err(problem(place, format!("unknown parameter kind {other}"))),
     };
     let default = match &kind {
@@ -357,14 +369,14 @@ unsafe fn read_param(ptr: *const ParamDescriptor, place: &str) -> Result<ParamDe
             let packed = p.default as u32;
             crate::ParamValue::Colour([(packed >> 16) as u8, (packed >> 8) as u8, packed as u8])
         }
-        ParamKind::Path => {
+        ParamKind::Path | ParamKind::Text => {
             let text = if p.default_text.is_null() {
                 String::new()
             } else {
                 // SAFETY: a string of the descriptor, valid by the caller's promise.
-                unsafe { bounded_str(p.default_text, MAX_PATH_LEN, place, "default path") }?
+                unsafe { bounded_str(p.default_text, MAX_PATH_LEN, place, "default text") }?
             };
-            crate::ParamValue::Path(text)
+            if kind == ParamKind::Path { crate::ParamValue::Path(text) } else { crate::ParamValue::Text(text) }
         }
         _ => return Err(problem(place, format!("the default {} is not a valid value of the parameter", p.default))),
     };
@@ -591,6 +603,46 @@ mod tests {
         .unwrap();
         assert_eq!(plugin.effects[0].params[0].kind, ParamKind::Path);
         assert_eq!(plugin.effects[0].params[0].default, crate::ParamValue::Path("tables/gain.txt".into()));
+    }
+
+    #[test]
+    fn text_parameters_read_their_default_text() {
+        let plugin = read_with(|_, e, p| {
+            e.param_count = 1;
+            p.kind = abi::PARAM_TEXT;
+            p.default_text = c"a = 1, b".as_ptr();
+        })
+        .unwrap();
+        assert_eq!(plugin.effects[0].params[0].kind, ParamKind::Text);
+        assert_eq!(plugin.effects[0].params[0].default, crate::ParamValue::Text("a = 1, b".into()));
+        let empty = read_with(|_, e, p| {
+            e.param_count = 1;
+            p.kind = abi::PARAM_TEXT;
+        })
+        .unwrap();
+        assert_eq!(empty.effects[0].params[0].default, crate::ParamValue::Text(String::new()));
+    }
+
+    #[test]
+    fn the_host_s_input_parameters_may_not_be_declared_by_an_effect_that_asks_for_them() {
+        fails_with("'ambient' is the host's", |_, e, p| {
+            e.flags |= abi::FLAG_AMBIENT;
+            e.param_count = 1;
+            p.name = c"ambient".as_ptr();
+        });
+        fails_with("'height' is the host's", |_, e, p| {
+            e.flags |= abi::FLAG_POINT_LIGHT;
+            e.param_count = 1;
+            p.name = c"height".as_ptr();
+        });
+        // Without the flag the names are the effect's own.
+        assert!(
+            read_with(|_, e, p| {
+                e.param_count = 1;
+                p.name = c"height".as_ptr();
+            })
+            .is_ok()
+        );
     }
 
     #[test]

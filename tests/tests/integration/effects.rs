@@ -468,6 +468,7 @@ fn every_parameter_changes_the_output_somewhere_in_its_range() {
                 ParamKind::Choice { options } => options.iter().map(|o| ParamValue::Choice(o.clone())).collect(),
                 ParamKind::Colour => vec![ParamValue::Colour([0, 0, 0]), ParamValue::Colour([255, 0, 0])],
                 ParamKind::Path => vec![ParamValue::Path(env_image.display().to_string())],
+                ParamKind::Text => vec![ParamValue::Text("text".into())],
             };
             let changed = candidates
                 .into_iter()

@@ -22,7 +22,7 @@ const EXAMPLES: [(&str, &str); 5] = [
 ];
 
 /// The broken fixture plugins.
-const FIXTURES: [&str; 9] = [
+const FIXTURES: [&str; 11] = [
     "ptm-fixture-not-a-plugin",
     "ptm-fixture-abi-major",
     "ptm-fixture-abi-minor",
@@ -32,28 +32,43 @@ const FIXTURES: [&str; 9] = [
     "ptm-fixture-abi-1-0",
     "ptm-fixture-scalar-nan",
     "ptm-fixture-prepare-path",
+    "ptm-fixture-host-inputs",
+    "ptm-fixture-rgba-nan",
 ];
 
 /// Builds every plugin of the workspace once per test process (cargo test does not build
-/// cdylib-only members), in this test's profile and target directory, and returns the path of
-/// `package`'s library.
+/// cdylib-only members), in this test's profile, and returns the path of `package`'s library,
+/// as cargo reports it (the test binary may live in a separate build directory).
 fn library(package: &str) -> PathBuf {
-    static BUILT: OnceLock<()> = OnceLock::new();
-    let profile_dir = target_dir();
-    BUILT.get_or_init(|| {
+    static BUILT: OnceLock<Vec<(String, PathBuf)>> = OnceLock::new();
+    let built = BUILT.get_or_init(|| {
         let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "--quiet"]);
+        cmd.args(["build", "--quiet", "--message-format=json-render-diagnostics"]);
         for p in EXAMPLES.iter().map(|(p, _)| *p).chain(FIXTURES) {
             cmd.args(["-p", p]);
         }
-        if profile_dir.file_name().is_some_and(|n| n == "release") {
+        if target_dir().file_name().is_some_and(|n| n == "release") {
             cmd.arg("--release");
         }
-        let status = cmd.status().expect("run cargo build for the plugins");
-        assert!(status.success(), "cargo build of the plugins failed");
+        let output = cmd.stderr(std::process::Stdio::inherit()).output().expect("run cargo build for the plugins");
+        assert!(output.status.success(), "cargo build of the plugins failed");
+        let mut libraries = Vec::new();
+        for line in String::from_utf8_lossy(&output.stdout).lines() {
+            let Ok(message) = serde_json::from_str::<serde_json::Value>(line) else { continue };
+            let kinds = &message["target"]["crate_types"];
+            if message["reason"] == "compiler-artifact"
+                && kinds.as_array().is_some_and(|k| k.iter().any(|k| k == "cdylib"))
+            {
+                let name = message["target"]["name"].as_str().unwrap_or_default().replace('_', "-");
+                for file in message["filenames"].as_array().into_iter().flatten().filter_map(|f| f.as_str()) {
+                    libraries.push((name.clone(), PathBuf::from(file)));
+                }
+            }
+        }
+        libraries
     });
-    let file = format!("{}{}{}", std::env::consts::DLL_PREFIX, package.replace('-', "_"), std::env::consts::DLL_SUFFIX);
-    let path = profile_dir.join(file);
+    let path = built.iter().find(|(name, _)| name == package).map(|(_, path)| path.clone());
+    let path = path.unwrap_or_else(|| panic!("cargo reported no library of {package}"));
     assert!(path.is_file(), "{} was not built", path.display());
     path
 }
@@ -715,4 +730,146 @@ fn prepare_runs_once_per_parameter_change_and_paths_reach_the_plugin() {
     let err =
         Renderer::new(registry.lookup("fixture-prepare-path").unwrap().clone(), Arc::clone(&map), &params).unwrap_err();
     assert!(err.to_string().contains("absent.txt"), "{err}");
+}
+
+#[test]
+fn the_host_s_ambient_and_point_light_reach_the_plugin_and_mean_what_the_builtins_mean() {
+    let registry = registry_with("ptm-fixture-host-inputs");
+    let info = registry.lookup("fixture-host-inputs").unwrap().info().clone();
+    let names: Vec<&str> = info.params.iter().map(|p| p.name.as_str()).collect();
+    assert_eq!(names, ["echo", "ambient", "height"], "the host adds its controls after the plugin's");
+    // The same controls as the built-in point light's.
+    let builtin = registry.lookup("point-light").unwrap().info().clone();
+    for name in ["ambient", "height"] {
+        let find = |i: &ptm_transforms::EffectInfo| i.params.iter().find(|p| p.name == name).cloned().unwrap();
+        assert_eq!(find(&info), find(&builtin), "{name}");
+    }
+
+    // The values arrive: the fixture writes them into every pixel.
+    let map = dome();
+    let (width, height) = (map.width() as f32, map.height() as f32);
+    let light = Light::new(0.5, -0.25);
+    let frame = Frame { light, region: Region::full(&map) };
+    let mut params = Params::default();
+    params.set("ambient", ParamValue::Float(0.4));
+    params.set("height", ParamValue::Float(1.2));
+    let rgba = render(&registry, "fixture-host-inputs", &map, &params, &frame).unwrap();
+    // The point light as docs/plugins.md defines it: x = W·(1 + lu)/2, y = H·(1 + lv)/2 (y up).
+    let (x, y) = (width * (1.0 + light.lu()) / 2.0, height * (1.0 + light.lv()) / 2.0);
+    let expected = [0.4 * 255.0, 1.2 * 50.0, x / width * 255.0, y / height * 255.0].map(ptm_plugin_api::to_byte);
+    assert!(rgba.chunks(4).all(|p| p == expected), "{:?} vs {expected:?}", &rgba[..4]);
+    // Effects that do not ask get zeros (the 1.0 fixture and the examples ignore the fields).
+    assert!(
+        registry_with("ptm-plugin-template")
+            .lookup("exposure")
+            .unwrap()
+            .info()
+            .params
+            .iter()
+            .all(|p| p.name != "ambient")
+    );
+
+    // Relit from the point light's direction through the public helpers, the plugin shows
+    // what the built-in point light shows, ambient included.
+    for (light, ambient, height) in [(Light::new(0.3, 0.2), 0.0, 0.5), (Light::new(-0.6, 0.4), 0.3, 0.2)] {
+        let mut params = Params::default();
+        params.set("ambient", ParamValue::Float(ambient));
+        params.set("height", ParamValue::Float(height));
+        let frame = Frame { light, region: Region::full(&map) };
+        let builtin = render(&registry, "point-light", &map, &params, &frame).unwrap();
+        let plugin = render(&registry, "fixture-point-light", &map, &params, &frame).unwrap();
+        assert!(max_abs_diff(&builtin, &plugin) <= 1, "light {light:?}, ambient {ambient}, height {height}");
+    }
+}
+
+#[test]
+fn a_text_parameter_reaches_the_plugin_byte_for_byte_from_the_api_and_the_command_line() {
+    let registry = registry_with("ptm-fixture-host-inputs");
+    let info = registry.lookup("fixture-host-inputs").unwrap().info().clone();
+    assert_eq!(info.params[0].kind, ptm_transforms::ParamKind::Text);
+    assert_eq!(info.params[0].default, ParamValue::Text(String::new()));
+    let map = dome();
+    let frame = Frame { light: Light::new(0.0, 0.0), region: Region::full(&map) };
+    let text = " a = b, é; «c» ";
+    let mut params = Params::default();
+    params.set("echo", ParamValue::Text(text.into()));
+    let err = render(&registry, "fixture-host-inputs", &map, &params, &frame).unwrap_err();
+    assert!(err.to_string().contains(&format!("echo: {text} [plugin")), "{err}");
+    // A path value is not a text.
+    params.set("echo", ParamValue::Path("x".into()));
+    assert!(render(&registry, "fixture-host-inputs", &map, &params, &frame).is_err());
+
+    // `--param K=V`: everything after the first '=' is the text; the host's inputs are set the
+    // same way, and an empty text renders.
+    let dir = tempfile::tempdir().unwrap();
+    let run = |params: &[&str]| {
+        let mut cmd = Command::new(ptm_tests::ptm_binary());
+        cmd.arg("render").arg(fixture("encoded-8x5/LRGB.ptm"));
+        cmd.args(["--light", "0,0", "--effect", "fixture-host-inputs", "--plugin"])
+            .arg(library("ptm-fixture-host-inputs"));
+        for p in params {
+            cmd.args(["--param", p]);
+        }
+        cmd.arg("-o").arg(dir.path().join("inputs.png")).output().unwrap()
+    };
+    let failed = run(&["echo=x=1, y z"]);
+    let stderr = String::from_utf8_lossy(&failed.stderr);
+    assert!(!failed.status.success() && stderr.contains("echo: x=1, y z"), "{stderr}");
+    let rendered = run(&["echo=", "ambient=0.5", "height=2"]);
+    assert!(rendered.status.success(), "{}", String::from_utf8_lossy(&rendered.stderr));
+    let image = image::open(dir.path().join("inputs.png")).unwrap().to_rgba8();
+    assert_eq!(image.get_pixel(0, 0).0[..2], [128, 100]);
+    let listing = run_ptm([Path::new("effects"), Path::new("--plugin"), &library("ptm-fixture-host-inputs")]);
+    assert!(String::from_utf8_lossy(&listing.stdout).contains("--param echo="), "the listing names the text control");
+}
+
+#[test]
+fn non_finite_float_colours_are_shown_magenta_counted_and_warned_once_per_frame() {
+    let registry = registry_with("ptm-fixture-rgba-nan");
+    let map = dome();
+    let frame = Frame { light: Light::new(0.3, 0.1), region: Region::full(&map) };
+    let renderer =
+        Renderer::new(registry.lookup("fixture-rgba-nan").unwrap().clone(), Arc::clone(&map), &Params::default())
+            .unwrap();
+    let rgba = renderer.render(&frame).unwrap();
+    let width = map.width() as usize;
+    let bad = |i: usize| (i % width).is_multiple_of(2) || (i / width).is_multiple_of(5);
+    let expected = (0..map.pixel_count()).filter(|&i| bad(i)).count();
+    let magenta: Vec<usize> = rgba
+        .chunks(4)
+        .enumerate()
+        .filter(|(_, p)| p[..3] == ptm_transforms::colour_map::NON_FINITE_COLOUR)
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(magenta, (0..map.pixel_count()).filter(|&i| bad(i)).collect::<Vec<_>>());
+    // The other pixels are the relit image, not black.
+    let plain = render(&registry, "directional", &map, &Params::default(), &frame).unwrap();
+    let good = (0..map.pixel_count()).find(|&i| !bad(i) && plain[i * 4] > 0).unwrap();
+    assert!(rgba[good * 4 + 2].abs_diff(plain[good * 4 + 2]) <= 1);
+    let warning = renderer.take_warning().unwrap();
+    assert!(
+        warning.contains(&format!("{expected} pixel colour(s)")) && warning.contains("fixture-rgba-nan"),
+        "{warning}"
+    );
+    assert!(renderer.take_warning().is_none(), "reported once per frame");
+    // Counted again for the next frame, over bands as over the whole.
+    renderer.render(&frame).unwrap();
+    assert!(renderer.take_warning().unwrap().contains(&format!("{expected} pixel")));
+
+    // On the command line: exit 0 with one warning line (8 × 5: 4 even columns × 5 rows + the
+    // 4 odd columns of row 0).
+    let dir = tempfile::tempdir().unwrap();
+    let output = Command::new(ptm_tests::ptm_binary())
+        .arg("render")
+        .arg(fixture("encoded-8x5/LRGB.ptm"))
+        .args(["--effect", "fixture-rgba-nan", "--plugin"])
+        .arg(library("ptm-fixture-rgba-nan"))
+        .arg("-o")
+        .arg(dir.path().join("nan.png"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert_eq!(stderr.matches("ptm: warning:").count(), 1, "{stderr}");
+    assert!(stderr.contains("24 pixel colour(s) that are not numbers"), "{stderr}");
 }
