@@ -10,7 +10,7 @@ mod directional;
 mod environment;
 mod normal_usm;
 mod normals;
-mod point_light;
+pub(crate) mod point_light;
 pub mod shared;
 mod specular;
 mod usm;
