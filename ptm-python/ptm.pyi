@@ -129,7 +129,8 @@ class Map:
     def coefficients(self) -> npt.NDArray[np.float32]:
         """Coefficient values on the 0..255 scale, (height, width, channels, terms)."""
     def planes(self) -> npt.NDArray[np.uint8]:
-        """The stored bytes, (channels · terms, height, width); a copy."""
+        """The stored bytes, (channels · terms, height, width), read-only: the first call copies
+        them once into an array the Map keeps, every call returns a view of it (shared memory)."""
     def albedo(self) -> Optional[npt.NDArray[np.uint8]]:
         """The per-pixel colour of an LRGB map, (height, width, 3); None otherwise."""
     def normals(self) -> npt.NDArray[np.float32]:
@@ -156,6 +157,15 @@ class Map:
         """One frame per light, (lights, rows, columns, 4); the effect is prepared once."""
     def evaluate(self, x: int, y: int, light: _Light) -> Tuple[float, float, float]:
         """The relit colour of pixel (x, y) by the reference formula, unclamped, 0..255 scale."""
+    def _render_timed(
+        self,
+        light: Optional[_Light] = None,
+        effect: str = "directional",
+        region: Optional[_Region] = None,
+        step: int = 1,
+        **params: _ParamValue,
+    ) -> Tuple[npt.NDArray[np.uint8], float]:
+        """``render`` and the seconds it spent in Rust, for the overhead benchmark; not API."""
 
 class Frame:
     """What an effect written in Python gets for each frame."""

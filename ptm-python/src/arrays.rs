@@ -76,9 +76,16 @@ pub fn relit_values(map: &ReflectanceMap, region: &Region, light: ptm_core::Ligh
     })
 }
 
-/// Every coefficient plane, stacked: (channels · terms) × height × width bytes.
+/// Every coefficient plane, stacked: (channels · terms) × height × width bytes, plane
+/// `c · terms + k` being term k of channel c (shared planes repeated for each channel).
 pub fn plane_bytes(map: &ReflectanceMap) -> Vec<u8> {
-    map.planes().concat()
+    let terms = map.basis().term_count();
+    let channels = map.layout().coefficient_channels();
+    let mut bytes = Vec::with_capacity(channels * terms * map.width() as usize * map.height() as usize);
+    for p in 0..channels * terms {
+        bytes.extend_from_slice(map.plane(p / terms, p % terms));
+    }
+    bytes
 }
 
 /// Quantises float coefficients (height × width × channels × terms, C order, 0..255 scale) into

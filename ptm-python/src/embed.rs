@@ -87,18 +87,33 @@ pub fn run_file(path: &Path) -> Result<Vec<Arc<dyn Effect>>, EmbedError> {
     Ok(crate::registry::python_effects())
 }
 
-/// Runs each file and registers its effects in `registry` (after the built-ins and plugins).
-pub fn register_files(registry: &mut EffectRegistry, files: &[PathBuf]) -> Result<Vec<String>, EmbedError> {
-    let mut names = Vec::new();
+/// Runs each file in order and returns the effects they registered with `@ptm.effect`, each
+/// with the file that defined it (a name defined again by a later file is that file's), in
+/// registration order. No file: the interpreter is not started.
+pub fn load_files(files: &[PathBuf]) -> Result<Vec<(PathBuf, Arc<dyn Effect>)>, EmbedError> {
+    let mut loaded: Vec<(PathBuf, Arc<dyn Effect>)> = Vec::new();
     for path in files {
         for effect in run_file(path)? {
-            let name = effect.info().name.clone();
-            if registry.get(&name).is_some() && names.contains(&name) {
-                continue;
+            // run_file returns every Python effect so far: the ones this file defined (or
+            // defined again) are those not already held.
+            match loaded.iter_mut().find(|(_, e)| e.info().name == effect.info().name) {
+                Some(held) if Arc::ptr_eq(&held.1, &effect) => {}
+                Some(held) => *held = (path.clone(), effect),
+                None => loaded.push((path.clone(), effect)),
             }
-            registry.register(effect).map_err(|source| EmbedError::Register { path: path.clone(), source })?;
-            names.push(name);
         }
+    }
+    Ok(loaded)
+}
+
+/// Runs each file and registers its effects in `registry` (after the built-ins and plugins);
+/// returns their names. The viewer takes [`load_files`]'s effects into its own registry.
+pub fn register_files(registry: &mut EffectRegistry, files: &[PathBuf]) -> Result<Vec<String>, EmbedError> {
+    let mut names = Vec::new();
+    for (path, effect) in load_files(files)? {
+        let name = effect.info().name.clone();
+        registry.register(effect).map_err(|source| EmbedError::Register { path, source })?;
+        names.push(name);
     }
     Ok(names)
 }

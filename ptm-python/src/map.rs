@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::time::Instant;
 
 use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::{Element, IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
@@ -11,6 +12,7 @@ use ptm_io::{Registry, WriteOptions};
 use ptm_transforms::{Frame, Region, Renderer};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
 use pyo3::types::PyDict;
 
 use crate::arrays;
@@ -46,12 +48,19 @@ pub struct Map {
     pub(crate) inner: Arc<ReflectanceMap>,
     /// The fit's quality report, for maps made by `ptm.fit`.
     pub(crate) fit_report: Option<Py<PyDict>>,
+    /// `planes()`'s array, made on its first call and then shared by every call.
+    planes: PyOnceLock<Py<PyArrayDyn<u8>>>,
 }
 
 impl Map {
     /// Wraps a map.
     pub fn new(map: ReflectanceMap) -> Self {
-        Self { inner: Arc::new(map), fit_report: None }
+        Self::shared(Arc::new(map))
+    }
+
+    /// Wraps a map another object holds too (a Python effect's frame).
+    pub fn shared(map: Arc<ReflectanceMap>) -> Self {
+        Self { inner: map, fit_report: None, planes: PyOnceLock::new() }
     }
 
     fn full(&self) -> Region {
@@ -65,6 +74,25 @@ impl Map {
         };
         region.check(&self.inner).or_raise()?;
         Ok(region)
+    }
+
+    /// `render`'s work, with the seconds from the effect's look-up to the rendered buffer.
+    fn render_timed<'py>(
+        &self,
+        py: Python<'py>,
+        light: Option<&Bound<'py, PyAny>>,
+        effect: &str,
+        region: Option<(u32, u32, u32, u32)>,
+        step: u32,
+        params: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<(Bound<'py, PyArrayDyn<u8>>, f64)> {
+        let started = Instant::now();
+        let renderer = self.renderer(effect, params)?;
+        let frame = Frame { light: light_arg(light)?, region: self.region(region, step)? };
+        let rgba = py.detach(|| renderer.render(&frame)).or_raise()?;
+        let seconds = started.elapsed().as_secs_f64();
+        let region = frame.region;
+        Ok((array(py, &[region.output_height() as usize, region.output_width() as usize, 4], rgba)?, seconds))
     }
 
     fn renderer(&self, effect: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Renderer> {
@@ -243,12 +271,27 @@ impl Map {
     }
 
     /// The quantised bytes as stored, uint8 of shape (channels · terms, height, width): plane
-    /// `c · terms + k` is term k of channel c. A copy (one memcpy a plane): handing out the
-    /// map's own memory would need unsafe code this project keeps to the plugin boundary.
+    /// `c · terms + k` is term k of channel c (a map whose channels share their planes, as
+    /// Relight's PCA maps do, shows the shared planes once per channel).
+    ///
+    /// Read-only, and no copy after the first call: the first call copies the planes once (one
+    /// memcpy a plane, as the map keeps each plane in its own allocation and a view straight
+    /// over them would need unsafe code, which this project keeps to the plugin boundary) into
+    /// an array the Map keeps; every call returns a view of that array, so two calls share
+    /// memory and a view keeps the data alive after the Map is gone. Writing raises ValueError
+    /// (`np.array(m.planes())` gives a writable copy). The kept array costs the planes' bytes
+    /// once more while the Map lives.
     fn planes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArrayDyn<u8>>> {
-        let map = Arc::clone(&self.inner);
-        let bytes = py.detach(|| arrays::plane_bytes(&map));
-        array(py, &[self.channels() * self.terms(), map.height() as usize, map.width() as usize], bytes)
+        let kept = self.planes.get_or_try_init(py, || -> PyResult<_> {
+            let map = Arc::clone(&self.inner);
+            let bytes = py.detach(|| arrays::plane_bytes(&map));
+            let kept = array(py, &[self.channels() * self.terms(), map.height() as usize, map.width() as usize], bytes)?;
+            kept.call_method1("setflags", (false,))?;
+            Ok(kept.unbind())
+        })?;
+        // A view, not the kept array itself: its base is the read-only kept array, so numpy
+        // refuses to make it writable again.
+        Ok(kept.bind(py).call_method0("view")?.cast_into::<PyArrayDyn<u8>>()?)
     }
 
     /// The per-pixel colour of an LRGB map, uint8 of shape (height, width, 3); None for RGB and
@@ -298,11 +341,7 @@ impl Map {
         step: u32,
         params: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyArrayDyn<u8>>> {
-        let renderer = self.renderer(effect, params)?;
-        let frame = Frame { light: light_arg(light)?, region: self.region(region, step)? };
-        let rgba = py.detach(|| renderer.render(&frame)).or_raise()?;
-        let region = frame.region;
-        array(py, &[region.output_height() as usize, region.output_width() as usize, 4], rgba)
+        Ok(self.render_timed(py, light, effect, region, step, params)?.0)
     }
 
     /// Renders one frame per light, uint8 of shape (lights, rows, columns, 4): the effect is
@@ -331,6 +370,23 @@ impl Map {
         .or_raise()?;
         let shape = [lights.len(), region.output_height() as usize, region.output_width() as usize, 4];
         array(py, &shape, out)
+    }
+
+    /// `render`, also returning the seconds spent in Rust: the effect looked up and prepared
+    /// and the frame rendered (GIL released), without the call from Python, the conversion of
+    /// the arguments and the numpy array. For `benches/render_overhead.py`, which times the
+    /// call around it; not part of the API.
+    #[pyo3(signature = (light = None, effect = "directional", region = None, step = 1, **params))]
+    fn _render_timed<'py>(
+        &self,
+        py: Python<'py>,
+        light: Option<&Bound<'py, PyAny>>,
+        effect: &str,
+        region: Option<(u32, u32, u32, u32)>,
+        step: u32,
+        params: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<(Bound<'py, PyArrayDyn<u8>>, f64)> {
+        self.render_timed(py, light, effect, region, step, params)
     }
 
     /// The relit colour of pixel (x, y) by the reference formula, unclamped (r, g, b) on the

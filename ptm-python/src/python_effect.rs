@@ -338,7 +338,7 @@ impl EffectFrame {
     /// The whole map (for what the region's arrays do not give).
     #[getter]
     fn map(&self) -> Map {
-        Map { inner: Arc::clone(&self.map), fit_report: None }
+        Map::shared(Arc::clone(&self.map))
     }
 
     /// The coefficient values over the region, float32 (rows, columns, channels, terms).

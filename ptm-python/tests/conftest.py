@@ -17,7 +17,7 @@ def ptm_binary() -> pathlib.Path:
     given = os.environ.get("PTM_BINARY")
     if given:
         return pathlib.Path(given)
-    subprocess.run(["cargo", "build", "--quiet", "-p", "ptm-cli", "--bin", "ptm"], cwd=ROOT, check=True)
+    subprocess.run(["cargo", "build", "--quiet", "--workspace", "--bin", "ptm"], cwd=ROOT, check=True)
     return ROOT / "target" / "debug" / "ptm"
 
 

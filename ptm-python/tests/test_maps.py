@@ -45,6 +45,26 @@ def test_coefficients_equal_the_files_within_quantisation(path):
         assert np.array_equal(m.albedo(), colour)
 
 
+def test_planes_are_one_read_only_array_shared_by_every_call():
+    m = ptm.open(RAW[1])
+    first, second = m.planes(), m.planes()
+    assert first is not second and np.shares_memory(first, second)
+    assert not first.flags.writeable
+    with pytest.raises(ValueError):
+        first[0, 0, 0] = 1
+    with pytest.raises(ValueError):
+        second.setflags(write=True)
+    # The view keeps the bytes alive without the Map.
+    want = np.array(first)
+    del m
+    assert np.array_equal(second, want)
+    # A copy is writable and leaves the map's bytes as they were.
+    m = ptm.open(RAW[1])
+    copy = np.array(m.planes())
+    copy[:] = 0
+    assert np.array_equal(m.planes(), want)
+
+
 def test_a_numpy_written_map_round_trips(tmp_path):
     rng = np.random.default_rng(5)
     coefficients = rng.uniform(-60, 200, size=(6, 9, 3, 6)).astype(np.float32)

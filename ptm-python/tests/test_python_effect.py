@@ -135,3 +135,73 @@ def test_the_cli_renders_a_python_effect_file(tmp_path):
         capture_output=True,
     )
     assert np.array_equal(read_png(out), ptm.open(MAP).render((0.5, 0.5), "py-slope", gain=0.8))
+
+
+EXAMPLE = FIXTURES.parent.parent / "ptm-python" / "examples" / "red_slope.py"
+
+
+def python_binary(variable: str) -> str:
+    import os
+
+    binary = os.environ.get(variable)
+    if not binary:
+        pytest.skip(f"no binary built with the `python` feature (scripts/python-test.sh sets {variable})")
+    return binary
+
+
+@pytest.fixture
+def red_slope():
+    """The example's effect registered here too (defining it again replaces it)."""
+    exec(compile(EXAMPLE.read_text(), str(EXAMPLE), "exec"), {"__name__": "red_slope"})
+    return "red-slope"
+
+
+def test_the_example_effect_file_renders_in_the_cli_as_in_python(tmp_path, red_slope):
+    out = tmp_path / "out.png"
+    subprocess.run(
+        [python_binary("PTM_PYTHON_BINARY"), "render", str(MAP), "--python-effect", str(EXAMPLE),
+         "--effect", "red-slope", "--param", "gain=0.8", "--light", "0.5,0.5", "-o", str(out)],
+        check=True,
+        capture_output=True,
+    )
+    want = ptm.open(MAP).render((0.5, 0.5), red_slope, gain=0.8)
+    assert want[..., 0].any() and not want[..., 1:3].any()
+    assert np.array_equal(read_png(out), want)
+
+
+def test_the_viewer_shows_a_python_effect_file(tmp_path, red_slope):
+    import os
+
+    viewer = python_binary("PTM_PYTHON_VIEWER")
+    shot = tmp_path / "viewer.png"
+    # The viewer's preferences go to the test's directory, not the user's.
+    env = dict(os.environ, HOME=str(tmp_path), XDG_CONFIG_HOME=str(tmp_path / "config"))
+    env.setdefault("WGPU_BACKEND", "gl")
+    env.setdefault("LIBGL_ALWAYS_SOFTWARE", "1")
+    subprocess.run(
+        ["timeout", "300", "xvfb-run", "-a", "-s", "-screen 0 1280x800x24", viewer, str(MAP),
+         "--python-effect", str(EXAMPLE), "--effect", "red-slope", "--param", "gain=0.8",
+         "--light", "0.5,0.5", "--size", "800x500", "--no-restore", "--screenshot", str(shot)],
+        check=True,
+        env=env,
+        capture_output=True,
+    )
+    pixels = read_png(shot)
+    rows, columns = pixels.shape[:2]
+    centre = pixels[rows // 2, columns // 2, :3].astype(int)
+    # The map fills the image area, the centre of the window: red only, as the effect renders
+    # it (one of the reds of the same effect rendered here, give or take the display's
+    # filtering), not the directional relighting's colours.
+    want = ptm.open(MAP).render((0.5, 0.5), red_slope, gain=0.8)
+    assert centre[1] <= 2 and centre[2] <= 2, f"centre {centre} is not the effect's red"
+    reds = want[..., 0].astype(int)
+    assert reds.min() - 2 <= centre[0] <= reds.max() + 2 and centre[0] > 0, f"centre {centre}, reds {reds}"
+
+
+def test_the_viewer_names_a_python_effect_file_that_cannot_be_read(tmp_path):
+    viewer = python_binary("PTM_PYTHON_VIEWER")
+    missing = tmp_path / "missing.py"
+    done = subprocess.run([viewer, str(MAP), "--python-effect", str(missing), "--no-restore"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode != 0
+    assert "missing.py" in done.stderr and "cannot read" in done.stderr

@@ -7,7 +7,8 @@ use ptm_viewer::{ViewerApp, ViewerOptions};
 
 const USAGE: &str = "\
 usage: ptm-viewer [FILE]... [--effect NAME] [--param NAME=VALUE]... [--light LU,LV] [--no-restore]
-                  [--plugin PATH]... [--plugin-dir DIR] [--size WxH] [--screenshot OUT.png]
+                  [--plugin PATH]... [--plugin-dir DIR] [--python-effect FILE.py]...
+                  [--size WxH] [--screenshot OUT.png]
        ptm-viewer --bench [--side N] [--moves N] [--size WxH]
 
   FILE               a map to open (PTM, RTI/HSH, Relight directory); several open one after
@@ -21,6 +22,10 @@ usage: ptm-viewer [FILE]... [--effect NAME] [--param NAME=VALUE]... [--light LU,
   --plugin PATH      load an effect plugin, or every plugin in a directory (repeatable);
                      the entries of PTM_PLUGIN_PATH are loaded too
   --plugin-dir DIR   load every plugin in a directory
+  --python-effect FILE.py
+                     add the effects FILE.py defines with @ptm.effect (repeatable; a build
+                     with the cargo feature `python`, docs/python.md); Python runs each
+                     frame under the GIL, much slower than the built-in effects
   --size WxH         window (or benchmark view) size in points, default 1280x800
   --bench            time light moves, and the first view of the heavy effects, on a
                      SIDE x SIDE LRGB map (default 4096) and exit";
@@ -35,6 +40,7 @@ struct Args {
     screenshot: Option<PathBuf>,
     plugins: Vec<PathBuf>,
     plugin_dir: Option<PathBuf>,
+    python_effects: Vec<PathBuf>,
     size: Option<[f32; 2]>,
     bench: bool,
     side: Option<u32>,
@@ -50,6 +56,7 @@ fn parse_args() -> anyhow::Result<Args> {
             Some("--screenshot") => args.screenshot = Some(value("--screenshot")?.into()),
             Some("--plugin") => args.plugins.push(value("--plugin")?.into()),
             Some("--plugin-dir") => args.plugin_dir = Some(value("--plugin-dir")?.into()),
+            Some("--python-effect") => args.python_effects.push(value("--python-effect")?.into()),
             Some("--size") => {
                 let text = value("--size")?.to_string_lossy().into_owned();
                 let (w, h) = text.split_once('x').with_context(|| format!("--size {text}: expected WxH"))?;
@@ -91,6 +98,21 @@ fn plugins_from_env() -> Vec<PathBuf> {
 #[cfg(not(feature = "plugins"))]
 fn plugins_from_env() -> Vec<PathBuf> {
     Vec::new()
+}
+
+/// The effects of the `--python-effect` files, as `ptm render --python-effect` loads them.
+#[cfg(feature = "python")]
+fn python_effects(files: &[PathBuf]) -> anyhow::Result<Vec<std::sync::Arc<dyn ptm_transforms::Effect>>> {
+    Ok(ptm_python::embed::load_files(files)?.into_iter().map(|(_, effect)| effect).collect())
+}
+
+#[cfg(not(feature = "python"))]
+fn python_effects(files: &[PathBuf]) -> anyhow::Result<Vec<std::sync::Arc<dyn ptm_transforms::Effect>>> {
+    anyhow::ensure!(
+        files.is_empty(),
+        "--python-effect needs a viewer built with the cargo feature `python` (docs/python.md)"
+    );
+    Ok(Vec::new())
 }
 
 fn bench(args: &Args) -> anyhow::Result<()> {
@@ -137,6 +159,7 @@ fn main() -> anyhow::Result<()> {
     let size = args.size.unwrap_or([1280.0, 800.0]);
     let mut plugins = plugins_from_env();
     plugins.extend(args.plugins);
+    let extra_effects = python_effects(&args.python_effects)?;
     let options = ViewerOptions {
         files: args.files,
         effect: args.effect,
@@ -148,6 +171,7 @@ fn main() -> anyhow::Result<()> {
         plugins,
         plugin_dir: args.plugin_dir,
         screenshot: args.screenshot.clone(),
+        extra_effects,
         ..ViewerOptions::default()
     };
     let native = eframe::NativeOptions {
