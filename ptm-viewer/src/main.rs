@@ -7,8 +7,8 @@ use ptm_viewer::{ViewerApp, ViewerOptions};
 
 const USAGE: &str = "\
 usage: ptm-viewer [FILE]... [--effect NAME] [--param NAME=VALUE]... [--light LU,LV] [--no-restore]
-                  [--plugin PATH]... [--plugin-dir DIR] [--size WxH] [--screenshot OUT.png]
-                  [--with-annotations]
+                  [--plugin PATH]... [--plugin-dir DIR] [--python-effect FILE.py]...
+                  [--size WxH] [--screenshot OUT.png] [--with-annotations]
        ptm-viewer --bench [--side N] [--moves N] [--size WxH]
 
   FILE               a map to open (PTM, RTI/HSH, Relight directory); several open one after
@@ -24,6 +24,10 @@ usage: ptm-viewer [FILE]... [--effect NAME] [--param NAME=VALUE]... [--light LU,
   --plugin PATH      load an effect plugin, or every plugin in a directory (repeatable);
                      the entries of PTM_PLUGIN_PATH are loaded too
   --plugin-dir DIR   load every plugin in a directory
+  --python-effect FILE.py
+                     add the effects FILE.py defines with @ptm.effect (repeatable; a build
+                     with the cargo feature `python`, docs/python.md); Python runs each
+                     frame under the GIL, much slower than the built-in effects
   --size WxH         window (or benchmark view) size in points, default 1280x800
   --bench            time light moves, and the first view of the heavy effects, on a
                      SIDE x SIDE LRGB map (default 4096) and exit";
@@ -39,6 +43,7 @@ struct Args {
     with_annotations: bool,
     plugins: Vec<PathBuf>,
     plugin_dir: Option<PathBuf>,
+    python_effects: Vec<PathBuf>,
     size: Option<[f32; 2]>,
     bench: bool,
     side: Option<u32>,
@@ -54,6 +59,7 @@ fn parse_args() -> anyhow::Result<Args> {
             Some("--screenshot") => args.screenshot = Some(value("--screenshot")?.into()),
             Some("--plugin") => args.plugins.push(value("--plugin")?.into()),
             Some("--plugin-dir") => args.plugin_dir = Some(value("--plugin-dir")?.into()),
+            Some("--python-effect") => args.python_effects.push(value("--python-effect")?.into()),
             Some("--size") => {
                 let text = value("--size")?.to_string_lossy().into_owned();
                 let (w, h) = text.split_once('x').with_context(|| format!("--size {text}: expected WxH"))?;
@@ -96,6 +102,21 @@ fn plugins_from_env() -> Vec<PathBuf> {
 #[cfg(not(feature = "plugins"))]
 fn plugins_from_env() -> Vec<PathBuf> {
     Vec::new()
+}
+
+/// The effects of the `--python-effect` files, as `ptm render --python-effect` loads them.
+#[cfg(feature = "python")]
+fn python_effects(files: &[PathBuf]) -> anyhow::Result<Vec<std::sync::Arc<dyn ptm_transforms::Effect>>> {
+    Ok(ptm_python::embed::load_files(files)?.into_iter().map(|(_, effect)| effect).collect())
+}
+
+#[cfg(not(feature = "python"))]
+fn python_effects(files: &[PathBuf]) -> anyhow::Result<Vec<std::sync::Arc<dyn ptm_transforms::Effect>>> {
+    anyhow::ensure!(
+        files.is_empty(),
+        "--python-effect needs a viewer built with the cargo feature `python` (docs/python.md)"
+    );
+    Ok(Vec::new())
 }
 
 fn bench(args: &Args) -> anyhow::Result<()> {
@@ -144,6 +165,7 @@ fn main() -> anyhow::Result<()> {
     plugins.extend(args.plugins);
     let annotations =
         ptm_viewer::annotations::AnnotationOverlay::from_command_line(args.with_annotations, args.screenshot.is_some());
+    let extra_effects = python_effects(&args.python_effects)?;
     let options = ViewerOptions {
         files: args.files,
         effect: args.effect,
@@ -155,6 +177,7 @@ fn main() -> anyhow::Result<()> {
         plugins,
         plugin_dir: args.plugin_dir,
         screenshot: args.screenshot.clone(),
+        extra_effects,
         ..ViewerOptions::default()
     };
     let native = eframe::NativeOptions {
