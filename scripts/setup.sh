@@ -7,7 +7,7 @@ set -euo pipefail
 need_apt=()
 for pkg in xvfb xauth libxkbcommon-x11-0 libxkbcommon-dev libx11-xcb1 libxcursor1 libxrandr2 libxi6 \
            libgl1-mesa-dri libegl1 libegl-mesa0 libgl1 libwayland-client0 libwayland-egl1 pkg-config \
-           libx11-6 libxkbcommon0 libwayland-cursor0; do
+           libx11-6 libxkbcommon0 libwayland-cursor0 xdotool imagemagick; do
     dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
 done
 if [ ${#need_apt[@]} -gt 0 ]; then

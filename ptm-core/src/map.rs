@@ -571,6 +571,22 @@ impl ReflectanceMap {
         self.normals.get_or_init(|| NormalMap::compute(self))
     }
 
+    /// [`ReflectanceMap::normals`] with progress and cancel ([`NormalMap::compute_with`]):
+    /// `None`, and nothing cached, if `cancel` was set before the computation finished.
+    /// Normals computed already are returned at once (with `progress(1.0)`).
+    pub fn normals_with(
+        &self,
+        progress: &(dyn Fn(f32) + Sync),
+        cancel: &std::sync::atomic::AtomicBool,
+    ) -> Option<&NormalMap> {
+        if let Some(normals) = self.normals.get() {
+            progress(1.0);
+            return Some(normals);
+        }
+        let computed = NormalMap::compute_with(self, progress, cancel)?;
+        Some(self.normals.get_or_init(|| computed))
+    }
+
     /// Whether the normals have been computed already.
     pub fn has_normals(&self) -> bool {
         self.normals.get().is_some()

@@ -16,6 +16,8 @@
 //! samples, then a fixed number of Newton steps instead of the golden section). Bands of
 //! blocks run in parallel.
 
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
 use crate::{Basis, Light, MAX_TERMS, ReflectanceMap};
 
 /// One unit normal per pixel, stored as three planes of Q15 fixed point (value · 32767), rows
@@ -56,14 +58,31 @@ impl NormalMap {
     /// it). The results agree with [`NormalMap::compute_reference`] within 0.5° on every pixel
     /// (tested on real files, generated maps and random bytes).
     pub fn compute(map: &ReflectanceMap) -> Self {
+        let never = AtomicBool::new(false);
+        Self::compute_with(map, &|_| {}, &never).expect("a computation nobody cancels finishes")
+    }
+
+    /// [`NormalMap::compute`] that says how far it has got and can be stopped: `progress`
+    /// gets the fraction of bands done (0–1, from whichever thread finished one), and `cancel`
+    /// is read before every band; once it is set no new band starts and the result is `None`.
+    /// A band is 65 536 pixels (a millisecond or two of work), so a cancel takes effect
+    /// within one band's time.
+    pub fn compute_with(map: &ReflectanceMap, progress: &(dyn Fn(f32) + Sync), cancel: &AtomicBool) -> Option<Self> {
         let (width, height) = (map.width(), map.height());
         let n = map.pixel_count();
         let mut planes = [vec![0i16; n], vec![0i16; n], vec![0i16; n]];
         let solver = BlockSolver::new(map);
+        let bands = n.div_ceil(BAND).max(1);
+        let done = AtomicUsize::new(0);
         let [px, py, pz] = &mut planes;
         type BandPlanes<'p> = ((&'p mut [i16], &'p mut [i16]), &'p mut [i16]);
         let do_band = |(b, ((bx, by), bz)): (usize, BandPlanes<'_>)| {
+            if cancel.load(Ordering::Relaxed) {
+                return;
+            }
             BandRun { solver: &solver, start: b * BAND, out: [bx, by, bz] }.run();
+            let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(finished as f32 / bands as f32);
         };
         #[cfg(feature = "parallel")]
         {
@@ -76,7 +95,7 @@ impl NormalMap {
         }
         #[cfg(not(feature = "parallel"))]
         px.chunks_mut(BAND).zip(py.chunks_mut(BAND)).zip(pz.chunks_mut(BAND)).enumerate().for_each(do_band);
-        Self { width, height, planes }
+        (!cancel.load(Ordering::Relaxed)).then_some(Self { width, height, planes })
     }
 
     /// The normals by the reference solver, one pixel at a time in double precision, with the
@@ -828,6 +847,38 @@ mod tests {
         // Interior maxima take the reference's operations (the same bits); the rim pixels take
         // the circle, solved in single precision: 0.012° measured.
         assert!(worst < 0.05, "{worst}°");
+    }
+
+    #[test]
+    fn progress_reaches_one_and_a_cancel_stops_between_bands() {
+        // 5 bands and a bit: the last band is short.
+        let map = crate::synthetic::noise(512, 650, Basis::Ptm, crate::Layout::Lrgb, 8).unwrap();
+        let reports = std::sync::Mutex::new(Vec::new());
+        let go = AtomicBool::new(false);
+        let normals = NormalMap::compute_with(&map, &|f| reports.lock().unwrap().push(f), &go).unwrap();
+        assert_eq!(normals, NormalMap::compute(&map));
+        let mut seen = reports.into_inner().unwrap();
+        seen.sort_by(f32::total_cmp);
+        assert_eq!(seen.len(), map.pixel_count().div_ceil(BAND));
+        assert!(seen[0] > 0.0 && seen[0] < 1.0 && seen.last() == Some(&1.0), "{seen:?}");
+        // Cancelled after the first band: no other band starts, and there is no result.
+        let stop = AtomicBool::new(false);
+        let count = AtomicUsize::new(0);
+        let stopped = NormalMap::compute_with(
+            &map,
+            &|_| {
+                count.fetch_add(1, Ordering::Relaxed);
+                stop.store(true, Ordering::Relaxed);
+            },
+            &stop,
+        );
+        assert!(stopped.is_none());
+        // Each thread may have started one band before it saw the flag.
+        let threads = if cfg!(feature = "parallel") { rayon::current_num_threads() } else { 1 };
+        assert!(count.load(Ordering::Relaxed) <= threads, "{} bands ran", count.load(Ordering::Relaxed));
+        assert!(!map.has_normals());
+        assert!(map.normals_with(&|_| {}, &AtomicBool::new(true)).is_none() && !map.has_normals());
+        assert!(map.normals_with(&|_| {}, &AtomicBool::new(false)).is_some() && map.has_normals());
     }
 
     #[test]

@@ -66,6 +66,9 @@ pub struct ViewerOptions {
     pub hide_frame_time: bool,
     /// Save a screenshot of the window here once the first view is rendered, then close.
     pub screenshot: Option<PathBuf>,
+    /// A pause after each band of the normals job, so that a test can watch the progress and
+    /// the cancel of a computation that takes milliseconds on a small map. `None` in use.
+    pub normals_band_pause: Option<Duration>,
 }
 
 /// A message in the window.
@@ -106,6 +109,17 @@ pub(crate) struct PendingLoad {
     name: Option<String>,
     /// A view to apply once the map is there (loading a saved view state, the session).
     then_apply: Option<ViewState>,
+}
+
+/// The normals of the map on show being computed before an effect that needs them is
+/// prepared: the old image and effect stay until they are done, and a cancel stops them.
+pub(crate) struct PendingNormals {
+    /// The map they are for (compared by address).
+    map: usize,
+    /// The effect that asked (by address) and its label.
+    effect: (usize, String),
+    /// Whether the effect needs normals (then they are cached on the map when it is done).
+    job: Job<bool>,
 }
 
 /// What the texture on screen shows.
@@ -174,6 +188,9 @@ pub struct ViewerApp {
     /// Applied once the start-up load is done (`--effect`, `--param`, `--light`).
     startup_view: bool,
     jobs: Vec<Job<Notice>>,
+    normals: Option<PendingNormals>,
+    /// Per effect (by address): whether preparing it computes the map's normals.
+    uses_normals: std::collections::HashMap<usize, bool>,
     pub(crate) animation: Arc<AnimationClock>,
     pub(crate) cursor_pixel: Option<[u32; 2]>,
     pub(crate) hemisphere: Option<([u32; 2], TextureHandle)>,
@@ -219,6 +236,8 @@ impl ViewerApp {
             queue: VecDeque::new(),
             startup_view: true,
             jobs: Vec::new(),
+            normals: None,
+            uses_normals: std::collections::HashMap::new(),
             animation: Arc::default(),
             cursor_pixel: None,
             hemisphere: None,
@@ -377,12 +396,36 @@ impl ViewerApp {
 
     /// Whether background work (load, render, saves) is still going.
     pub fn is_busy(&self) -> bool {
-        self.is_loading() || self.renderer.busy() || !self.jobs.is_empty()
+        self.is_loading() || self.renderer.busy() || !self.jobs.is_empty() || self.normals.is_some()
     }
 
-    /// Blocks until the render worker is idle (tests; the interface never waits).
+    /// Whether the map's normals are being computed before an effect that needs them.
+    pub fn is_computing_normals(&self) -> bool {
+        self.normals.is_some()
+    }
+
+    /// Blocks until the normals job and the render worker are idle (tests; the interface
+    /// never waits).
     pub fn wait_for_render(&mut self) {
+        self.poll_normals(true);
         self.renderer.wait_idle();
+    }
+
+    /// Takes in the end of the normals job (waiting for it if `block`): the next request
+    /// prepares the effect with the normals cached on the map.
+    fn poll_normals(&mut self, block: bool) {
+        let Some(pending) = &self.normals else { return };
+        let uses = loop {
+            match pending.job.poll() {
+                JobPoll::Running if block => std::thread::sleep(Duration::from_millis(2)),
+                JobPoll::Running => return,
+                JobPoll::Done(uses) => break uses,
+                // The preparation will compute them itself, as without this job.
+                JobPoll::Lost(_) => break false,
+            }
+        };
+        self.uses_normals.insert(pending.effect.0, uses);
+        self.normals = None;
     }
 
     /// The named bookmarks of the image on show.
@@ -412,6 +455,15 @@ impl ViewerApp {
             && load.job.elapsed() >= SHOW_PROGRESS_AFTER.as_secs_f32()
         {
             return Some((load.job.label().to_owned(), load.job.progress().fraction()));
+        }
+        if let Some(pending) = &self.normals
+            && pending.job.elapsed() >= SHOW_PROGRESS_AFTER.as_secs_f32()
+        {
+            return Some(match pending.job.progress().fraction() {
+                Some(f) => (format!("{} {:.0} %", pending.job.label(), f * 100.0), Some(f)),
+                // Still finding out whether the effect needs normals (its trial preparation).
+                None => (format!("Preparing {}… {:.1} s", pending.effect.1, pending.job.elapsed()), None),
+            });
         }
         let since = self.waiting_since?;
         if since.elapsed() < SHOW_PROGRESS_AFTER || self.view_is_current() {
@@ -548,6 +600,13 @@ impl ViewerApp {
     }
 
     fn cancel_wait(&mut self) {
+        if let Some(pending) = self.normals.take() {
+            // The computation stops at its next band; the old image never left the screen.
+            pending.job.cancel();
+            self.notice(format!("{}: cancelled", pending.job.label()), false);
+            self.go_back();
+            return;
+        }
         if let Some(load) = self.loading.take() {
             load.job.cancel();
             self.queue.clear();
@@ -555,13 +614,28 @@ impl ViewerApp {
             self.start_next_load();
             return;
         }
-        if !self.view_is_current()
-            && let Some(before) = self.before.take()
-        {
-            let _ = self.state.set_effect(&before.effect);
-            self.state.set_mode(before.mode);
-            let view = ViewState { effect: before.effect, params: before.params, ..self.state.view_state() };
-            let _ = self.state.apply_view(&view);
+        if !self.view_is_current() {
+            self.go_back();
+        }
+    }
+
+    /// Back to the effect, parameters and mode shown before the last change; with nothing
+    /// shown before (a start-up effect), to the default effect, which needs no preparation.
+    fn go_back(&mut self) {
+        match self.before.take() {
+            Some(before) => {
+                let _ = self.state.set_effect(&before.effect);
+                self.state.set_mode(before.mode);
+                let view = ViewState { effect: before.effect, params: before.params, ..self.state.view_state() };
+                let _ = self.state.apply_view(&view);
+            }
+            None => {
+                let default = self.state.registry().default_effect().map(|e| e.info().name.clone());
+                if let Some(name) = default {
+                    let _ = self.state.set_effect(&name);
+                }
+                self.state.set_mode(DisplayMode::Relit);
+            }
         }
     }
 
@@ -712,8 +786,8 @@ impl ViewerApp {
         let Some((path, then_apply)) = self.queue.pop_front() else { return };
         let name = path.display().to_string();
         let label = format!("Reading {}", short_name(&name));
-        let job = Job::spawn(label, &self.ctx, move |report| {
-            let progress = |done: u64, total: u64| report(done, total);
+        let job = Job::spawn(label, &self.ctx, move |job| {
+            let progress = |done: u64, total: u64| job.report(done, total);
             ptm_io::Registry::with_builtins()
                 .open_with_progress(&path, Some(&progress))
                 .map(|loaded| LoadedMap {
@@ -814,6 +888,7 @@ impl ViewerApp {
                 }
             }
         }
+        self.poll_normals(false);
         let mut finished = Vec::new();
         self.jobs.retain(|job| match job.poll() {
             JobPoll::Running => true,
@@ -893,10 +968,12 @@ impl ViewerApp {
         self.shown = Some(Shown { region, image, generation });
     }
 
-    /// Nearest-neighbour when map pixels are larger than screen pixels, so that a close look
-    /// shows the data, not interpolation.
+    /// Nearest-neighbour when the user zoomed in until map pixels are larger than screen
+    /// pixels, so that a close look shows the data, not interpolation; smooth otherwise, and
+    /// always while the view fits the window (a small map filling it, as the sample does in a
+    /// large window, is an overview, not a close look).
     pub(crate) fn texture_options(&self) -> TextureOptions {
-        if self.state.view.zoom * self.ctx.pixels_per_point() > 1.5 {
+        if !self.state.view.fit && self.state.view.zoom * self.ctx.pixels_per_point() > 1.5 {
             TextureOptions::NEAREST
         } else {
             TextureOptions::LINEAR
@@ -919,6 +996,9 @@ impl ViewerApp {
         };
         let effect = self.state.shown_effect();
         let params = self.state.shown_params();
+        if self.computing_normals_for(&map, &effect, &params) {
+            return;
+        }
         let key = RequestKey {
             map: Arc::as_ptr(&map) as *const u8 as usize,
             effect: Arc::as_ptr(&effect) as *const u8 as usize,
@@ -943,7 +1023,51 @@ impl ViewerApp {
 
     /// Whether the view on screen is the one last asked for.
     pub(crate) fn view_is_current(&self) -> bool {
-        self.shown.as_ref().is_some_and(|s| s.generation == self.generation) && !self.renderer.busy()
+        self.shown.as_ref().is_some_and(|s| s.generation == self.generation)
+            && !self.renderer.busy()
+            && self.normals.is_none()
+    }
+
+    /// Whether the render of `effect` must wait for the map's normals: if it needs them and
+    /// they are not cached, they are computed as a job of their own (with a percentage and a
+    /// cancel that stops the work) while the old image stays; a job for another map stops.
+    /// Whether an effect needs normals is not in the Effect contract: the job first prepares
+    /// it on an 8 × 8 map of the same basis and layout and looks whether that computed them
+    /// (once per effect; the answer is kept).
+    fn computing_normals_for(&mut self, map: &Arc<ReflectanceMap>, effect: &Arc<dyn Effect>, params: &Params) -> bool {
+        let key = Arc::as_ptr(map) as *const u8 as usize;
+        let effect_key = Arc::as_ptr(effect) as *const u8 as usize;
+        if let Some(pending) = &self.normals {
+            if pending.map == key && pending.effect.0 == effect_key {
+                return true;
+            }
+            pending.job.cancel();
+            self.normals = None;
+        }
+        let known = self.uses_normals.get(&effect_key).copied();
+        if map.has_normals() || known == Some(false) {
+            return false;
+        }
+        let (map, effect, params) = (map.clone(), effect.clone(), params.clone());
+        let label = effect.info().label.clone();
+        let pause = self.options.normals_band_pause;
+        let job = Job::spawn("Computing normals", &self.ctx, move |job| {
+            if !known.unwrap_or_else(|| uses_normals(&map, &effect, &params)) {
+                return false;
+            }
+            let steps = 1000;
+            job.report(0, steps);
+            let progress = |f: f32| {
+                job.report((f * steps as f32) as u64, steps);
+                if let Some(pause) = pause {
+                    std::thread::sleep(pause);
+                }
+            };
+            map.normals_with(&progress, job.cancel_flag());
+            true
+        });
+        self.normals = Some(PendingNormals { map: key, effect: (effect_key, label), job });
+        true
     }
 
     /// Starts or stops the light's animation.
@@ -1213,25 +1337,60 @@ pub(crate) fn short_name(path: &str) -> &str {
     path.trim_end_matches(['/', '\\']).rsplit(['/', '\\']).next().unwrap_or(path)
 }
 
-/// Renders a request at full resolution and writes it as PNG.
+/// Whether preparing `effect` computes the normals of maps like `map`: it is prepared on an
+/// 8 × 8 map of the same basis and layout, and that map is asked.
+fn uses_normals(map: &ReflectanceMap, effect: &Arc<dyn Effect>, params: &Params) -> bool {
+    let Ok(probe) = ptm_core::synthetic::noise(8, 8, map.basis(), map.layout(), 1) else { return false };
+    let probe = Arc::new(probe);
+    let info = effect.info();
+    if let Ok(params) = Params::resolve(&info.name, &info.params, params) {
+        let _ = effect.prepare(&probe, &params);
+    }
+    probe.has_normals()
+}
+
+/// Renders a request at full resolution and writes it as PNG through [`ptm_io::atomic`]: the
+/// temporary beside the target exists from the start, and a failure anywhere (the render, an
+/// overlay, the encoder, the disk) removes it and leaves an existing file as it was.
 fn write_snapshot(
     request: &RenderRequest,
     layers: &[crate::overlay::SnapshotLayer],
     path: &Path,
 ) -> Result<(), String> {
-    let out = RenderCore::default().render(request).map_err(|f| f.message)?;
-    let [w, h] = out.image.size;
-    let mut bytes: Vec<u8> = bytemuck::cast_slice(&out.image.pixels).to_vec();
-    for layer in layers {
-        layer(&mut bytes, w as u32, h as u32);
-    }
-    image::save_buffer_with_format(
-        path,
-        &bytes,
-        w as u32,
-        h as u32,
-        image::ExtendedColorType::Rgba8,
-        image::ImageFormat::Png,
-    )
+    ptm_io::atomic::write_atomically(path, |file| -> std::io::Result<()> {
+        let out = RenderCore::default().render(request).map_err(|f| std::io::Error::other(f.message))?;
+        let [w, h] = out.image.size;
+        let mut bytes: Vec<u8> = bytemuck::cast_slice(&out.image.pixels).to_vec();
+        for layer in layers {
+            layer(&mut bytes, w as u32, h as u32);
+        }
+        encode_png(file, &bytes, w as u32, h as u32)
+    })
     .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Encodes RGBA8 pixels as PNG (snapshots and `--screenshot`).
+pub(crate) fn encode_png(out: &mut ptm_io::atomic::AtomicFile, rgba: &[u8], w: u32, h: u32) -> std::io::Result<()> {
+    image::write_buffer_with_format(out, rgba, w, h, image::ExtendedColorType::Rgba8, image::ImageFormat::Png)
+        .map_err(std::io::Error::other)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn notices_hide_after_their_time_and_errors_stay() {
+        let ctx = egui::Context::default();
+        let mut app = ViewerApp::new(&ctx, ViewerOptions { sample_size: Some(16), ..ViewerOptions::default() });
+        let old = Instant::now() - Duration::from_secs_f32(NOTICE_SECONDS + 1.0);
+        app.notices = vec![
+            Notice { text: "saved a.png".into(), error: false, posted: old },
+            Notice { text: "b.ptm: not a map".into(), error: true, posted: old },
+            Notice { text: "saved c.png".into(), error: false, posted: Instant::now() },
+        ];
+        app.expire_notices();
+        let left: Vec<&str> = app.notices.iter().map(|n| n.text.as_str()).collect();
+        assert_eq!(left, ["b.ptm: not a map", "saved c.png"]);
+    }
 }

@@ -124,3 +124,76 @@ pub fn first_views(side: u32, view: [f32; 2], effects: &[&str]) -> Result<Vec<Fi
     }
     Ok(out)
 }
+
+/// One run of [`first_effect_by_command`].
+#[derive(Clone, Debug)]
+pub struct CommandRun {
+    /// Milliseconds from the command to the frame that shows the effect's image.
+    pub total_ms: f64,
+    /// Of which the normals job (0 if the effect needs none).
+    pub normals_ms: f64,
+}
+
+/// The first view of `effect` chosen as the user chooses it, on a map just shown: the whole
+/// viewer ([`ViewerApp`](crate::ViewerApp)) runs headless in a `view`-sized window with its
+/// own render worker and jobs, shows a fresh `side` × `side` LRGB map of noise under the
+/// default effect, then gets [`Command::SetEffect`](crate::Command::SetEffect); the time runs
+/// until the frame whose texture holds the new effect's image. A fresh map per run, so that
+/// every run computes the normals.
+pub fn first_effect_by_command(
+    side: u32,
+    view: [f32; 2],
+    effect: &str,
+    runs: usize,
+) -> Result<Vec<CommandRun>, String> {
+    let ctx = egui::Context::default();
+    let input = || egui::RawInput {
+        screen_rect: Some(Rect::from_min_size(pos2(0.0, 0.0), vec2(view[0], view[1]))),
+        max_texture_side: Some(MAX_TEXTURE_SIDE as usize),
+        ..egui::RawInput::default()
+    };
+    let mut out = Vec::with_capacity(runs);
+    for run in 0..runs {
+        let map = synthetic::noise(side, side, Basis::Ptm, Layout::Lrgb, 11 + run as u64).map_err(|e| e.to_string())?;
+        let options =
+            crate::ViewerOptions { sample_size: Some(16), no_restore: true, ..crate::ViewerOptions::default() };
+        let mut app = crate::ViewerApp::new(&ctx, options);
+        app.show_generated(map, "bench");
+        let frame = |app: &mut crate::ViewerApp| {
+            let _ = ctx.run_ui(input(), |ui| app.show(ui));
+        };
+        // The default effect on screen first.
+        let deadline = Instant::now() + std::time::Duration::from_secs(600);
+        frame(&mut app);
+        while !app.view_is_current() || app.is_busy() {
+            if Instant::now() > deadline {
+                return Err("the first view never showed".into());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+            frame(&mut app);
+        }
+        let started = Instant::now();
+        app.handle(crate::Command::SetEffect(effect.to_owned()));
+        let mut normals_ms = 0.0;
+        frame(&mut app);
+        while !app.view_is_current() {
+            if let Some(message) = app.render_error.clone() {
+                return Err(message);
+            }
+            if Instant::now() > deadline {
+                return Err(format!("{effect} never showed"));
+            }
+            let had_normals_job = app.is_computing_normals();
+            std::thread::sleep(std::time::Duration::from_millis(1));
+            frame(&mut app);
+            if had_normals_job && !app.is_computing_normals() {
+                normals_ms = started.elapsed().as_secs_f64() * 1000.0;
+            }
+        }
+        if app.effect_name() != effect {
+            return Err(format!("{effect} was not shown"));
+        }
+        out.push(CommandRun { total_ms: started.elapsed().as_secs_f64() * 1000.0, normals_ms });
+    }
+    Ok(out)
+}

@@ -3,9 +3,10 @@
 //! Renders and preparations have their own worker ([`crate::render::RenderService`]); the
 //! interface shows both kinds of wait the same way (`ui.rs`, the progress overlay).
 //!
-//! Cancelling detaches: the readers and the fitter cannot be interrupted half-way, so a
-//! cancelled job runs to its end on its thread and its result is dropped; the interface is
-//! free at once and the map on show stays.
+//! A job that can stop half-way (the normals, [`ptm_core::NormalMap::compute_with`]) reads
+//! [`JobProgress::is_cancelled`] and stops. The readers and the sample cannot be interrupted,
+//! so cancelling them detaches: the job runs to its end on its thread and its result is
+//! dropped; either way the interface is free at once and the map on show stays.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, mpsc};
@@ -41,6 +42,24 @@ impl JobProgress {
     }
 }
 
+/// What a running job is handed: where to report progress and whether it was cancelled.
+pub struct JobContext<'a> {
+    report: &'a (dyn Fn(u64, u64) + Sync),
+    progress: &'a JobProgress,
+}
+
+impl JobContext<'_> {
+    /// Reports `done` of `total` units (and asks the interface to repaint).
+    pub fn report(&self, done: u64, total: u64) {
+        (self.report)(done, total);
+    }
+
+    /// The cancel flag, for work that checks it as it goes.
+    pub fn cancel_flag(&self) -> &AtomicBool {
+        &self.progress.cancelled
+    }
+}
+
 /// One job: what it is doing, its progress, and where its result arrives.
 pub struct Job<T> {
     label: String,
@@ -64,7 +83,7 @@ impl<T: Send + 'static> Job<T> {
     pub fn spawn(
         label: impl Into<String>,
         ctx: &egui::Context,
-        work: impl FnOnce(&(dyn Fn(u64, u64) + Sync)) -> T + Send + 'static,
+        work: impl FnOnce(&JobContext<'_>) -> T + Send + 'static,
     ) -> Self {
         let progress = Arc::new(JobProgress::default());
         let (send, result) = mpsc::channel();
@@ -74,7 +93,7 @@ impl<T: Send + 'static> Job<T> {
                 p.report(done, total);
                 ctx.request_repaint();
             };
-            let out = work(&report);
+            let out = work(&JobContext { report: &report, progress: &p });
             if !p.is_cancelled() {
                 let _ = send.send(out);
             }
@@ -135,8 +154,8 @@ mod tests {
     fn a_job_reports_progress_and_its_result() {
         let ctx = egui::Context::default();
         let (go, gate) = mpsc::channel::<()>();
-        let job = Job::spawn("counting", &ctx, move |report| {
-            report(1, 4);
+        let job = Job::spawn("counting", &ctx, move |job| {
+            job.report(1, 4);
             let _ = gate.recv();
             42
         });
@@ -152,12 +171,15 @@ mod tests {
     fn a_cancelled_job_delivers_nothing() {
         let ctx = egui::Context::default();
         let (go, gate) = mpsc::channel::<()>();
-        let job = Job::spawn("slow", &ctx, move |_| {
+        let (seen, saw) = mpsc::channel::<bool>();
+        let job = Job::spawn("slow", &ctx, move |job| {
             let _ = gate.recv();
+            let _ = seen.send(job.cancel_flag().load(Ordering::Relaxed));
             1
         });
         job.cancel();
         go.send(()).unwrap();
         assert!(matches!(wait(&job), JobPoll::Lost(_)));
+        assert_eq!(saw.recv().ok(), Some(true), "the work sees the cancel");
     }
 }

@@ -8,7 +8,7 @@ use ptm_viewer::{ViewerApp, ViewerOptions};
 const USAGE: &str = "\
 usage: ptm-viewer [FILE]... [--effect NAME] [--param NAME=VALUE]... [--light LU,LV] [--no-restore]
                   [--plugin PATH]... [--plugin-dir DIR] [--size WxH] [--screenshot OUT.png]
-       ptm-viewer --bench [--side N] [--moves N] [--size WxH]
+       ptm-viewer --bench [--side N] [--moves N] [--runs N] [--size WxH]
 
   FILE               a map to open (PTM, RTI/HSH, Relight directory); several open one after
                      the other (the last one read stays); none: the last session, else the
@@ -22,8 +22,9 @@ usage: ptm-viewer [FILE]... [--effect NAME] [--param NAME=VALUE]... [--light LU,
                      the entries of PTM_PLUGIN_PATH are loaded too
   --plugin-dir DIR   load every plugin in a directory
   --size WxH         window (or benchmark view) size in points, default 1280x800
-  --bench            time light moves, and the first view of the heavy effects, on a
-                     SIDE x SIDE LRGB map (default 4096) and exit";
+  --bench            time light moves, the first view of the heavy effects, and the first
+                     Specular chosen by command in the headless viewer (RUNS fresh maps,
+                     default 5) on a SIDE x SIDE LRGB map (default 4096) and exit";
 
 #[derive(Default)]
 struct Args {
@@ -39,6 +40,7 @@ struct Args {
     bench: bool,
     side: Option<u32>,
     moves: Option<usize>,
+    runs: Option<usize>,
 }
 
 fn parse_args() -> anyhow::Result<Args> {
@@ -70,6 +72,7 @@ fn parse_args() -> anyhow::Result<Args> {
             Some("--no-restore") => args.no_restore = true,
             Some("--bench") => args.bench = true,
             Some("--side") => args.side = Some(value("--side")?.to_string_lossy().parse().context("--side")?),
+            Some("--runs") => args.runs = Some(value("--runs")?.to_string_lossy().parse().context("--runs")?),
             Some("--moves") => args.moves = Some(value("--moves")?.to_string_lossy().parse().context("--moves")?),
             Some("-h" | "--help") => {
                 println!("{USAGE}");
@@ -116,6 +119,31 @@ fn bench(args: &Args) -> anyhow::Result<()> {
             max,
             1000.0 / case.median()
         );
+    }
+    let runs = args.runs.unwrap_or(5);
+    let size = ptm_viewer::sample::DEFAULT_SAMPLE_SIZE;
+    let mut sample_ms: Vec<f64> = (0..3)
+        .map(|_| {
+            let started = std::time::Instant::now();
+            std::hint::black_box(ptm_viewer::sample::generate(size)).map(|_| started.elapsed().as_secs_f64() * 1000.0)
+        })
+        .collect::<Result<_, _>>()?;
+    sample_ms.sort_by(f64::total_cmp);
+    println!("the built-in sample, {size} × {size}: {:.0}–{:.0} ms (3 runs)", sample_ms[0], sample_ms[2]);
+
+    println!("first Specular chosen by command in the headless viewer ({runs} fresh maps):");
+    let mut totals = Vec::new();
+    for (k, run) in ptm_viewer::bench::first_effect_by_command(side, view, "specular", runs)
+        .map_err(anyhow::Error::msg)?
+        .iter()
+        .enumerate()
+    {
+        println!("  run {}: {:.0} ms to the frame (normals {:.0} ms)", k + 1, run.total_ms, run.normals_ms);
+        totals.push(run.total_ms);
+    }
+    totals.sort_by(f64::total_cmp);
+    if let (Some(min), Some(max)) = (totals.first(), totals.last()) {
+        println!("  median {:.0} ms, range {min:.0}–{max:.0} ms", totals[totals.len() / 2]);
     }
     let heavy = ["specular", "environment", "normal-usm"];
     println!("first view of an effect on a fresh {side} × {side} map, fitted (preparation + render):");

@@ -33,14 +33,16 @@ pub fn generate(size: u32) -> Result<ReflectanceMap, ModelError> {
     let relief = Relief::new(size);
     let lights = dome_lights();
     let fit = pseudo_inverse(&lights);
+    let rays: Vec<Ray> = lights.iter().map(|l| Ray::new(*l)).collect();
     let n = size as usize * size as usize;
     let mut values = vec![[0f32; PTM_TERMS * 3]; n];
     for_each_row(&mut values, size as usize, |y, row| {
         let mut samples = vec![[0f32; 3]; lights.len()];
         for (x, out) in row.iter_mut().enumerate() {
             let normal = relief.normal(x as u32, y as u32);
-            for (s, light) in samples.iter_mut().zip(&lights) {
-                *s = relief.shade(x as u32, y as u32, normal, *light);
+            let surface = surface_colour(x as f32 / size as f32, y as f32 / size as f32);
+            for (s, ray) in samples.iter_mut().zip(&rays) {
+                *s = relief.shade(x as u32, y as u32, normal, surface, ray);
             }
             for channel in 0..3 {
                 for term in 0..PTM_TERMS {
@@ -147,11 +149,36 @@ fn invert(mut a: [[f64; PTM_TERMS]; PTM_TERMS]) -> [[f64; PTM_TERMS]; PTM_TERMS]
     inv
 }
 
+/// What the shading of every pixel needs of one light, worked out once.
+struct Ray {
+    direction: [f32; 3],
+    /// The Blinn-Phong half vector with the viewer overhead.
+    half: [f32; 3],
+    /// Towards the light in image pixels per step (rows go down), and the rise per step;
+    /// `None` for a light straight overhead, which casts no shadow.
+    step: Option<(f32, f32, f32)>,
+}
+
+impl Ray {
+    fn new(light: Light) -> Self {
+        let [lu, lv, lw] = light.direction();
+        let planar = (lu * lu + lv * lv).sqrt();
+        let step = (planar >= 1e-4).then(|| (lu / planar, -lv / planar, lw / planar));
+        Self { direction: [lu, lv, lw], half: normalise([lu, lv, lw + 1.0]), step }
+    }
+}
+
+/// The side of the tiles whose highest point lets the shadow march skip them.
+const TILE: u32 = 8;
+
 /// The height field, its colours and where the glaze is.
 struct Relief {
     size: u32,
     height: Vec<f32>,
     highest: f32,
+    /// The highest point of each [`TILE`] × [`TILE`] tile, row-major.
+    tile_highest: Vec<f32>,
+    tiles_per_row: u32,
 }
 
 impl Relief {
@@ -164,7 +191,14 @@ impl Relief {
             })
             .collect();
         let highest = height.iter().copied().fold(0.0, f32::max);
-        Self { size, height, highest }
+        let tiles_per_row = size.div_ceil(TILE);
+        let mut tile_highest = vec![f32::NEG_INFINITY; (tiles_per_row * tiles_per_row) as usize];
+        for (i, h) in height.iter().enumerate() {
+            let (x, y) = (i as u32 % size, i as u32 / size);
+            let t = &mut tile_highest[((y / TILE) * tiles_per_row + x / TILE) as usize];
+            *t = t.max(*h);
+        }
+        Self { size, height, highest, tile_highest, tiles_per_row }
     }
 
     fn at(&self, x: i64, y: i64) -> f32 {
@@ -181,21 +215,40 @@ impl Relief {
         normalise([-dx, -dy, 1.0])
     }
 
-    fn lit(&self, x: u32, y: u32, light: Light) -> bool {
-        let [lu, lv, lw] = light.direction();
-        let planar = (lu * lu + lv * lv).sqrt();
-        if planar < 1e-4 {
-            return true;
-        }
-        let (dx, dy, rise) = (lu / planar, -lv / planar, lw / planar);
+    /// Whether (x, y) sees the light: a march of one pixel a step towards it, shadowed where
+    /// the height field rises above the ray by more than half a unit. Where the ray is above
+    /// the highest point of the tile it is in, the steps that stay in that tile cannot be
+    /// shadowed and are skipped (the same answer as stepping through them; the march costs
+    /// about a tile per step over low ground instead of a pixel).
+    fn lit(&self, x: u32, y: u32, ray: &Ray) -> bool {
+        let Some((dx, dy, rise)) = ray.step else { return true };
         let start = self.at(i64::from(x), i64::from(y));
+        let side = self.size as f32;
         let mut t = 1.0f32;
         while start + t * rise <= self.highest {
             let (px, py) = (x as f32 + t * dx, y as f32 + t * dy);
-            if px < 0.0 || py < 0.0 || px >= self.size as f32 || py >= self.size as f32 {
+            if px < 0.0 || py < 0.0 || px >= side || py >= side {
                 return true;
             }
-            if self.at(px as i64, py as i64) > start + t * rise + 0.5 {
+            let (tx, ty) = (px as u32 / TILE, py as u32 / TILE);
+            let ray_height = start + t * rise;
+            if self.tile_highest[(ty * self.tiles_per_row + tx) as usize] + 0.5 < ray_height {
+                // Steps left inside this tile along each axis; the ray rises, so it stays above.
+                let inside = |p: f32, d: f32, tile: u32| {
+                    let (lo, hi) = ((tile * TILE) as f32, ((tile + 1) * TILE) as f32);
+                    if d > 1e-6 {
+                        (hi - p) / d
+                    } else if d < -1e-6 {
+                        (p - lo) / -d
+                    } else {
+                        f32::INFINITY
+                    }
+                };
+                let skip = inside(px, dx, tx).min(inside(py, dy, ty)).floor();
+                t += skip.max(1.0);
+                continue;
+            }
+            if self.at(px as i64, py as i64) > ray_height + 0.5 {
                 return false;
             }
             t += 1.0;
@@ -204,16 +257,12 @@ impl Relief {
     }
 
     /// Linear RGB radiance on the 0..255 scale under `light`.
-    fn shade(&self, x: u32, y: u32, n: [f32; 3], light: Light) -> [f32; 3] {
-        let s = self.size as f32;
-        let (u, v) = (x as f32 / s, y as f32 / s);
-        let (albedo, glazed) = surface_colour(u, v);
-        let l = light.direction();
-        let lambert = dot(n, l).max(0.0);
-        if lambert <= 0.0 || !self.lit(x, y, light) {
+    fn shade(&self, x: u32, y: u32, n: [f32; 3], (albedo, glazed): ([f32; 3], bool), ray: &Ray) -> [f32; 3] {
+        let lambert = dot(n, ray.direction).max(0.0);
+        if lambert <= 0.0 || !self.lit(x, y, ray) {
             return [0.0; 3];
         }
-        let half = normalise([l[0], l[1], l[2] + 1.0]);
+        let half = ray.half;
         let (weight, exponent) = if glazed { (GLAZE_SPECULAR, GLAZE_EXPONENT) } else { (CLAY_SPECULAR, 8.0) };
         let specular = weight * dot(n, half).max(0.0).powf(exponent);
         albedo.map(|a| 255.0 * (DIFFUSE * a * lambert + specular))
@@ -301,6 +350,39 @@ mod tests {
             let fitted: f32 = row.iter().zip(&samples).map(|(a, b)| a * b).sum();
             assert!((fitted - t).abs() < 1e-2, "{fitted} vs {t}");
         }
+    }
+
+    #[test]
+    fn the_tile_skip_casts_the_same_shadows_as_a_step_per_pixel() {
+        let relief = Relief::new(160);
+        let plain = |x: u32, y: u32, ray: &Ray| {
+            let Some((dx, dy, rise)) = ray.step else { return true };
+            let start = relief.at(i64::from(x), i64::from(y));
+            let mut t = 1.0f32;
+            while start + t * rise <= relief.highest {
+                let (px, py) = (x as f32 + t * dx, y as f32 + t * dy);
+                if px < 0.0 || py < 0.0 || px >= 160.0 || py >= 160.0 {
+                    return true;
+                }
+                if relief.at(px as i64, py as i64) > start + t * rise + 0.5 {
+                    return false;
+                }
+                t += 1.0;
+            }
+            true
+        };
+        let mut shadowed = 0;
+        for light in dome_lights() {
+            let ray = Ray::new(light);
+            for y in 0..160 {
+                for x in 0..160 {
+                    let lit = relief.lit(x, y, &ray);
+                    assert_eq!(lit, plain(x, y, &ray), "({x}, {y}) under {light:?}");
+                    shadowed += usize::from(!lit);
+                }
+            }
+        }
+        assert!(shadowed > 1000, "only {shadowed} shadowed samples: the test shows nothing");
     }
 
     #[test]

@@ -697,7 +697,10 @@ impl ViewerApp {
             ctx.request_screenshot(move |shot| {
                 let [w, h] = shot.size;
                 let bytes: &[u8] = bytemuck::cast_slice(&shot.pixels);
-                if let Err(e) = image::save_buffer(&path, bytes, w as u32, h as u32, image::ExtendedColorType::Rgba8) {
+                let written = ptm_io::atomic::write_atomically(&path, |out| {
+                    crate::app::encode_png(out, bytes, w as u32, h as u32)
+                });
+                if let Err(e) = written {
                     eprintln!("ptm-viewer: screenshot {}: {e}", path.display());
                 }
                 finished.store(true, std::sync::atomic::Ordering::Relaxed);

@@ -684,3 +684,90 @@ fn the_in_app_file_browser_opens_a_file() {
     assert!(h.state().file().is_some_and(|f| f.ends_with("LRGB.ptm")), "{:?}", h.state().file());
     assert!(h.state().file_browser().is_none(), "the browser closes once a file is chosen");
 }
+
+#[test]
+fn the_normals_before_specular_show_a_percentage_and_a_cancel_stops_them() {
+    // 1024² is 16 bands of the normal solver; the pause makes each take 150 ms.
+    let mut h = harness(ViewerOptions { normals_band_pause: Some(Duration::from_millis(150)), ..options() });
+    let map = ptm_core::synthetic::noise(1024, 1024, ptm_core::Basis::Ptm, ptm_core::Layout::Lrgb, 5).unwrap();
+    h.state_mut().show_generated(map, "test");
+    settle(&mut h);
+    let old = h.state().shown_image().unwrap().0.clone();
+    h.state_mut().handle(Command::SetEffect("specular".into()));
+    let started = Instant::now();
+    let (text, fraction) = loop {
+        h.run_steps(1);
+        if let Some((text, Some(f))) = h.state().waiting_for()
+            && f > 0.0
+        {
+            break (text, f);
+        }
+        assert!(started.elapsed() < Duration::from_secs(20), "no percentage shown");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(fraction < 1.0, "{fraction}");
+    assert!(text.starts_with("Computing normals") && text.ends_with(" %"), "{text}");
+    h.run_steps(1);
+    assert!(h.query_by_label_contains("Computing normals").is_some());
+    assert!(h.state().is_computing_normals());
+    // The old image stays under the progress; the selector already names the new effect.
+    assert_eq!(h.state().shown_image().unwrap().0.pixels, old.pixels);
+    h.get_by_label("Cancel").click();
+    h.run_steps(2);
+    assert!(!h.state().is_computing_normals());
+    assert_eq!(h.state().effect_name(), "directional");
+    settle(&mut h);
+    assert_eq!(h.state().shown_image().unwrap().0.pixels, old.pixels, "the old image is still shown");
+    // The work stopped: had it only been detached it would have finished and cached them.
+    std::thread::sleep(Duration::from_millis(16 * 150));
+    assert!(!h.state().map().has_normals(), "the cancelled computation ran on");
+    // Chosen again, it runs to the end and Specular shows.
+    h.state_mut().handle(Command::SetEffect("specular".into()));
+    settle(&mut h);
+    assert!(h.state().map().has_normals());
+    assert_eq!(h.state().effect_name(), "specular");
+    assert_ne!(h.state().shown_image().unwrap().0.pixels, old.pixels);
+}
+
+/// An effect whose preparation fails (as a plugin's may).
+struct FailingPrepare {
+    info: EffectInfo,
+}
+
+impl Effect for FailingPrepare {
+    fn info(&self) -> &EffectInfo {
+        &self.info
+    }
+
+    fn prepare(&self, _: &Arc<ReflectanceMap>, _: &Params) -> Result<Box<dyn Prepared>, EffectError> {
+        Err(EffectError::Failed { effect: self.info.name.clone(), message: "no can do".into() })
+    }
+}
+
+#[test]
+fn a_failed_snapshot_leaves_the_existing_file_as_it_was() {
+    let mut h = harness(options());
+    let mut info = Tint::new().info;
+    info.name = "failing".into();
+    info.label = "Failing".into();
+    h.state_mut().register_effect(Arc::new(FailingPrepare { info })).unwrap();
+    settle(&mut h);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("snap.png");
+    std::fs::write(&out, b"an earlier snapshot").unwrap();
+    h.state_mut().handle(Command::SetEffect("failing".into()));
+    settle(&mut h);
+    h.state_mut().handle(Command::SaveSnapshot(out.clone()));
+    settle(&mut h);
+    let error = h.state().notices().iter().find(|n| n.error).expect("the failure is shown");
+    assert!(error.text.contains("snap.png") && error.text.contains("no can do"), "{}", error.text);
+    assert_eq!(std::fs::read(&out).unwrap(), b"an earlier snapshot");
+    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, [std::ffi::OsString::from("snap.png")], "no temporary left behind");
+    // A snapshot that works replaces the file whole.
+    h.state_mut().handle(Command::SetEffect("directional".into()));
+    settle(&mut h);
+    h.state_mut().handle(Command::SaveSnapshot(out.clone()));
+    settle(&mut h);
+    assert_eq!(image::open(&out).expect("a PNG now").width(), 64);
+}

@@ -168,18 +168,12 @@ pub fn read_text(path: &Path) -> Result<String, StateError> {
     std::fs::read_to_string(path).map_err(|source| StateError::Io { file: path.display().to_string(), source })
 }
 
-/// Writes a text file atomically: a temporary file beside it, renamed into place, so a crash
-/// or a full disk never leaves half a file where a good one was.
+/// Writes a text file through [`ptm_io::atomic`]: a temporary file beside it, renamed into
+/// place, so a crash or a full disk never leaves half a file where a good one was.
 pub fn write_text(path: &Path, text: &str) -> Result<(), StateError> {
-    let io = |source| StateError::Io { file: path.display().to_string(), source };
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let temp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    std::fs::write(&temp, text).map_err(io)?;
-    std::fs::rename(&temp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&temp);
-        io(e)
-    })
+    use std::io::Write as _;
+    ptm_io::atomic::write_atomically(path, |out| out.write_all(text.as_bytes()))
+        .map_err(|source| StateError::Io { file: path.display().to_string(), source })
 }
 
 /// Where the preferences live: `$XDG_CONFIG_HOME/ptm-viewer/preferences.ron`, else
