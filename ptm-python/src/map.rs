@@ -76,25 +76,6 @@ impl Map {
         Ok(region)
     }
 
-    /// `render`'s work, with the seconds from the effect's look-up to the rendered buffer.
-    fn render_timed<'py>(
-        &self,
-        py: Python<'py>,
-        light: Option<&Bound<'py, PyAny>>,
-        effect: &str,
-        region: Option<(u32, u32, u32, u32)>,
-        step: u32,
-        params: Option<&Bound<'py, PyDict>>,
-    ) -> PyResult<(Bound<'py, PyArrayDyn<u8>>, f64)> {
-        let started = Instant::now();
-        let renderer = self.renderer(effect, params)?;
-        let frame = Frame { light: light_arg(light)?, region: self.region(region, step)? };
-        let rgba = py.detach(|| renderer.render(&frame)).or_raise()?;
-        let seconds = started.elapsed().as_secs_f64();
-        let region = frame.region;
-        Ok((array(py, &[region.output_height() as usize, region.output_width() as usize, 4], rgba)?, seconds))
-    }
-
     fn renderer(&self, effect: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Renderer> {
         let effect = registry::lookup(effect).or_raise()?;
         let params = params_from_kwargs(effect.info(), params)?;
@@ -341,7 +322,7 @@ impl Map {
         step: u32,
         params: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyArrayDyn<u8>>> {
-        Ok(self.render_timed(py, light, effect, region, step, params)?.0)
+        Ok(self._render_timed(py, light, effect, region, step, params)?.0)
     }
 
     /// Renders one frame per light, uint8 of shape (lights, rows, columns, 4): the effect is
@@ -386,7 +367,13 @@ impl Map {
         step: u32,
         params: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<(Bound<'py, PyArrayDyn<u8>>, f64)> {
-        self.render_timed(py, light, effect, region, step, params)
+        let started = Instant::now();
+        let renderer = self.renderer(effect, params)?;
+        let frame = Frame { light: light_arg(light)?, region: self.region(region, step)? };
+        let rgba = py.detach(|| renderer.render(&frame)).or_raise()?;
+        let seconds = started.elapsed().as_secs_f64();
+        let region = frame.region;
+        Ok((array(py, &[region.output_height() as usize, region.output_width() as usize, 4], rgba)?, seconds))
     }
 
     /// The relit colour of pixel (x, y) by the reference formula, unclamped (r, g, b) on the

@@ -18,7 +18,7 @@ use crate::file_browser::{DialogPurpose, FileBrowser};
 use crate::jobs::{Job, JobPoll};
 use crate::overlay::{ImageOverlay, MapScreen};
 use crate::platform;
-use crate::render::{DisplayMode, InlineRenderer, RenderCore, RenderRequest, RenderService};
+use crate::render::{DisplayMode, InlineRenderer, RenderCore, ViewRequest, RenderService};
 use crate::state::{Bookmark, Bookmarks, Preferences, ViewState, bookmarks_path, from_ron};
 use crate::view::ViewTransform;
 use crate::viewer_state::{Document, ViewerState};
@@ -1012,7 +1012,7 @@ impl ViewerApp {
         self.last_request = Some(key);
         self.generation += 1;
         self.waiting_since.get_or_insert_with(Instant::now);
-        self.renderer.submit(RenderRequest {
+        self.renderer.submit(ViewRequest {
             map,
             effect,
             params,
@@ -1139,8 +1139,8 @@ impl ViewerApp {
 
     /// The current view (effect, parameters, mode, light) of the whole map at full resolution:
     /// what snapshots save (and the web build's download and benchmark render).
-    pub(crate) fn full_view_request(&self) -> RenderRequest {
-        RenderRequest {
+    pub(crate) fn full_view_request(&self) -> ViewRequest {
+        ViewRequest {
             map: self.state.map().clone(),
             effect: self.state.shown_effect(),
             params: self.state.shown_params(),
@@ -1353,7 +1353,7 @@ fn uses_normals(map: &ReflectanceMap, effect: &Arc<dyn Effect>, params: &Params)
 /// temporary beside the target exists from the start, and a failure anywhere (the render, an
 /// overlay, the encoder, the disk) removes it and leaves an existing file as it was.
 fn write_snapshot(
-    request: &RenderRequest,
+    request: &ViewRequest,
     layers: &[crate::overlay::SnapshotLayer],
     path: &Path,
 ) -> Result<(), String> {

@@ -10,7 +10,7 @@ use ptm_core::{Basis, Layout, Light, synthetic};
 use ptm_transforms::{EffectRegistry, Frame, Params};
 use web_time::Instant;
 
-use crate::render::{RenderCore, RenderRequest};
+use crate::render::{RenderCore, ViewRequest};
 use crate::view::ViewTransform;
 
 /// The largest texture side egui-wgpu asks for (docs/rust-notes.md §1.2).
@@ -53,7 +53,7 @@ pub fn light_moves(side: u32, view: [f32; 2], moves: usize) -> Result<Vec<BenchC
         let mut millis = Vec::with_capacity(moves);
         // The first render prepares the effect (once per parameter change, not per move).
         for k in 0..=moves {
-            let request = RenderRequest {
+            let request = ViewRequest {
                 map: map.clone(),
                 effect: effect.clone(),
                 params: Params::default(),
@@ -104,7 +104,7 @@ pub fn first_views(side: u32, view: [f32; 2], effects: &[&str]) -> Result<Vec<Fi
     let mut core = RenderCore::default();
     let mut time = |name: &str, k: u64| -> Result<f64, String> {
         let effect = registry.lookup(name).map_err(|e| e.to_string())?.clone();
-        let request = RenderRequest {
+        let request = ViewRequest {
             map: map.clone(),
             effect,
             params: Params::default(),

@@ -25,7 +25,7 @@ pub enum DisplayMode {
 
 /// One thing to render.
 #[derive(Clone)]
-pub struct RenderRequest {
+pub struct ViewRequest {
     /// The map.
     pub map: Arc<ReflectanceMap>,
     /// The effect.
@@ -85,7 +85,7 @@ impl RenderCore {
     }
 
     /// Renders one request.
-    pub fn render(&mut self, request: &RenderRequest) -> RenderResult {
+    pub fn render(&mut self, request: &ViewRequest) -> RenderResult {
         let started = Instant::now();
         let fail = |message: String| RenderFailure { generation: request.generation, message };
         let region = request.frame.region;
@@ -108,7 +108,7 @@ impl RenderCore {
         self.prepared.len()
     }
 
-    fn renderer_for(&mut self, request: &RenderRequest) -> Result<&Renderer, String> {
+    fn renderer_for(&mut self, request: &ViewRequest) -> Result<&Renderer, String> {
         let info = request.effect.info();
         let params = Params::resolve(&info.name, &info.params, &request.params).map_err(|e| e.to_string())?;
         let found = self.prepared.iter().position(|r| {
@@ -136,7 +136,7 @@ impl RenderCore {
 /// Where requests go and results come from; the UI never waits on it.
 pub trait RenderService {
     /// Queues a request; an older request not yet started is dropped.
-    fn submit(&mut self, request: RenderRequest);
+    fn submit(&mut self, request: ViewRequest);
     /// The newest finished result, if any.
     fn poll(&mut self) -> Option<RenderResult>;
     /// Whether a request is queued or running.
@@ -157,7 +157,7 @@ pub struct InlineRenderer {
 }
 
 impl RenderService for InlineRenderer {
-    fn submit(&mut self, request: RenderRequest) {
+    fn submit(&mut self, request: ViewRequest) {
         self.done = Some(self.core.render(&request));
     }
 
@@ -179,11 +179,11 @@ mod tests {
 
     use super::*;
 
-    fn request(map: &Arc<ReflectanceMap>, light: Light, region: Region, effect: &str) -> RenderRequest {
+    fn request(map: &Arc<ReflectanceMap>, light: Light, region: Region, effect: &str) -> ViewRequest {
         // One registry for all: the cache knows an effect by its `Arc`, as the viewer holds it.
         static REGISTRY: std::sync::LazyLock<EffectRegistry> = std::sync::LazyLock::new(EffectRegistry::with_builtins);
         let registry = &*REGISTRY;
-        RenderRequest {
+        ViewRequest {
             map: map.clone(),
             effect: registry.get(effect).unwrap().clone(),
             params: Params::default(),

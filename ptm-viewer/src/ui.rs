@@ -12,6 +12,7 @@ use crate::file_browser::DialogPurpose;
 use crate::overlay::OverlayContext;
 use crate::render::DisplayMode;
 use crate::widgets;
+use crate::viewer_state::ViewerState;
 
 /// The eight raking directions offered, by compass name (up is north), and their azimuths.
 const RAKING: [(&str, f32); 8] =
@@ -346,15 +347,7 @@ impl ViewerApp {
             self.handle(Command::Pan(response.drag_delta()));
         } else if claimed {
             if let Some(transform) = transform {
-                let ctx = OverlayContext {
-                    painter: &painter,
-                    transform,
-                    map: &map,
-                    file: self.state.doc().path.as_deref(),
-                    light: self.state.light(),
-                    effect: &effect,
-                    params: &params,
-                };
+                let ctx = overlay_context(&self.state, &painter, transform, &map, &effect, &params);
                 for overlay in self.overlays.iter_mut().filter(|o| o.claims_pointer()) {
                     overlay.pointer(&response, &ctx);
                 }
@@ -392,15 +385,7 @@ impl ViewerApp {
             painter.image(tex.id(), rect, uv, Color32::WHITE);
         }
         if let Some(transform) = self.map_screen() {
-            let ctx = OverlayContext {
-                painter: &painter,
-                transform,
-                map: &map,
-                file: self.state.doc().path.as_deref(),
-                light: self.state.light(),
-                effect: &effect,
-                params: &params,
-            };
+            let ctx = overlay_context(&self.state, &painter, transform, &map, &effect, &params);
             for overlay in &mut self.overlays {
                 overlay.paint(&ctx);
             }
@@ -712,5 +697,25 @@ impl ViewerApp {
             });
         }
         ctx.request_repaint();
+    }
+}
+
+/// What the overlays see of the view: the map, file, light, effect and parameters on show.
+fn overlay_context<'a>(
+    state: &'a ViewerState,
+    painter: &'a egui::Painter,
+    transform: crate::overlay::MapScreen,
+    map: &'a std::sync::Arc<ptm_core::ReflectanceMap>,
+    effect: &'a str,
+    params: &'a ptm_transforms::Params,
+) -> OverlayContext<'a> {
+    OverlayContext {
+        painter,
+        transform,
+        map,
+        file: state.doc().path.as_deref(),
+        light: state.light(),
+        effect,
+        params,
     }
 }

@@ -103,3 +103,28 @@ pub fn max_abs_diff(a: &[u8], b: &[u8]) -> u8 {
     assert_eq!(a.len(), b.len(), "buffers of different lengths");
     a.iter().zip(b).map(|(x, y)| x.abs_diff(*y)).max().unwrap_or(0)
 }
+
+/// Renders the whole of `map` with the built-in effect `name` at `light`, through the same
+/// [`ptm_transforms::Renderer`] the command line and the viewer use.
+pub fn render_builtin(
+    name: &str,
+    map: &std::sync::Arc<ptm_core::ReflectanceMap>,
+    params: &ptm_transforms::Params,
+    light: ptm_core::Light,
+) -> Vec<u8> {
+    let registry = ptm_transforms::EffectRegistry::with_builtins();
+    let effect = registry.lookup(name).expect("effect").clone();
+    let renderer = ptm_transforms::Renderer::new(effect, std::sync::Arc::clone(map), params).expect("renderer");
+    renderer
+        .render(&ptm_transforms::Frame { light, region: ptm_transforms::Region::full(map) })
+        .expect("render")
+}
+
+/// Parameters from name/value pairs.
+pub fn params_with(pairs: &[(&str, ptm_transforms::ParamValue)]) -> ptm_transforms::Params {
+    let mut params = ptm_transforms::Params::default();
+    for (name, value) in pairs {
+        params.set(*name, value.clone());
+    }
+    params
+}

@@ -8,7 +8,7 @@ use std::time::Duration;
 use ptm_transforms::Effect;
 
 use crate::file_browser::{DialogKind, DialogPurpose};
-use crate::render::{RenderCore, RenderRequest, RenderResult, RenderService};
+use crate::render::{RenderCore, ViewRequest, RenderResult, RenderService};
 use crate::state::{Preferences, StateError, from_ron, to_ron};
 
 /// Renders on one worker thread (which itself splits rows across all cores). Only the
@@ -28,7 +28,7 @@ struct Shared {
 
 #[derive(Default)]
 struct Queue {
-    next: Option<RenderRequest>,
+    next: Option<ViewRequest>,
     running: bool,
     closed: bool,
 }
@@ -74,7 +74,7 @@ impl ThreadedRenderer {
 }
 
 impl RenderService for ThreadedRenderer {
-    fn submit(&mut self, request: RenderRequest) {
+    fn submit(&mut self, request: ViewRequest) {
         self.shared.queue.lock().unwrap_or_else(|e| e.into_inner()).next = Some(request);
         self.shared.changed.notify_all();
     }

@@ -10,20 +10,7 @@ use ptm_transforms::{EffectRegistry, Frame, ParamValue, Params, Region, Renderer
 const LUMA: [f32; 3] = [0.299, 0.587, 0.114];
 const NAME: &str = "detail-enhancement";
 
-fn render(name: &str, map: &Arc<ReflectanceMap>, params: &Params, light: Light) -> Vec<u8> {
-    let registry = EffectRegistry::with_builtins();
-    let effect = registry.lookup(name).expect("effect").clone();
-    let renderer = Renderer::new(effect, Arc::clone(map), params).expect("renderer");
-    renderer.render(&Frame { light, region: Region::full(map) }).expect("render")
-}
-
-fn with(pairs: &[(&str, ParamValue)]) -> Params {
-    let mut p = Params::default();
-    for (k, v) in pairs {
-        p.set(*k, v.clone());
-    }
-    p
-}
+use ptm_tests::{params_with as with, render_builtin as render};
 
 /// A clay-tablet-like surface: rows of wedge-shaped impressions (steep on one side, shallow on
 /// the other) over a gently curved face, with a faint grain; a sandy albedo with darker wedges.

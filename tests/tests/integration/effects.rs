@@ -26,20 +26,7 @@ fn surface_map() -> Arc<ReflectanceMap> {
     Arc::new(synthetic::from_normals(21, 15, normal, |x, y| [(40 + 9 * x) as u8, (200 - 7 * y) as u8, 120]).unwrap())
 }
 
-fn render(name: &str, map: &Arc<ReflectanceMap>, params: &Params, light: Light) -> Vec<u8> {
-    let registry = EffectRegistry::with_builtins();
-    let effect = registry.lookup(name).expect("effect").clone();
-    let renderer = Renderer::new(effect, Arc::clone(map), params).expect("renderer");
-    renderer.render(&Frame { light, region: Region::full(map) }).expect("render")
-}
-
-fn with(pairs: &[(&str, ParamValue)]) -> Params {
-    let mut p = Params::default();
-    for (k, v) in pairs {
-        p.set(*k, v.clone());
-    }
-    p
-}
+use ptm_tests::{params_with as with, render_builtin as render};
 
 fn clamp_byte(v: f32) -> f32 {
     v.clamp(0.0, 255.0)

@@ -689,19 +689,7 @@ fn a_scalar_plugin_is_coloured_by_the_host_with_a_legend_and_counts_non_finite_v
     assert!(renderer.take_warning().is_none(), "reported once per frame");
 
     // And on the command line: exit 0, one warning line.
-    let dir = tempfile::tempdir().unwrap();
-    let output = Command::new(ptm_tests::ptm_binary())
-        .arg("render")
-        .arg(fixture("encoded-8x5/LRGB.ptm"))
-        .args(["--effect", "fixture-scalar-nan", "--plugin"])
-        .arg(library("ptm-fixture-scalar-nan"))
-        .arg("-o")
-        .arg(dir.path().join("nan.png"))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(output.status.success(), "{stderr}");
-    assert_eq!(stderr.matches("ptm: warning:").count(), 1, "{stderr}");
+    let stderr = render_fixture_warning_once("scalar-nan");
     assert!(stderr.contains("20 value(s) that are not numbers"), "{stderr}");
 }
 
@@ -858,18 +846,25 @@ fn non_finite_float_colours_are_shown_magenta_counted_and_warned_once_per_frame(
 
     // On the command line: exit 0 with one warning line (8 × 5: 4 even columns × 5 rows + the
     // 4 odd columns of row 0).
+    let stderr = render_fixture_warning_once("rgba-nan");
+    assert!(stderr.contains("24 pixel colour(s) that are not numbers"), "{stderr}");
+}
+
+/// `ptm render` of the 8 × 5 fixture with the plugin fixture `ptm-fixture-NAME`'s effect: it
+/// succeeds with exactly one warning line, whose standard error is returned.
+fn render_fixture_warning_once(name: &str) -> String {
     let dir = tempfile::tempdir().unwrap();
     let output = Command::new(ptm_tests::ptm_binary())
         .arg("render")
         .arg(fixture("encoded-8x5/LRGB.ptm"))
-        .args(["--effect", "fixture-rgba-nan", "--plugin"])
-        .arg(library("ptm-fixture-rgba-nan"))
+        .args(["--effect", &format!("fixture-{name}"), "--plugin"])
+        .arg(library(&format!("ptm-fixture-{name}")))
         .arg("-o")
         .arg(dir.path().join("nan.png"))
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
     assert!(output.status.success(), "{stderr}");
     assert_eq!(stderr.matches("ptm: warning:").count(), 1, "{stderr}");
-    assert!(stderr.contains("24 pixel colour(s) that are not numbers"), "{stderr}");
+    stderr
 }
