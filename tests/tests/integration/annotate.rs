@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use ptm_core::{Basis, Layout, Light, ReflectanceMap, synthetic};
-use ptm_transforms::{EffectRegistry, Frame, ParamValue, Params, Region, Renderer};
+use ptm_transforms::{ParamValue, Params};
 
 const LUMA: [f32; 3] = [0.299, 0.587, 0.114];
 const NAME: &str = "detail-enhancement";
