@@ -46,6 +46,12 @@ if [ "${1:-}" = "--driven" ]; then
     "$stats" "$out/driven-0-opened.png" --min-colours 64 --centre-not-background
     # Events take a frame or two; software GL at this size renders a frame in well under 1 s.
     settle() { sleep 1.5; }
+    # A key held for 0.1 s, as a person presses it (xdotool's default press is a few µs long).
+    press() {
+        xdotool keydown "$1"
+        sleep 0.1
+        xdotool keyup "$1"
+    }
     read -r x y w h < <(xwininfo -id "$wid" | awk '/Absolute upper-left X/{x=$NF} /Absolute upper-left Y/{y=$NF}
         /Width:/{w=$NF} /Height:/{h=$NF} END{print x, y, w, h}')
     # A click right of and above the centre of the image area: a light from the upper right.
@@ -56,21 +62,21 @@ if [ "${1:-}" = "--driven" ]; then
         --min-changed 20000
     # Off the image, so that the pointer's pixel readout does not change the next pictures.
     xdotool mousemove --sync $((x + 5)) $((y + h - 5))
-    xdotool key --window "$wid" F1
+    press F1
     settle
     shot 2-help
     "$stats" "$out/driven-2-help.png" --differs-from "$out/driven-1-clicked.png" --min-changed 20000
-    xdotool key --window "$wid" Escape
+    press Escape
     settle
     shot 3-help-closed
     "$stats" "$out/driven-3-help-closed.png" --centre-not-background \
         --differs-from "$out/driven-2-help.png" --min-changed 20000
-    xdotool key --window "$wid" plus
+    press minus
     settle
-    shot 4-zoomed
-    "$stats" "$out/driven-4-zoomed.png" --centre-not-background \
+    shot 4-zoomed-out
+    "$stats" "$out/driven-4-zoomed-out.png" --centre-not-background \
         --differs-from "$out/driven-3-help-closed.png" --min-changed 20000
-    xdotool key --window "$wid" ctrl+q
+    press ctrl+q
     for _ in $(seq 1 40); do
         kill -0 "$viewer" 2>/dev/null || break
         sleep 0.25
@@ -81,7 +87,7 @@ if [ "${1:-}" = "--driven" ]; then
     fi
     trap - EXIT
     wait "$viewer"
-    echo "viewer-smoke: driven run ok (click, F1, Escape, +, Ctrl+Q)"
+    echo "viewer-smoke: driven run ok (click, F1, Escape, −, Ctrl+Q)"
     exit 0
 fi
 
