@@ -18,7 +18,7 @@ use crate::file_browser::{DialogPurpose, FileBrowser};
 use crate::jobs::{Job, JobPoll};
 use crate::overlay::{ImageOverlay, MapScreen};
 use crate::platform;
-use crate::render::{DisplayMode, InlineRenderer, RenderCore, ViewRequest, RenderService};
+use crate::render::{DisplayMode, InlineRenderer, RenderCore, RenderService, ViewRequest};
 use crate::state::{Bookmark, Bookmarks, Preferences, ViewState, bookmarks_path, from_ron};
 use crate::view::ViewTransform;
 use crate::viewer_state::{Document, ViewerState};
@@ -1352,11 +1352,7 @@ fn uses_normals(map: &ReflectanceMap, effect: &Arc<dyn Effect>, params: &Params)
 /// Renders a request at full resolution and writes it as PNG through [`ptm_io::atomic`]: the
 /// temporary beside the target exists from the start, and a failure anywhere (the render, an
 /// overlay, the encoder, the disk) removes it and leaves an existing file as it was.
-fn write_snapshot(
-    request: &ViewRequest,
-    layers: &[crate::overlay::SnapshotLayer],
-    path: &Path,
-) -> Result<(), String> {
+fn write_snapshot(request: &ViewRequest, layers: &[crate::overlay::SnapshotLayer], path: &Path) -> Result<(), String> {
     ptm_io::atomic::write_atomically(path, |file| -> std::io::Result<()> {
         let out = RenderCore::default().render(request).map_err(|f| std::io::Error::other(f.message))?;
         let [w, h] = out.image.size;

@@ -11,8 +11,8 @@ use crate::command::{Command, angles, raking};
 use crate::file_browser::DialogPurpose;
 use crate::overlay::OverlayContext;
 use crate::render::DisplayMode;
-use crate::widgets;
 use crate::viewer_state::ViewerState;
+use crate::widgets;
 
 /// The eight raking directions offered, by compass name (up is north), and their azimuths.
 const RAKING: [(&str, f32); 8] =
@@ -709,13 +709,5 @@ fn overlay_context<'a>(
     effect: &'a str,
     params: &'a ptm_transforms::Params,
 ) -> OverlayContext<'a> {
-    OverlayContext {
-        painter,
-        transform,
-        map,
-        file: state.doc().path.as_deref(),
-        light: state.light(),
-        effect,
-        params,
-    }
+    OverlayContext { painter, transform, map, file: state.doc().path.as_deref(), light: state.light(), effect, params }
 }

@@ -115,9 +115,7 @@ pub fn render_builtin(
     let registry = ptm_transforms::EffectRegistry::with_builtins();
     let effect = registry.lookup(name).expect("effect").clone();
     let renderer = ptm_transforms::Renderer::new(effect, std::sync::Arc::clone(map), params).expect("renderer");
-    renderer
-        .render(&ptm_transforms::Frame { light, region: ptm_transforms::Region::full(map) })
-        .expect("render")
+    renderer.render(&ptm_transforms::Frame { light, region: ptm_transforms::Region::full(map) }).expect("render")
 }
 
 /// Parameters from name/value pairs.

@@ -8,7 +8,7 @@ use std::time::Duration;
 use ptm_transforms::Effect;
 
 use crate::file_browser::{DialogKind, DialogPurpose};
-use crate::render::{RenderCore, ViewRequest, RenderResult, RenderService};
+use crate::render::{RenderCore, RenderResult, RenderService, ViewRequest};
 use crate::state::{Preferences, StateError, from_ron, to_ron};
 
 /// Renders on one worker thread (which itself splits rows across all cores). Only the
