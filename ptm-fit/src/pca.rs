@@ -26,8 +26,10 @@ use crate::{Capture, FitError, Fitted};
 pub enum PcaKind {
     /// Radial basis functions over the capture's lights, blended with width `sigma`.
     Rbf {
-        /// The Gaussian's width (Relight's `sigma`; RelightLab's default is 0.125).
-        sigma: f32,
+        /// The Gaussian's width (Relight's `sigma`). `None` chooses it from the capture by
+        /// leave-one-out ([`choose_sigma`]): RelightLab's fixed 0.125 is meant for about 100
+        /// lights and blurs or blocks sparser captures.
+        sigma: Option<f32>,
     },
     /// An octahedral grid of `resolution` × `resolution` sample lights.
     Bilinear {
@@ -48,9 +50,9 @@ pub struct PcaOptions {
 }
 
 impl Default for PcaOptions {
-    /// An rbf map of 9 planes with Relight's σ = 0.125.
+    /// An rbf map of 9 planes with σ chosen from the capture.
     fn default() -> Self {
-        Self { kind: PcaKind::Rbf { sigma: 0.125 }, planes: 9, held_out: Vec::new() }
+        Self { kind: PcaKind::Rbf { sigma: None }, planes: 9, held_out: Vec::new() }
     }
 }
 
@@ -79,19 +81,24 @@ pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitErr
         return Err(FitError::TooFewLights { count: used.len(), needed, basis: name.into() });
     }
     let lights: Vec<[f32; 3]> = used.iter().map(|&i| capture.photos()[i].light.direction()).collect();
+    let photos: Vec<&[u8]> = used.iter().map(|&i| capture.photos()[i].pixels.as_slice()).collect();
+    // The Gaussian's width: the rbf map's own σ, and for bilinear the prior of the grid's
+    // resampling (as in RelightLab, where both are the builder's `sigma`).
+    let sigma = match options.kind {
+        PcaKind::Rbf { sigma: Some(s) } => s,
+        _ => choose_sigma(&photos, &lights),
+    };
     // The sample lights and, for each, its blend of the used photographs.
     let (samples, resample): (Vec<[f32; 3]>, Option<Vec<Blend>>) = match options.kind {
         PcaKind::Rbf { .. } => (lights.clone(), None),
         PcaKind::Bilinear { resolution } => {
             let grid = octahedral_grid(resolution);
-            let spacing = 2.0 / (resolution as f32 - 1.0).max(1.0);
-            let blends = grid.iter().map(|g| gaussian_blend(&lights, *g, spacing)).collect();
+            let blends = resample_map(&lights, &grid, resolution, sigma, REGULARISATION);
             (grid, Some(blends))
         }
     };
     let dims = samples.len() * 3;
     let pixels = capture.pixel_count();
-    let photos: Vec<&[u8]> = used.iter().map(|&i| capture.photos()[i].pixels.as_slice()).collect();
     // One pixel's vector: R, G, B under every sample light, on the 0..255 scale.
     let vector = |i: usize, out: &mut [f64]| match &resample {
         None => {
@@ -188,7 +195,7 @@ pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitErr
         }
     }
     let sampled = match options.kind {
-        PcaKind::Rbf { sigma } => SampledBasis::rbf(samples, sigma, terms, table)?,
+        PcaKind::Rbf { .. } => SampledBasis::rbf(samples, sigma, terms, table)?,
         PcaKind::Bilinear { resolution } => SampledBasis::bilinear(resolution, terms, table)?,
     };
     let map = ReflectanceMap::new_sampled(
@@ -203,7 +210,10 @@ pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitErr
             source: SourceInfo {
                 format: format!("fitted {name} ({planes} PCA planes)"),
                 version: String::new(),
-                details: vec![("sample lights".into(), samples_text(&sampled))],
+                details: vec![
+                    ("sample lights".into(), samples_text(&sampled)),
+                    ("sigma".into(), sigma_text(sigma, options.kind)),
+                ],
             },
         },
         sampled,
@@ -213,6 +223,118 @@ pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitErr
 
 fn samples_text(s: &SampledBasis) -> String {
     format!("{} ({:?})", s.samples(), s.interpolation())
+}
+
+fn sigma_text(sigma: f32, kind: PcaKind) -> String {
+    match kind {
+        PcaKind::Rbf { sigma: Some(_) } => format!("{sigma} (given)"),
+        PcaKind::Rbf { sigma: None } => format!("{sigma:.3} (chosen by leave-one-out)"),
+        PcaKind::Bilinear { .. } => format!("{sigma:.3} (the resampling's prior, chosen by leave-one-out)"),
+    }
+}
+
+/// RelightLab's weight of the prior in the bilinear resampling (`regularization`; its comment
+/// gives 0.1 as the original value).
+const REGULARISATION: f64 = 0.1;
+
+/// The most pixels [`choose_sigma`] predicts per photograph.
+const SIGMA_PIXELS: usize = 1024;
+
+/// The widths [`choose_sigma`] tries: 0.03 to about 1.2, each 1.2 times the last.
+fn sigma_candidates() -> impl Iterator<Item = f32> {
+    (0..21).map(|k| 0.03 * 1.2f32.powi(k))
+}
+
+/// Relight's Gaussian blend of `lights` for `target` (`Rti::lightWeightsRbf`): normalised
+/// exp(−d²/σ²), factors at or below `cut` dropped and the rest normalised again; the nearest
+/// light alone when every factor underflows (far from all lights with a small σ).
+fn relight_gaussian(lights: &[[f32; 3]], target: [f32; 3], sigma: f32, cut: f64, skip: Option<usize>) -> Blend {
+    let d2 = |l: &[f32; 3]| l.iter().zip(target).map(|(a, b)| f64::from(a - b).powi(2)).sum::<f64>();
+    let radius = 1.0 / f64::from(sigma).powi(2);
+    let w: Vec<f64> =
+        lights.iter().enumerate().map(|(i, l)| if Some(i) == skip { 0.0 } else { (-radius * d2(l)).exp() }).collect();
+    let total: f64 = w.iter().sum();
+    if total > 0.0 && total.is_finite() {
+        let kept: Vec<(usize, f64)> =
+            w.iter().enumerate().map(|(i, w)| (i, w / total)).filter(|(_, w)| *w > cut).collect();
+        let again: f64 = kept.iter().map(|(_, w)| w).sum();
+        if again > 0.0 {
+            return kept.into_iter().map(|(i, w)| (i, (w / again) as f32)).collect();
+        }
+    }
+    let nearest = (0..lights.len())
+        .filter(|&i| Some(i) != skip)
+        .min_by(|&a, &b| d2(&lights[a]).total_cmp(&d2(&lights[b])))
+        .unwrap_or(0);
+    vec![(nearest, 1.0)]
+}
+
+/// The Gaussian width that best predicts each photograph from the others: for every candidate
+/// σ, each photograph is rendered by Relight's Gaussian blend of the remaining ones (on up to
+/// [`SIGMA_PIXELS`] pixels) and the σ of least squared error wins. Leaving one light out
+/// doubles the gap around it, so the choice leans a little wide, which costs less than a σ
+/// that makes renders jump from one photograph to the next.
+pub fn choose_sigma(photos: &[&[u8]], lights: &[[f32; 3]]) -> f32 {
+    let pixels = photos.first().map_or(0, |p| p.len() / 3);
+    let stride = pixels.div_ceil(SIGMA_PIXELS).max(1);
+    let values: Vec<Vec<f32>> =
+        photos.iter().map(|p| p.chunks_exact(3).step_by(stride).flatten().map(|&v| f32::from(v)).collect()).collect();
+    let error = |sigma: f32| -> f64 {
+        (0..lights.len())
+            .into_par_iter()
+            .map(|j| {
+                let blend = relight_gaussian(lights, lights[j], sigma, GAUSSIAN_CUT, Some(j));
+                let mut predicted = vec![0.0f32; values[j].len()];
+                for &(i, w) in &blend {
+                    for (p, v) in predicted.iter_mut().zip(&values[i]) {
+                        *p += w * v;
+                    }
+                }
+                predicted.iter().zip(&values[j]).map(|(p, v)| f64::from(p - v).powi(2)).sum::<f64>()
+            })
+            .sum()
+    };
+    if lights.len() < 2 {
+        return 0.125;
+    }
+    sigma_candidates().map(|s| (s, error(s))).min_by(|a, b| a.1.total_cmp(&b.1)).map_or(0.125, |(s, _)| s)
+}
+
+/// Relight's renderer drops Gaussian factors at or below this after the first normalisation.
+const GAUSSIAN_CUT: f64 = 0.001;
+
+/// RelightLab's resampling of the photographs onto the bilinear grid
+/// (`RtiBuilder::buildResampleMap`): the grid values x are those whose bilinear interpolation
+/// at the photographs' lights best matches the photographs b, held near the Gaussian blend
+/// x₀ = B·b where no photograph decides them: minimise |A·x − b|² + k·|x − x₀|², so
+/// x = (B + (AᵀA + kI)⁻¹ Aᵀ (I − A·B)) · b. A holds each light's four bilinear factors on the
+/// grid, B the Gaussian blend of the photographs at each node (factors ≤ 0.005 dropped, as
+/// RelightLab does); factors of the result at or below 0.005 in size are dropped too.
+fn resample_map(lights: &[[f32; 3]], grid: &[[f32; 3]], resolution: u32, sigma: f32, k: f64) -> Vec<Blend> {
+    let (g, n) = (grid.len(), lights.len());
+    let mut b = DMatrix::<f64>::zeros(g, n);
+    for (node, target) in grid.iter().enumerate() {
+        for (i, w) in relight_gaussian(lights, *target, sigma, 0.005, None) {
+            b[(node, i)] = f64::from(w);
+        }
+    }
+    let grid_basis = SampledBasis::bilinear(resolution, 1, vec![0.0; g * 3]).expect("a grid of 2 or more");
+    let mut a = DMatrix::<f64>::zeros(n, g);
+    for (l, d) in lights.iter().enumerate() {
+        for (node, w) in grid_basis.blend(Light::from_direction(d[0], d[1], d[2])) {
+            a[(l, node)] += f64::from(w);
+        }
+    }
+    let normal = a.transpose() * &a + DMatrix::<f64>::identity(g, g) * k;
+    let inverse = normal.try_inverse().unwrap_or_else(|| DMatrix::identity(g, g) / k);
+    let map = &b + inverse * (a.transpose() * (DMatrix::<f64>::identity(n, n) - &a * &b));
+    (0..g)
+        .map(|node| {
+            let row: Blend =
+                (0..n).filter(|&i| map[(node, i)].abs() > 0.005).map(|i| (i, map[(node, i)] as f32)).collect();
+            if row.is_empty() { relight_gaussian(lights, grid[node], sigma, 0.005, None) } else { row }
+        })
+        .collect()
 }
 
 /// The grid lights of Relight's bilinear basis: node (i, j) at x = 2i/(res − 1) − 1,
@@ -231,19 +353,6 @@ pub fn octahedral_grid(resolution: u32) -> Vec<[f32; 3]> {
         }
     }
     out
-}
-
-/// The photographs' blend for one grid light: a normalised Gaussian of the distance to each
-/// photograph's light, of width `width` (the nearest photograph alone if none is near).
-fn gaussian_blend(lights: &[[f32; 3]], target: [f32; 3], width: f32) -> Blend {
-    let d2 = |l: &[f32; 3]| l.iter().zip(target).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
-    let w: Vec<f32> = lights.iter().map(|l| (-d2(l) / (width * width)).exp()).collect();
-    let total: f32 = w.iter().sum();
-    if total > 1e-12 {
-        return w.iter().enumerate().filter(|(_, w)| **w / total > 1e-4).map(|(i, w)| (i, w / total)).collect();
-    }
-    let nearest = (0..lights.len()).min_by(|&a, &b| d2(&lights[a]).total_cmp(&d2(&lights[b]))).unwrap_or(0);
-    vec![(nearest, 1.0)]
 }
 
 #[cfg(test)]
@@ -271,7 +380,7 @@ mod tests {
     fn rbf_fit_reproduces_its_capture() {
         let lights = spread_lights(36, 0.3);
         let capture = capture(&lights);
-        let options = PcaOptions { kind: PcaKind::Rbf { sigma: 0.05 }, planes: 9, held_out: Vec::new() };
+        let options = PcaOptions { kind: PcaKind::Rbf { sigma: Some(0.05) }, planes: 9, held_out: Vec::new() };
         let fitted = fit_pca(&capture, &options).unwrap();
         assert_eq!(fitted.map.basis(), Basis::Sampled { terms: 10 });
         assert!(fitted.map.sampled().is_some());
@@ -288,7 +397,7 @@ mod tests {
         let capture = capture(&lights);
         let held: Vec<usize> = (0..40).step_by(5).collect();
         let rbf =
-            fit_pca(&capture, &PcaOptions { kind: PcaKind::Rbf { sigma: 0.2 }, planes: 9, held_out: held.clone() })
+            fit_pca(&capture, &PcaOptions { kind: PcaKind::Rbf { sigma: None }, planes: 9, held_out: held.clone() })
                 .unwrap();
         let bln = fit_pca(
             &capture,

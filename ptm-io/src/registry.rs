@@ -206,6 +206,7 @@ impl Registry {
         r.add_writer(Box::new(rti::RtiWriter));
         r.add_writer(Box::new(hsh::HshWriter));
         r.add_writer(Box::new(relight::RelightWriter));
+        r.add_writer(Box::new(relight::RelightYccWriter));
         r
     }
 

@@ -35,9 +35,10 @@ pub struct Args {
     /// For rbf and bilinear: the principal components kept, one plane each.
     #[arg(long, default_value_t = 9)]
     planes: usize,
-    /// For rbf: the width of the Gaussian that blends the capture's lights.
-    #[arg(long, default_value_t = 0.125)]
-    sigma: f32,
+    /// For rbf: the width of the Gaussian that blends the capture's lights (default: the width
+    /// that best predicts each photograph from the others; RelightLab's fixed 0.125 suits ~100 lights).
+    #[arg(long)]
+    sigma: Option<f32>,
     /// For bilinear: the side of the octahedral grid of sample lights.
     #[arg(long, default_value_t = 8)]
     resolution: u32,

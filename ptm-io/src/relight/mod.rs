@@ -3,9 +3,10 @@
 //! planes. OpenLIME shows these directories in the browser.
 //!
 //! Read and written: types `ptm` (colour spaces `rgb` and `lrgb`; "lptm" is taken as `ptm` +
-//! `lrgb`), `hsh` and `sh` (`rgb`, and `lrgb`), and the PCA types `rbf` and `bilinear` (`mrgb`;
-//! `mycc` is read and written as `mrgb`). Refused with the reason: `dmd`, `neural` and the `ycc`
-//! colour space.
+//! `lrgb`), `hsh` and `sh` (`rgb`, `lrgb`, and `ycc`, also written by the `relight-ycc`
+//! writer), and the PCA types `rbf` and `bilinear` (`mrgb`, with one material or several
+//! segmented by `segments.png`; `mycc` is read and written as `mrgb`). Refused with the reason:
+//! `dmd` and `neural`.
 //!
 //! A plane's value is 255 · (byte / 255 − bias) · scale on the 0..255 scale (Relight's
 //! `Material::dequantize`), one scale and bias per plane, and the model keeps them per plane
@@ -29,7 +30,7 @@ use ptm_core::{Affine, Basis, Layout};
 pub use info::{Material, RelightInfo};
 pub use layout::{HP_TERM_OF_RELIGHT, PlaneRole, plane_roles};
 pub use read::{RelightReader, read_with};
-pub use write::{RelightWriter, encode};
+pub use write::{RelightWriter, RelightYccWriter, encode, encode_ycc};
 
 /// The format's name in messages.
 const FORMAT: &str = "Relight web format";
@@ -41,6 +42,9 @@ pub(crate) enum Space {
     Rgb,
     /// Three base-colour planes, then one luminance plane per term.
     Lrgb,
+    /// Planes 3k are the luma Y of term k; planes 1 and 2 a constant chroma (Cb, Cr); the other
+    /// planes are unused (Relight's `Rti::render`, case YCC).
+    Ycc,
     /// PCA planes shared by R, G, B, with weights per channel.
     Mrgb,
     /// PCA planes in Y, Co, Cg: the first `interleaved` groups of three are (Y, Co, Cg), the
@@ -60,6 +64,8 @@ pub(crate) struct Kind {
     /// Terms per coefficient channel present in the files (for PCA maps: the planes + 1).
     pub(crate) terms: usize,
     pub(crate) nplanes: usize,
+    /// Materials (PCA maps only; more than one are segmented by `segments.png`).
+    pub(crate) materials: usize,
 }
 
 /// The 0..255 value of a Relight plane's byte: 255 · (byte / 255 − bias) · scale.

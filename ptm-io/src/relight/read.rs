@@ -67,14 +67,8 @@ pub(super) fn describe(info: &RelightInfo) -> Result<Kind, ReadErrorKind> {
             }
             Space::Mycc { interleaved: chroma }
         }
-        ("ycc", _) => {
-            return Err(unsupported(
-                "colour space \"ycc\" is not read: Relight's renderer takes its chroma from planes 1 and 2 as \
-                 constants and OpenLIME has no shader for it, and no released Relight writes it; mycc (its PCA \
-                 form) is read",
-            ));
-        }
-        (c @ ("rgb" | "lrgb"), true) | (c @ ("mrgb" | "mycc"), false) => {
+        ("ycc", false) => Space::Ycc,
+        (c @ ("rgb" | "lrgb" | "ycc"), true) | (c @ ("mrgb" | "mycc"), false) => {
             return Err(unsupported(format!(
                 "type \"{}\" with colour space \"{c}\": Relight pairs rbf and bilinear with mrgb or mycc, and the \
                  other types with rgb or lrgb",
@@ -93,12 +87,12 @@ pub(super) fn describe(info: &RelightInfo) -> Result<Kind, ReadErrorKind> {
     }
     let nplanes = info.plane_count().ok_or_else(|| corrupt("info.json has no \"nplanes\""))?;
     let (layout, terms) = match space {
-        Space::Rgb if nplanes % 3 == 0 && nplanes > 0 => (Layout::Rgb, nplanes / 3),
+        Space::Rgb | Space::Ycc if nplanes % 3 == 0 && nplanes > 0 => (Layout::Rgb, nplanes / 3),
         Space::Lrgb if nplanes > 3 => (Layout::Lrgb, nplanes - 3),
         Space::Mrgb | Space::Mycc { .. } if nplanes >= 1 => (Layout::Rgb, nplanes + 1),
         _ => {
             return Err(corrupt(format!(
-                "info.json: {nplanes} planes do not fit colour space {colorspace} (rgb needs 3 per term, lrgb 3 plus 1 per term)"
+                "info.json: {nplanes} planes do not fit colour space {colorspace} (rgb and ycc need 3 per term, lrgb 3 plus 1 per term)"
             )));
         }
     };
@@ -125,32 +119,51 @@ pub(super) fn describe(info: &RelightInfo) -> Result<Kind, ReadErrorKind> {
             return Err(corrupt(format!("info.json: {terms} terms per channel; type {} takes {allowed}", info.kind)));
         }
     };
-    match info.materials.len() {
+    let materials = info.materials.len();
+    match materials {
         1 => {}
         0 => return Err(corrupt("info.json has no \"materials\" (the per-plane scale and bias)")),
-        n => return Err(unsupported(format!("{n} materials (segmented maps with segments.png) are not read yet"))),
-    }
-    let m = &info.materials[0];
-    if m.scale.len() < nplanes || m.bias.len() < nplanes {
-        return Err(corrupt(format!(
-            "info.json: {nplanes} planes but {} scales and {} biases",
-            m.scale.len(),
-            m.bias.len()
-        )));
-    }
-    if let Some(p) = (0..nplanes).find(|&p| !m.scale[p].is_finite() || !m.bias[p].is_finite()) {
-        return Err(corrupt(format!("info.json: the scale or bias of plane {p} is not a finite number")));
-    }
-    if pca {
-        let range = m.range.as_deref().unwrap_or_default();
-        if range.len() < nplanes || range[..nplanes].iter().any(|r| !r.is_finite() || *r == 0.0) {
-            return Err(corrupt(format!(
-                "info.json: an {} map needs a nonzero \"range\" for each of its {nplanes} planes",
+        n if !pca => {
+            return Err(unsupported(format!(
+                "{n} materials for type {}: Relight segments only mrgb and mycc maps (its renderer takes the first \
+                 material's scale and bias for every other colour space)",
                 info.kind
             )));
         }
+        n if n * (nplanes + 1) > ptm_core::MAX_TERMS => {
+            return Err(unsupported(format!(
+                "{n} materials × ({nplanes} planes + mean) = {} terms; at most {} are read",
+                n * (nplanes + 1),
+                ptm_core::MAX_TERMS
+            )));
+        }
+        _ => {}
     }
-    Ok(Kind { basis, layout, space, terms, nplanes })
+    for (k, m) in info.materials.iter().enumerate() {
+        let which = if materials > 1 { format!(" of material {k}") } else { String::new() };
+        if m.scale.len() < nplanes || m.bias.len() < nplanes {
+            return Err(corrupt(format!(
+                "info.json: {nplanes} planes but {} scales and {} biases{which}",
+                m.scale.len(),
+                m.bias.len()
+            )));
+        }
+        if let Some(p) = (0..nplanes).find(|&p| !m.scale[p].is_finite() || !m.bias[p].is_finite()) {
+            return Err(corrupt(format!("info.json: the scale or bias of plane {p}{which} is not a finite number")));
+        }
+        if pca {
+            let range = m.range.as_deref().unwrap_or_default();
+            if range.len() < nplanes || range[..nplanes].iter().any(|r| !r.is_finite() || *r == 0.0) {
+                return Err(corrupt(format!(
+                    "info.json: an {} map needs a nonzero \"range\" for each of its {nplanes} planes{which}",
+                    info.kind
+                )));
+            }
+        }
+    }
+    let terms = if pca { materials * terms } else { terms };
+    let basis = if pca { Basis::Sampled { terms: terms as u8 } } else { basis };
+    Ok(Kind { basis, layout, space, terms, nplanes, materials })
 }
 
 /// How many sample lights a PCA map's basis has: the capture's lights (`rbf`) or the grid's.
@@ -180,48 +193,62 @@ fn sample_count(info: &RelightInfo) -> Result<usize, ReadErrorKind> {
 /// `toRgb`), which is linear, so every channel stays a weighted sum of the same planes.
 pub(super) fn sampled_basis(info: &RelightInfo, kind: &Kind, bytes: &[u8]) -> Result<SampledBasis, ReadErrorKind> {
     let samples = sample_count(info)?;
-    let (np, terms) = (kind.nplanes, kind.terms);
-    let expected = (np + 1) * samples * 3;
+    let (np, terms, materials) = (kind.nplanes, kind.terms, kind.materials);
+    let expected = materials * (np + 1) * samples * 3;
     if bytes.len() != expected {
+        let of = if materials > 1 { format!("{materials} materials × ") } else { String::new() };
         return Err(corrupt(format!(
-            "the PCA basis has {} bytes; {} planes + mean × {samples} lights × 3 channels need {expected}",
+            "the PCA basis has {} bytes; {of}{np} planes + mean × {samples} lights × 3 channels need {expected}",
             bytes.len(),
-            np
         )));
     }
-    let range = info.materials[0].range.as_deref().unwrap_or_default();
-    let weight = |p: usize, light: usize, c: usize| {
-        let b = f32::from(bytes[(p * samples + light) * 3 + c]);
-        if p == 0 { b } else { (b - 127.0) / range[p - 1] }
-    };
     let mut table = vec![0.0f32; samples * 3 * terms];
-    for light in 0..samples {
-        // Per channel of the file's colour space, the weight of each term.
-        let mut own = [[0.0f32; ptm_core::MAX_TERMS]; 3];
-        for (c, row) in own.iter_mut().enumerate() {
-            row[0] = weight(0, light, c);
-        }
-        for p in 0..np {
-            match kind.space {
-                Space::Mycc { interleaved } if p < 3 * interleaved => own[p % 3][p + 1] = weight(p + 1, light, p % 3),
-                Space::Mycc { .. } => own[0][p + 1] = weight(p + 1, light, 0),
-                _ => {
-                    for (c, row) in own.iter_mut().enumerate() {
-                        row[p + 1] = weight(p + 1, light, c);
+    for (m, material) in info.materials.iter().enumerate() {
+        let range = material.range.as_deref().unwrap_or_default();
+        let weight = |p: usize, light: usize, c: usize| {
+            let b = f32::from(bytes[((m * (np + 1) + p) * samples + light) * 3 + c]);
+            if p == 0 { b } else { (b - 127.0) / range[p - 1] }
+        };
+        for light in 0..samples {
+            // Per channel of the file's colour space, the weight of each term.
+            let mut own = [[0.0f32; ptm_core::MAX_TERMS]; 3];
+            for (c, row) in own.iter_mut().enumerate() {
+                row[0] = weight(0, light, c);
+            }
+            for p in 0..np {
+                match kind.space {
+                    Space::Mycc { interleaved } if p < 3 * interleaved => {
+                        own[p % 3][p + 1] = weight(p + 1, light, p % 3);
+                    }
+                    Space::Mycc { .. } => own[0][p + 1] = weight(p + 1, light, 0),
+                    _ => {
+                        for (c, row) in own.iter_mut().enumerate() {
+                            row[p + 1] = weight(p + 1, light, c);
+                        }
                     }
                 }
             }
-        }
-        if let Space::Mycc { .. } = kind.space {
-            let [y, co, cg] = own;
-            own = [
-                std::array::from_fn(|t| y[t] + 0.5 * co[t] - 0.5 * cg[t]),
-                std::array::from_fn(|t| y[t] + 0.5 * cg[t]),
-                std::array::from_fn(|t| y[t] - 0.5 * co[t] - 0.5 * cg[t]),
-            ];
-        }
-        for (c, row) in own.iter().enumerate() {
-            table[(light * 3 + c) * terms..][..terms].copy_from_slice(&row[..terms]);
+            if let Space::Mycc { .. } = kind.space {
+                let [y, co, cg] = own;
+                own = [
+                    std::array::from_fn(|t| y[t] + 0.5 * co[t] - 0.5 * cg[t]),
+                    std::array::from_fn(|t| y[t] + 0.5 * cg[t]),
+                    std::array::from_fn(|t| y[t] - 0.5 * co[t] - 0.5 * cg[t]),
+                ];
+            }
+            if materials > 1 {
+                // Material m's terms m·(P + 1) … : a mask (1 on its pixels, 0 elsewhere) whose
+                // weight is the mean minus what the planes' biases take away, then the planes
+                // (their bytes on the material's pixels, times its scale; see `assemble_pca`).
+                for row in &mut own {
+                    let offset: f32 = (0..np).map(|p| 255.0 * material.bias[p] * material.scale[p] * row[p + 1]).sum();
+                    row[0] -= offset;
+                }
+            }
+            for (c, row) in own.iter().enumerate() {
+                let width = np + 1;
+                table[(light * 3 + c) * terms + m * width..][..width].copy_from_slice(&row[..width]);
+            }
         }
     }
     let sampled = match info.kind.as_str() {
@@ -310,7 +337,14 @@ pub fn read_with(
         ctx.report(j as u64 + 1, names.len() as u64);
     }
     debug_assert!(planes.iter().all(|p| p.len() == pixels));
-    let mut map = assemble(&info, kind, planes, pixels, sampled).map_err(|e| ctx.error(e.into()))?;
+    let segments = if kind.materials > 1 {
+        let where_ = format!("{}/{SEGMENTS_PNG}", ctx.file.trim_end_matches('/'));
+        let bytes = load(SEGMENTS_PNG).map_err(|e| ReadError::new(where_, e.into()))?;
+        Some(decode_segments(&bytes, info.width, info.height, kind.materials).map_err(|p| ctx.error(corrupt(p)))?)
+    } else {
+        None
+    };
+    let mut map = assemble(&info, kind, planes, pixels, sampled, segments).map_err(|e| ctx.error(e.into()))?;
     let mut source = map.source().clone();
     source.details.push(("plane images".into(), names.join(", ")));
     map.set_source(source);
@@ -325,10 +359,14 @@ pub(super) fn assemble(
     planes: Vec<Vec<u8>>,
     pixels: usize,
     sampled: Option<SampledBasis>,
+    segments: Option<Vec<u8>>,
 ) -> Result<ReflectanceMap, ptm_core::ModelError> {
     let material = &info.materials[0];
     if let Some(sampled) = sampled {
-        return assemble_pca(info, kind, planes, pixels, sampled);
+        return assemble_pca(info, kind, planes, pixels, sampled, segments);
+    }
+    if kind.space == Space::Ycc {
+        return assemble_ycc(info, kind, &planes, pixels);
     }
     let roles = plane_roles(kind.basis, kind.layout, kind.terms);
     let terms = kind.basis.term_count();
@@ -382,6 +420,87 @@ pub(super) fn assemble(
     })
 }
 
+/// What Relight's `Color3::YCbCrToRgb` adds to each channel for Cb − ½ and Cr − ½ (JPEG's
+/// full-range YCbCr): R = Y + 1.402 Cr′, G = Y − 0.344136 Cb′ − 0.714136 Cr′, B = Y + 1.772 Cb′.
+pub(super) const YCC_CHROMA: [[f32; 2]; 3] = [[0.0, 1.402], [-0.344136, -0.714136], [1.772, 0.0]];
+
+/// A `ycc` map (Relight's `Rti::render`, case YCC): colour_c = Σ_k w_k · Y_k + 1.402-style
+/// multiples of (Cb − 127.5) and (Cr − 127.5) on the 0..255 scale, with Y_k the value of plane
+/// 3k and Cb, Cr the values of planes 1 and 2, the same under every light. The model has no
+/// light-independent term of its own, so each channel's constant term (weight w₀ under every
+/// light: 1 for ptm, 1/√(2π) for hsh, 1/(2√π) for sh) takes Y₀ + chroma_c / w₀, quantised
+/// again over its own range (half a step at most); every other term keeps Y_k's bytes, scale
+/// and bias, shared by the three channels.
+fn assemble_ycc(
+    info: &RelightInfo,
+    kind: Kind,
+    planes: &[Vec<u8>],
+    pixels: usize,
+) -> Result<ReflectanceMap, ptm_core::ModelError> {
+    let material = &info.materials[0];
+    let terms = kind.basis.term_count();
+    let model_term = |r: usize| if kind.basis == Basis::Ptm { super::HP_TERM_OF_RELIGHT[r] } else { r };
+    let constant = model_term(0);
+    let w0 = kind.basis.weights(ptm_core::Light::OVERHEAD).as_slice()[constant];
+    let value = |p: usize, b: u8| {
+        let a = plane_affine(material, p);
+        a.mul * f32::from(b) + a.add
+    };
+    let mut coefficients: Vec<Vec<u8>> = vec![Vec::new(); 3 * terms];
+    let mut affines = vec![Affine { mul: 0.0, add: 0.0 }; 3 * terms];
+    for r in 1..kind.terms {
+        for c in 0..3 {
+            coefficients[c * terms + model_term(r)] = planes[3 * r].clone();
+            affines[c * terms + model_term(r)] = plane_affine(material, 3 * r);
+        }
+    }
+    for (c, [kb, kr]) in YCC_CHROMA.iter().enumerate() {
+        let v: Vec<f32> = (0..pixels)
+            .map(|i| {
+                let (cb, cr) = (value(1, planes[1][i]) - 127.5, value(2, planes[2][i]) - 127.5);
+                value(0, planes[0][i]) + (kb * cb + kr * cr) / w0
+            })
+            .collect();
+        let (lo, hi) = v.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+        let step = ((hi - lo) / 255.0).max(1e-6);
+        coefficients[c * terms + constant] =
+            v.iter().map(|x| ((x - lo) / step).round().clamp(0.0, 255.0) as u8).collect();
+        affines[c * terms + constant] = Affine { mul: step, add: lo };
+    }
+    for plane in coefficients.iter_mut().filter(|p| p.is_empty()) {
+        *plane = vec![0; pixels];
+    }
+    let scale = affines.iter().map(|a| a.mul).collect();
+    let quantisation = match kind.basis {
+        Basis::Ptm => {
+            let bias = affines.iter().map(|a| if a.mul != 0.0 { snap(-a.add / a.mul) } else { 0.0 }).collect();
+            Quantisation::per_plane(QuantConvention::PtmScaleBias, 3, scale, bias)
+        }
+        _ => Quantisation::per_plane(
+            QuantConvention::UnitScaleBias,
+            3,
+            scale,
+            affines.iter().map(|a| a.add / 255.0).collect(),
+        ),
+    };
+    let mut details = source_details(info, &kind);
+    details.push(("chroma".into(), "constant (planes 1, 2), folded into each channel's constant term".into()));
+    ReflectanceMap::new(MapParts {
+        width: info.width,
+        height: info.height,
+        basis: kind.basis,
+        layout: Layout::Rgb,
+        quantisation,
+        coefficients,
+        albedo: Vec::new(),
+        source: SourceInfo {
+            format: format!("{FORMAT} ({}, {})", info.kind, info.colorspace),
+            version: String::new(),
+            details,
+        },
+    })
+}
+
 /// A PCA map: term 0 (the mean) is a constant 1 (bytes 0, scale 0, bias 1/255 in the unit
 /// convention), terms 1.. are the file's planes with their own scale and bias, shared by the
 /// three channels, whose weights differ.
@@ -391,18 +510,49 @@ fn assemble_pca(
     planes: Vec<Vec<u8>>,
     pixels: usize,
     sampled: SampledBasis,
+    segments: Option<Vec<u8>>,
 ) -> Result<ReflectanceMap, ptm_core::ModelError> {
-    let material = &info.materials[0];
-    let mut scale = vec![0.0];
-    let mut bias = vec![1.0 / 255.0];
-    for p in 0..kind.nplanes {
-        let a = plane_affine(material, p);
-        scale.push(a.mul);
-        bias.push(a.add / 255.0);
-    }
-    let coefficients = std::iter::once(vec![0; pixels]).chain(planes.into_iter().take(kind.nplanes)).collect();
+    let (mut scale, mut bias, coefficients): (Vec<f32>, Vec<f32>, Vec<Vec<u8>>) = match segments {
+        None => {
+            let material = &info.materials[0];
+            let mut scale = vec![0.0];
+            let mut bias = vec![1.0 / 255.0];
+            for p in 0..kind.nplanes {
+                let a = plane_affine(material, p);
+                scale.push(a.mul);
+                bias.push(a.add / 255.0);
+            }
+            let coefficients = std::iter::once(vec![0; pixels]).chain(planes.into_iter().take(kind.nplanes)).collect();
+            (scale, bias, coefficients)
+        }
+        Some(segments) => {
+            // Several materials: each has a mask term (bytes 255 on its pixels, 0 elsewhere, so
+            // 1 and 0) and its own copy of the planes holding the bytes on its pixels and 0
+            // elsewhere, valued byte · scale; the bias part went into the mask's weights
+            // (`sampled_basis`). Every byte is the file's: nothing is quantised again, and a
+            // pixel's render is its material's, as in Relight's `Rti::render`.
+            let (mut scale, mut bias, mut coefficients) = (Vec::new(), Vec::new(), Vec::new());
+            for (m, material) in info.materials.iter().enumerate() {
+                let mine = |i: usize| usize::from(segments[i]) == m;
+                scale.push(1.0 / 255.0);
+                bias.push(0.0);
+                coefficients.push((0..pixels).map(|i| if mine(i) { 255 } else { 0 }).collect());
+                for (p, plane) in planes.iter().enumerate().take(kind.nplanes) {
+                    scale.push(material.scale[p]);
+                    bias.push(0.0);
+                    coefficients.push(plane.iter().enumerate().map(|(i, &b)| if mine(i) { b } else { 0 }).collect());
+                }
+            }
+            (scale, bias, coefficients)
+        }
+    };
+    scale.truncate(kind.terms);
+    bias.truncate(kind.terms);
     let mut details = source_details(info, &kind);
     details.push(("sample lights".into(), format!("{} ({:?})", sampled.samples(), sampled.interpolation())));
+    if kind.materials > 1 {
+        details.push(("materials".into(), format!("{} (segments.png)", kind.materials)));
+    }
     ReflectanceMap::new_sampled(
         MapParts {
             width: info.width,
@@ -420,6 +570,57 @@ fn assemble_pca(
         },
         sampled,
     )
+}
+
+/// The file that says which material each pixel of a segmented PCA map is.
+const SEGMENTS_PNG: &str = "segments.png";
+
+/// The material index of every pixel from `segments.png`, as Relight's loader takes it
+/// (`QImage::pixelIndex`): the palette index of an indexed PNG (the decoded colour looked up in
+/// the PLTE chunk, first match), or the grey level of a greyscale one. Every index must name
+/// one of the `materials` materials.
+fn decode_segments(bytes: &[u8], width: u32, height: u32, materials: usize) -> Result<Vec<u8>, String> {
+    let image = decode_image(SEGMENTS_PNG, bytes, width, height)?;
+    let palette = png_palette(bytes);
+    let mut out = Vec::with_capacity(width as usize * height as usize);
+    for (i, px) in image.pixels().enumerate() {
+        let index = match &palette {
+            Some(colours) => colours.iter().position(|c| *c == px.0).ok_or_else(|| {
+                format!("{SEGMENTS_PNG}: pixel {i} has colour {:?}, which is not in its palette", px.0)
+            })?,
+            None if px.0[0] == px.0[1] && px.0[1] == px.0[2] => usize::from(px.0[0]),
+            None => {
+                return Err(format!(
+                    "{SEGMENTS_PNG} is neither an indexed nor a greyscale image (pixel {i} is {:?})",
+                    px.0
+                ));
+            }
+        };
+        if index >= materials {
+            let (x, y) = (i as u32 % width, i as u32 / width);
+            return Err(format!(
+                "{SEGMENTS_PNG}: pixel ({x}, {y}) is material {index}, but info.json has {materials} materials"
+            ));
+        }
+        out.push(index as u8);
+    }
+    Ok(out)
+}
+
+/// The RGB entries of a PNG's PLTE chunk, if it has one (chunks: length, type, data, CRC).
+fn png_palette(bytes: &[u8]) -> Option<Vec<[u8; 3]>> {
+    let mut at = 8usize;
+    while at + 8 <= bytes.len() {
+        let length = u32::from_be_bytes(bytes[at..at + 4].try_into().ok()?) as usize;
+        let kind = &bytes[at + 4..at + 8];
+        let data = bytes.get(at + 8..at.checked_add(8)?.checked_add(length)?)?;
+        match kind {
+            b"PLTE" => return Some(data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()),
+            b"IDAT" | b"IEND" => return None,
+            _ => at = at.checked_add(12)?.checked_add(length)?,
+        }
+    }
+    None
 }
 
 /// The header facts `ptm info` shows.
@@ -549,7 +750,7 @@ mod tests {
         let info = RelightInfo::parse(info.as_bytes()).unwrap();
         let kind = describe(&info).unwrap();
         let planes: Vec<Vec<u8>> = [200, 100, 50, 10, 20, 30, 40, 50, 60].iter().map(|&b| vec![b]).collect();
-        let map = assemble(&info, kind, planes, 1, None).unwrap();
+        let map = assemble(&info, kind, planes, 1, None, None).unwrap();
         // HP a0 = x² = relight term 3 (plane 6), a5 = 1 = relight term 0 (plane 3).
         let bytes: Vec<u8> = map.planes().iter().map(|p| p[0]).collect();
         assert_eq!(bytes, [40, 60, 50, 20, 30, 10]);
@@ -563,7 +764,7 @@ mod tests {
         let info = RelightInfo::parse(info.as_bytes()).unwrap();
         let kind = describe(&info).unwrap();
         let planes = vec![vec![0, 255], vec![10, 250], vec![128, 3]];
-        let map = assemble(&info, kind, planes.clone(), 2, None).unwrap();
+        let map = assemble(&info, kind, planes.clone(), 2, None, None).unwrap();
         assert_eq!(map.basis(), Basis::Hsh { order: 1 });
         assert!(!map.quantisation().is_shared());
         for (c, plane) in planes.iter().enumerate() {
@@ -583,7 +784,7 @@ mod tests {
         for (kind, cs, needle) in [
             ("dmd", "rgb", "leaves it unimplemented"),
             ("neural", "rgb", "not a weighted sum of planes"),
-            ("ptm", "ycc", "colour space \"ycc\" is not read"),
+            ("rbf", "ycc", "Relight pairs rbf and bilinear with mrgb or mycc"),
             ("rbf", "rgb", "Relight pairs rbf and bilinear with mrgb or mycc"),
             ("zzz", "rgb", "unknown type"),
             // A PCA map without its per-plane ranges is refused before any plane is read.
@@ -625,7 +826,7 @@ mod tests {
         let info = RelightInfo::parse(info.as_bytes()).unwrap();
         let kind = describe(&info).unwrap();
         let planes: Vec<Vec<u8>> = [200, 100, 50, 128, 0, 0, 0, 0, 0].iter().map(|&b| vec![b]).collect();
-        let map = assemble(&info, kind, planes, 1, None).unwrap();
+        let map = assemble(&info, kind, planes, 1, None, None).unwrap();
         assert_eq!(map.albedo_at(0, 0), [200, 100, 50]);
         // Overhead only the constant term (relight term 0, byte 128, scale 1) lights: L = 128.
         let [r, g, b] = map.evaluate(0, 0, ptm_core::Light::OVERHEAD);

@@ -197,6 +197,117 @@ fn encode_pca(
     Ok(files)
 }
 
+/// Writes PTM, HSH and SH maps as Relight directories in the `ycc` colour space.
+pub struct RelightYccWriter;
+
+/// Relight's `Color3::RgbToYCbCr` rows (without the ½ offsets of Cb and Cr): Y, Cb, Cr of R, G, B.
+const RGB_TO_YCC: [[f32; 3]; 3] = [[0.299, 0.587, 0.114], [-0.16874, -0.33126, 0.5], [0.5, -0.41869, -0.08131]];
+
+/// The files of a `ycc` Relight directory for a PTM, HSH or SH map: plane 3k holds the luma of
+/// term k (Y_k = 0.299 R_k + 0.587 G_k + 0.114 B_k, exact since luma is linear), planes 1 and 2
+/// the chroma Cb, Cr, which `ycc` holds constant under every light: the chroma of the map's
+/// colour under the overhead light. (RelightLab's builder averages the chroma of the first three
+/// coefficient triples of its fit instead; for a map, the overhead colour is the constant that
+/// agrees with it where most captures are lit.) The remaining planes are unused and written as
+/// 128. Lossy wherever the map's chroma changes with the light: a colour-faithful copy is `rgb`.
+pub fn encode_ycc(map: &ReflectanceMap, options: &WriteOptions) -> Result<Vec<(String, Vec<u8>)>, WriteErrorKind> {
+    let incompatible = |reason: &str| WriteErrorKind::Incompatible {
+        what: map.basis().label(),
+        format: "relight-ycc".into(),
+        reason: reason.into(),
+    };
+    let kind = match map.basis() {
+        Basis::Ptm => "ptm",
+        Basis::Hsh { .. } => "hsh",
+        Basis::Sh { .. } => "sh",
+        _ => {
+            return Err(incompatible(
+                "ycc holds ptm, hsh and sh maps; PCA maps are written as mrgb by --format relight",
+            ));
+        }
+    };
+    let n = map.pixel_count();
+    let terms = map.basis().term_count();
+    let q = map.quantisation();
+    // The value of term t of colour c at pixel i, on the 0..255 scale.
+    let value = |c: usize, t: usize, i: usize| -> f32 {
+        match map.layout() {
+            Layout::Rgb => q.affine(c, t).apply(map.plane(c, t)[i]),
+            Layout::Lrgb => q.affine(0, t).apply(map.plane(0, t)[i]) * f32::from(map.albedo()[c][i]) / 255.0,
+            Layout::Lum => q.affine(0, t).apply(map.plane(0, t)[i]),
+        }
+    };
+    let overhead = map.basis().weights(ptm_core::Light::OVERHEAD);
+    let relight_order: Vec<usize> =
+        (0..terms).map(|r| if map.basis() == Basis::Ptm { super::HP_TERM_OF_RELIGHT[r] } else { r }).collect();
+    let mut values: Vec<Vec<f32>> = vec![vec![128.0; n]; 3 * terms];
+    for (r, &t) in relight_order.iter().enumerate() {
+        values[3 * r] = (0..n).map(|i| (0..3).map(|c| RGB_TO_YCC[0][c] * value(c, t, i)).sum()).collect();
+    }
+    for k in 1..3 {
+        values[k] = (0..n)
+            .map(|i| {
+                let colour = |c: usize| (0..terms).map(|t| overhead.as_slice()[t] * value(c, t, i)).sum::<f32>();
+                127.5 + (0..3).map(|c| RGB_TO_YCC[k][c] * colour(c)).sum::<f32>()
+            })
+            .collect();
+    }
+    let (mut scale, mut bias, mut planes) = (Vec::new(), Vec::new(), Vec::new());
+    for (p, v) in values.iter().enumerate() {
+        if p % 3 != 0 && p > 2 {
+            scale.push(1.0);
+            bias.push(0.0);
+            planes.push(Cow::Owned(vec![128u8; n]));
+            continue;
+        }
+        let (lo, hi) = v.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+        if !(lo.is_finite() && hi.is_finite()) {
+            return Err(incompatible("a coefficient is not a finite number"));
+        }
+        // value = 255 · (byte/255 − bias) · scale = byte · step + lo.
+        let step = ((hi - lo) / 255.0).max(1e-6);
+        scale.push(step);
+        bias.push(-lo / (255.0 * step));
+        planes.push(Cow::Owned(v.iter().map(|x| ((x - lo) / step).round().clamp(0.0, 255.0) as u8).collect()));
+    }
+    let info = RelightInfo {
+        width: map.width(),
+        height: map.height(),
+        format: "jpg".into(),
+        kind: kind.into(),
+        colorspace: "ycc".into(),
+        nplanes: Some(planes.len()),
+        yccplanes: None,
+        lights: None,
+        sigma: None,
+        resolution: None,
+        basis: None,
+        quality: Some(u32::from(options.jpeg_quality)),
+        materials: vec![Material { range: None, scale, bias }],
+        pixel_size_in_mm: None,
+    };
+    finish(info, &planes, n, options)
+}
+
+impl FormatWriter for RelightYccWriter {
+    fn name(&self) -> &'static str {
+        "relight-ycc"
+    }
+
+    fn description(&self) -> &'static str {
+        "Relight web format in colour space ycc (luma per term, one constant chroma; PTM, HSH or SH maps)"
+    }
+
+    fn write(&self, map: &ReflectanceMap, out: &mut dyn Write, options: &WriteOptions) -> Result<(), WriteErrorKind> {
+        RelightWriter.write(map, out, options)
+    }
+
+    fn save(&self, map: &ReflectanceMap, path: &Path, options: &WriteOptions) -> Result<(), WriteErrorKind> {
+        let files = encode_ycc(map, options)?;
+        replace_directory(path, &files)
+    }
+}
+
 impl FormatWriter for RelightWriter {
     fn name(&self) -> &'static str {
         "relight"

@@ -332,6 +332,162 @@ fn mycc_renders_as_relight_computes_it() {
     });
 }
 
+/// Relight's `Color3::YCbCrToRgb` on the 0..255 scale (Cb, Cr offset by 127.5).
+fn ycc_to_rgb(y: f64, cb: f64, cr: f64) -> [f64; 3] {
+    let (cb, cr) = (cb - 127.5, cr - 127.5);
+    [y + 1.402 * cr, y - 0.344136 * cb - 0.714136 * cr, y + 1.772 * cb]
+}
+
+/// Planes for a ycc directory: Y planes as [`plane`], chroma planes 1 and 2 near 128 (a real
+/// capture's chroma is small), the unused planes 128.
+fn ycc_planes(n: usize) -> Vec<Vec<u8>> {
+    (0..n)
+        .map(|p| match p {
+            1 | 2 => plane(p).iter().map(|&b| (128 + (i32::from(b) - 128) / 3) as u8).collect(),
+            p if p % 3 != 0 => vec![128; (W * H) as usize],
+            p => plane(p),
+        })
+        .collect()
+}
+
+#[test]
+fn ycc_renders_as_relight_computes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scale, bias) = (|p: usize| 1.2 + 0.05 * p as f64, |p: usize| 0.2 + 0.01 * p as f64);
+    for (kind, n) in [("ptm", 18), ("sh", 27)] {
+        let path = dir.path().join(kind);
+        let info = serde_json::json!({"width": W, "height": H, "format": "jpg", "type": kind, "colorspace": "ycc",
+            "nplanes": n, "materials": [material(n, scale, bias)]});
+        write_directory(&path, &info, &ycc_planes(n));
+        let planes = decoded_planes(&path, n);
+        let map = open(&path);
+        assert_eq!(map.layout(), Layout::Rgb, "{kind}");
+        // Relight's `Rti::render`, case YCC: Y = Σ_k w_k · plane(3k), chroma from planes 1 and 2
+        // under every light. The constant term takes the chroma and is quantised again: half
+        // of its step (times the term's weight) is allowed on top of the level.
+        let constant = if kind == "ptm" { 5 } else { 0 };
+        let w0 = if kind == "ptm" { 1.0 } else { 0.5 / PI.sqrt() };
+        let step = (0..3).map(|c| f64::from(map.quantisation().affine(c, constant).mul)).fold(0.0, f64::max);
+        assert!(step * w0 / 2.0 < 0.5, "{kind}: the constant term's step {step} is coarse");
+        for (lu, lv) in LIGHTS {
+            let rgba = render(&map, Light::new(lu as f32, lv as f32));
+            let l = direction(lu, lv);
+            let w = if kind == "ptm" { ptm_weights(l) } else { sh_weights(l) };
+            for i in 0..(W * H) as usize {
+                let y: f64 = (0..n / 3).map(|k| w[k] * dequantise(planes[3 * k][i], scale(3 * k), bias(3 * k))).sum();
+                let cb = dequantise(planes[1][i], scale(1), bias(1));
+                let cr = dequantise(planes[2][i], scale(2), bias(2));
+                let want = ycc_to_rgb(y, cb, cr);
+                for c in 0..3 {
+                    let (got, want) = (f64::from(rgba[i * 4 + c]), want[c].clamp(0.0, 255.0));
+                    assert!(
+                        (got - want).abs() <= 1.0 + step * w0 / 2.0,
+                        "{kind}/ycc at ({lu}, {lv}), pixel {i}, channel {c}: {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn ycc_round_trips_through_our_writer_and_reader() {
+    let dir = tempfile::tempdir().unwrap();
+    let registry = Registry::with_builtins();
+    let options = WriteOptions { jpeg_quality: 95, ..WriteOptions::default() };
+    // A ycc directory read and written again as ycc renders the same within JPEG error.
+    let first = dir.path().join("first");
+    let info = serde_json::json!({"width": W, "height": H, "format": "jpg", "type": "ptm", "colorspace": "ycc",
+        "nplanes": 18, "materials": [material(18, |_| 1.3, |_| 0.25)]});
+    write_directory(&first, &info, &ycc_planes(18));
+    let read = open(&first);
+    let again = dir.path().join("again");
+    registry.save(&read, &again, "relight-ycc", &options).unwrap();
+    let text = std::fs::read_to_string(again.join("info.json")).unwrap();
+    assert!(text.contains("\"ycc\""), "{text}");
+    let back = open(&again);
+    let (worst, mean) = render_difference(&read, &back);
+    assert!(mean < 1.0 && worst <= 6, "ycc → ycc: mean {mean:.2}, worst {worst}");
+    // An RGB map written as ycc keeps its luma under every light (luma is linear in the terms)
+    // and takes its chroma from the overhead light.
+    let capture = generated_capture(30);
+    for (name, fitted) in [
+        ("ptm", fit(&capture, &FitOptions { layout: Layout::Rgb, ..FitOptions::default() }, None).unwrap().map),
+        ("hsh", {
+            let o = FitOptions { basis: Basis::Hsh { order: 3 }, layout: Layout::Rgb, ..FitOptions::default() };
+            fit(&capture, &o, None).unwrap().map
+        }),
+    ] {
+        let out = dir.path().join(name);
+        registry.save(&fitted, &out, "relight-ycc", &options).unwrap();
+        let back = open(&out);
+        let fitted = Arc::new(fitted);
+        let luma = |p: &[u8]| 0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2]);
+        for (lu, lv) in LIGHTS {
+            let light = Light::new(lu as f32, lv as f32);
+            let (a, b) = (render(&fitted, light), render(&back, light));
+            let worst = a.chunks(4).zip(b.chunks(4)).map(|(x, y)| (luma(x) - luma(y)).abs()).fold(0.0, f64::max);
+            assert!(worst < 4.0, "{name} at ({lu}, {lv}): luma moved by {worst:.1}");
+        }
+        let (a, b) = (render(&fitted, Light::OVERHEAD), render(&back, Light::OVERHEAD));
+        let worst = a.iter().zip(&b).map(|(x, y)| x.abs_diff(*y)).max().unwrap_or(0);
+        assert!(worst <= 4, "{name}: overhead colour moved by {worst}");
+    }
+    // PCA maps have their own colour spaces: ycc refuses them with the reason.
+    let rbf = fit_pca(&capture, &PcaOptions { planes: 4, ..PcaOptions::default() }).unwrap().map;
+    let e = registry.save(&rbf, dir.path().join("rbf"), "relight-ycc", &options).unwrap_err().to_string();
+    assert!(e.contains("mrgb"), "{e}");
+}
+
+#[test]
+fn several_materials_render_as_relight_computes_them() {
+    // Two materials (Relight's `Rti::load` and `render`, case MRGB): each pixel's material comes
+    // from segments.png, and that material's scale, bias, range and basis rows render it.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("segmented");
+    let np = 4;
+    let lights = sample_lights();
+    let samples = lights.len();
+    let sigma = 0.4;
+    let scale = |m: usize, p: usize| 2.0 + 0.5 * p as f64 + m as f64;
+    let bias = |m: usize, p: usize| 0.5 - 0.02 * p as f64 + 0.1 * m as f64;
+    let range = |m: usize, p: usize| 150.0 + 40.0 * p as f64 + 100.0 * m as f64;
+    let one = basis_bytes(samples, np);
+    // Material 1's rows differ from material 0's.
+    let basis: Vec<u8> = one.iter().copied().chain(one.iter().map(|b| b.wrapping_add(17))).collect();
+    let materials: Vec<serde_json::Value> = (0..2)
+        .map(|m| {
+            serde_json::json!({"range": (0..np).map(|p| range(m, p)).collect::<Vec<_>>(),
+                "scale": (0..np).map(|p| scale(m, p)).collect::<Vec<_>>(),
+                "bias": (0..np).map(|p| bias(m, p)).collect::<Vec<_>>()})
+        })
+        .collect();
+    let info = serde_json::json!({"width": W, "height": H, "format": "jpg", "type": "rbf", "colorspace": "mrgb",
+        "nplanes": np, "lights": lights.concat(), "sigma": sigma, "basis": basis, "materials": materials});
+    write_directory(&path, &info, &(0..np).map(plane).collect::<Vec<_>>());
+    let segment = |i: usize| usize::from((i % W as usize) >= W as usize / 2 || i % 7 == 0);
+    let grey: Vec<u8> = (0..(W * H) as usize).map(|i| segment(i) as u8).collect();
+    image::GrayImage::from_raw(W, H, grey).unwrap().save(path.join("segments.png")).unwrap();
+    let planes = decoded_planes(&path, np);
+    let map = open(&path);
+    assert_renders(&map, "rbf/mrgb, 2 materials", |i, l| {
+        let m = segment(i);
+        let blend = gaussian_blend(&lights, sigma, l);
+        let values: Vec<f64> = (0..np).map(|p| dequantise(planes[p][i], scale(m, p), bias(m, p))).collect();
+        let rows = &basis[m * (np + 1) * samples * 3..][..(np + 1) * samples * 3];
+        let ranges: Vec<f64> = (0..np).map(|p| range(m, p)).collect();
+        pca_colour(&blend, rows, samples, &ranges, &values, |_, c| Some(c))
+    });
+    // A pixel naming a material that is not there, or no segments.png, is refused with the reason.
+    let grey: Vec<u8> = (0..(W * H) as usize).map(|i| if i == 5 { 2 } else { 0 }).collect();
+    image::GrayImage::from_raw(W, H, grey).unwrap().save(path.join("segments.png")).unwrap();
+    let e = ptm_io::open(&path).map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("pixel (5, 0) is material 2") && e.contains("2 materials"), "{e}");
+    std::fs::remove_file(path.join("segments.png")).unwrap();
+    let e = ptm_io::open(&path).map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("segments.png"), "{e}");
+}
+
 /// The largest and mean differences of two maps' renders over [`LIGHTS`].
 fn render_difference(a: &Arc<ReflectanceMap>, b: &Arc<ReflectanceMap>) -> (u8, f64) {
     let (mut worst, mut sum, mut count) = (0u8, 0u64, 0u64);
@@ -381,9 +537,10 @@ fn every_basis_round_trips_through_our_writer_and_reader() {
     let dir = tempfile::tempdir().unwrap();
     let registry = Registry::with_builtins();
     let capture = generated_capture(30);
-    let rbf = fit_pca(&capture, &PcaOptions { kind: PcaKind::Rbf { sigma: 0.3 }, planes: 6, held_out: Vec::new() })
-        .unwrap()
-        .map;
+    let rbf =
+        fit_pca(&capture, &PcaOptions { kind: PcaKind::Rbf { sigma: Some(0.3) }, planes: 6, held_out: Vec::new() })
+            .unwrap()
+            .map;
     let bilinear =
         fit_pca(&capture, &PcaOptions { kind: PcaKind::Bilinear { resolution: 6 }, planes: 6, held_out: Vec::new() })
             .unwrap()
@@ -424,7 +581,7 @@ fn what_stays_unsupported_says_why() {
     for (kind, colorspace, needle) in [
         ("dmd", "rgb", "Relight's own renderer leaves it unimplemented"),
         ("neural", "rgb", "not a weighted sum of planes"),
-        ("ptm", "ycc", "colour space \"ycc\" is not read"),
+        ("rbf", "ycc", "Relight pairs rbf and bilinear with mrgb"),
         ("ptm", "mrgb", "Relight pairs rbf and bilinear with mrgb"),
     ] {
         let path = dir.path().join(format!("{kind}-{colorspace}"));
@@ -440,7 +597,7 @@ fn what_stays_unsupported_says_why() {
 fn effects_on_pca_maps_work_or_say_why() {
     let capture = generated_capture(24);
     let map = Arc::new(
-        fit_pca(&capture, &PcaOptions { kind: PcaKind::Rbf { sigma: 0.3 }, planes: 5, held_out: Vec::new() })
+        fit_pca(&capture, &PcaOptions { kind: PcaKind::Rbf { sigma: Some(0.3) }, planes: 5, held_out: Vec::new() })
             .unwrap()
             .map,
     );
@@ -495,8 +652,10 @@ fn glossy_capture(lights: usize) -> Capture {
     Capture::new(w, h, photos).unwrap()
 }
 
-/// Held-out PSNR of the four bases on `capture` with every `step`-th photograph left out.
-fn held_out_psnr(capture: &Capture, step: usize, planes: usize) -> [(String, f64); 4] {
+/// Held-out PSNR of every basis on `capture` with every `step`-th photograph left out: PTM,
+/// HSH3, rbf with RelightLab's σ = 0.125, with the σ of the previous default here (0.3) and
+/// with σ chosen from the capture, and bilinear.
+fn held_out_psnr(capture: &Capture, step: usize, planes: usize) -> Vec<(String, f64)> {
     let held: Vec<usize> = (0..capture.photos().len()).step_by(step).collect();
     let score = |map: &ReflectanceMap| assess(capture, map, &held).held_out.unwrap().psnr;
     let ptm = fit(capture, &FitOptions { held_out: held.clone(), layout: Layout::Rgb, ..FitOptions::default() }, None)
@@ -512,31 +671,67 @@ fn held_out_psnr(capture: &Capture, step: usize, planes: usize) -> [(String, f64
         None,
     )
     .unwrap();
-    let rbf =
-        fit_pca(capture, &PcaOptions { kind: PcaKind::Rbf { sigma: 0.3 }, planes, held_out: held.clone() }).unwrap();
-    let bln =
-        fit_pca(capture, &PcaOptions { kind: PcaKind::Bilinear { resolution: 8 }, planes, held_out: held.clone() })
-            .unwrap();
-    [
-        ("PTM".to_owned(), score(&ptm.map)),
-        ("HSH3".to_owned(), score(&hsh.map)),
-        ("RBF".to_owned(), score(&rbf.map)),
-        ("bilinear".to_owned(), score(&bln.map)),
-    ]
+    let pca = |kind| fit_pca(capture, &PcaOptions { kind, planes, held_out: held.clone() }).unwrap().map;
+    let mut out = vec![("PTM".to_owned(), score(&ptm.map)), ("HSH3".to_owned(), score(&hsh.map))];
+    for (name, sigma) in [("RBF σ 0.125", Some(0.125)), ("RBF σ 0.3", Some(0.3)), ("RBF σ auto", None)] {
+        out.push((name.to_owned(), score(&pca(PcaKind::Rbf { sigma }))));
+    }
+    out.push(("bilinear 8²".to_owned(), score(&pca(PcaKind::Bilinear { resolution: 8 }))));
+    out
+}
+
+/// What any map that blends the photographs by Relight's Gaussian of width `sigma` can reach
+/// on the held-out lights: the blend of the raw photographs themselves (no PCA, no bytes),
+/// written out from the formula of docs/rti-formats.md.
+fn gaussian_blend_psnr(capture: &Capture, held: &[usize], sigma: f64) -> f64 {
+    let used: Vec<usize> = (0..capture.photos().len()).filter(|i| !held.contains(i)).collect();
+    let (mut sse, mut count) = (0.0f64, 0usize);
+    for &h in held {
+        let l = capture.photos()[h].light.direction().map(f64::from);
+        let w: Vec<f64> = used
+            .iter()
+            .map(|&i| {
+                let d = capture.photos()[i].light.direction().map(f64::from);
+                (-((d[0] - l[0]).powi(2) + (d[1] - l[1]).powi(2) + (d[2] - l[2]).powi(2)) / (sigma * sigma)).exp()
+            })
+            .collect();
+        let total: f64 = w.iter().sum();
+        let kept: Vec<f64> = w.iter().map(|w| if w / total > 0.001 { w / total } else { 0.0 }).collect();
+        let again: f64 = kept.iter().sum();
+        for p in 0..capture.photos()[h].pixels.len() {
+            let predicted: f64 =
+                used.iter().zip(&kept).map(|(&i, w)| w / again * f64::from(capture.photos()[i].pixels[p])).sum();
+            sse += (predicted.round().clamp(0.0, 255.0) - f64::from(capture.photos()[h].pixels[p])).powi(2);
+            count += 1;
+        }
+    }
+    10.0 * (255.0f64 * 255.0 / (sse / count as f64)).log10()
 }
 
 #[test]
 fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
-    // The real capture (12 photographs) and a generated one (48); the figures are printed for
-    // docs/rti-formats.md (run with --nocapture).
+    // The real capture (12 photographs) and generated ones (48 diffuse, 80 glossy); the figures
+    // are printed for docs/rti-formats.md (run with --nocapture).
     let real = Capture::load(&fixture("ptmfitter-8x5/reference_8x5.lp"), None).unwrap();
     let captures =
         [("ptmfitter-8x5", real, 4), ("generated", generated_capture(48), 6), ("glossy", glossy_capture(80), 8)];
     for (name, capture, step) in captures {
-        let scores = held_out_psnr(&capture, step, 6);
-        eprintln!("held-out PSNR on {name}: {scores:?}");
-        for (basis, psnr) in &scores {
-            assert!(psnr.is_finite() && *psnr > 15.0, "{name} {basis}: {psnr} dB");
+        for planes in [6, 9] {
+            let scores = held_out_psnr(&capture, step, planes);
+            eprintln!("held-out PSNR on {name}, {planes} planes: {scores:.1?}");
+            for (basis, psnr) in &scores {
+                assert!(psnr.is_finite() && *psnr > 15.0, "{name} {basis}: {psnr} dB");
+            }
+            // A PCA rbf map is the Gaussian blend of its photographs' projections: it stays
+            // within 1.5 dB of blending the raw photographs (so PCA and bytes lose little) ...
+            let held: Vec<usize> = (0..capture.photos().len()).step_by(step).collect();
+            let ceiling = gaussian_blend_psnr(&capture, &held, 0.3);
+            let rbf = scores[3].1;
+            eprintln!("  raw photographs blended with σ 0.3: {ceiling:.1} dB");
+            assert!(rbf > ceiling - 1.5, "{name}: rbf {rbf:.1} dB, its blend of photographs {ceiling:.1} dB");
+            // ... and choosing σ from the capture does no worse than RelightLab's fixed widths.
+            let auto = scores[4].1;
+            assert!(auto > scores[2].1.max(scores[3].1) - 1.0, "{name}: σ auto {auto:.1} dB, {scores:?}");
         }
     }
 }
@@ -572,7 +767,9 @@ fn write_bench_maps() {
     // PCA maps of 9 planes over 50 sample lights (rbf) or an 8 × 8 grid (bilinear), from a small
     // fitted map's weights: the render cost depends on the plane count, not on the weights.
     let capture = generated_capture(50);
-    for (name, kind) in [("rbf", PcaKind::Rbf { sigma: 0.125 }), ("bilinear", PcaKind::Bilinear { resolution: 8 })] {
+    for (name, kind) in
+        [("rbf", PcaKind::Rbf { sigma: Some(0.125) }), ("bilinear", PcaKind::Bilinear { resolution: 8 })]
+    {
         let small = fit_pca(&capture, &PcaOptions { kind, planes: 9, held_out: Vec::new() }).unwrap().map;
         let n = side as usize * side as usize;
         let mut rng = ptm_core::synthetic::SeededRng::new(9);
