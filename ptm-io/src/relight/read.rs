@@ -800,6 +800,30 @@ mod tests {
     }
 
     #[test]
+    fn the_palette_of_an_indexed_png_is_found_and_broken_chunks_are_not_trusted() {
+        let chunk = |kind: &[u8], data: &[u8]| {
+            let mut c = (data.len() as u32).to_be_bytes().to_vec();
+            c.extend_from_slice(kind);
+            c.extend_from_slice(data);
+            c.extend_from_slice(&[0; 4]); // the CRC is not checked here
+            c
+        };
+        let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+        png.extend(chunk(b"IHDR", &[0; 13]));
+        png.extend(chunk(b"PLTE", &[1, 2, 3, 40, 50, 60]));
+        png.extend(chunk(b"IDAT", &[]));
+        assert_eq!(png_palette(&png), Some(vec![[1, 2, 3], [40, 50, 60]]));
+        // No palette before the image data, or a chunk longer than the file: none.
+        let mut grey = b"\x89PNG\r\n\x1a\n".to_vec();
+        grey.extend(chunk(b"IHDR", &[0; 13]));
+        grey.extend(chunk(b"IDAT", &[]));
+        assert_eq!(png_palette(&grey), None);
+        let mut cut = png.clone();
+        cut.truncate(8 + 25 + 10);
+        assert_eq!(png_palette(&cut), None);
+    }
+
+    #[test]
     fn bad_info_and_planes_give_clean_errors() {
         let files = HashMap::from([("info.json".to_owned(), b"{\"width\": 2,\n \"height\": }".to_vec())]);
         assert!(read_files(&files).unwrap_err().to_string().contains("info.json line 2"));

@@ -710,13 +710,19 @@ fn gaussian_blend_psnr(capture: &Capture, held: &[usize], sigma: f64) -> f64 {
 
 #[test]
 fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
-    // The real capture (12 photographs) and generated ones (48 diffuse, 80 glossy); the figures
-    // are printed for docs/rti-formats.md (run with --nocapture).
+    // The real capture (12 photographs) and generated ones (48 and 150 diffuse, 80 and 150
+    // glossy); the figures are printed for docs/rti-formats.md (run with --nocapture).
     let real = Capture::load(&fixture("ptmfitter-8x5/reference_8x5.lp"), None).unwrap();
-    let captures =
-        [("ptmfitter-8x5", real, 4), ("generated", generated_capture(48), 6), ("glossy", glossy_capture(80), 8)];
-    for (name, capture, step) in captures {
-        for planes in [6, 9] {
+    let captures = [
+        ("ptmfitter-8x5", real, 4, 6),
+        ("generated", generated_capture(48), 6, 6),
+        ("glossy", glossy_capture(80), 8, 6),
+        // Denser light sets, as RelightLab's σ = 0.125 is meant for (about 100 lights).
+        ("generated, 150 lights", generated_capture(150), 10, 9),
+        ("glossy, 150 lights", glossy_capture(150), 10, 9),
+    ];
+    for (name, capture, step, first) in captures {
+        for planes in [first, 9].into_iter().filter(|&p| p >= first).collect::<std::collections::BTreeSet<_>>() {
             let scores = held_out_psnr(&capture, step, planes);
             eprintln!("held-out PSNR on {name}, {planes} planes: {scores:.1?}");
             for (basis, psnr) in &scores {
