@@ -465,7 +465,7 @@ fn several_materials_render_as_relight_computes_them() {
     let info = serde_json::json!({"width": W, "height": H, "format": "jpg", "type": "rbf", "colorspace": "mrgb",
         "nplanes": np, "lights": lights.concat(), "sigma": sigma, "basis": basis, "materials": materials});
     write_directory(&path, &info, &(0..np).map(plane).collect::<Vec<_>>());
-    let segment = |i: usize| usize::from((i % W as usize) >= W as usize / 2 || i % 7 == 0);
+    let segment = |i: usize| usize::from((i % W as usize) >= W as usize / 2 || i.is_multiple_of(7));
     let grey: Vec<u8> = (0..(W * H) as usize).map(|i| segment(i) as u8).collect();
     image::GrayImage::from_raw(W, H, grey).unwrap().save(path.join("segments.png")).unwrap();
     let planes = decoded_planes(&path, np);
