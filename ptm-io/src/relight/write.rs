@@ -3,6 +3,8 @@
 
 use std::borrow::Cow;
 use std::io::Write;
+
+use image::ImageEncoder;
 use std::path::Path;
 
 use ptm_core::{Basis, Interpolation, Layout, ReflectanceMap, SampledBasis};
@@ -139,6 +141,9 @@ fn encode_pca(
     let terms = map.basis().term_count();
     let q = map.quantisation();
     let mean = q.affine(0, 0);
+    if let Some(width) = material_width(map) {
+        return encode_materials(map, sampled, width, options);
+    }
     if !q.is_shared() || map.planes().len() != terms || mean.mul != 0.0 || (mean.add - 1.0).abs() > 1e-6 {
         return Err(incompatible(
             "mrgb needs one set of PCA planes shared by the colours with a constant first term (as read or fitted)",
@@ -193,6 +198,121 @@ fn encode_pca(
         pixel_size_in_mm: None,
     };
     let mut files = finish(info, &planes, map.pixel_count(), options)?;
+    files.insert(files.len() - 1, ("materials.bin".to_owned(), basis));
+    Ok(files)
+}
+
+/// The terms per material of a map read with several materials (`read::assemble_pca`): term
+/// m · width is material m's mask (bytes 0 or 255, valued byte / 255, the masks covering every
+/// pixel once) and the planes of material m follow it, zero outside its pixels. `None` for any
+/// other map.
+fn material_width(map: &ReflectanceMap) -> Option<usize> {
+    let terms = map.basis().term_count();
+    let q = map.quantisation();
+    if !q.is_shared() || map.planes().len() != terms {
+        return None;
+    }
+    let is_mask = |t: usize| {
+        let a = q.affine(0, t);
+        (a.mul - 1.0 / 255.0).abs() < 1e-9 && a.add == 0.0 && map.plane(0, t).iter().all(|&b| b == 0 || b == 255)
+    };
+    let width = (1..terms).find(|&t| is_mask(t))?;
+    if !is_mask(0) || !terms.is_multiple_of(width) || width < 2 {
+        return None;
+    }
+    let masks: Vec<usize> = (0..terms).step_by(width).collect();
+    let covered = (0..map.pixel_count()).all(|i| masks.iter().filter(|&&t| map.plane(0, t)[i] == 255).count() == 1);
+    let planes_masked = masks.iter().all(|&m| {
+        (m + 1..m + width).all(|t| {
+            !is_mask(t)
+                && q.affine(0, t).add == 0.0
+                && map.plane(0, t).iter().zip(map.plane(0, m)).all(|(&b, &k)| k == 255 || b == 0)
+        })
+    });
+    (covered && planes_masked).then_some(width)
+}
+
+/// A map read with several materials, written back as Relight writes them: the planes merged
+/// (each pixel's bytes from its material), `segments.png` (the material index as the grey
+/// level), and per material a scale, bias, range and basis rows. The bias of each material's
+/// plane is chosen so that its values are centred on the material's pixels, which brings the
+/// mean rows (stored as raw bytes, 0..255) back to the material's average colour.
+fn encode_materials(
+    map: &ReflectanceMap,
+    sampled: &SampledBasis,
+    width: usize,
+    options: &WriteOptions,
+) -> Result<Vec<(String, Vec<u8>)>, WriteErrorKind> {
+    let (terms, n, q) = (map.basis().term_count(), map.pixel_count(), map.quantisation());
+    let (materials, np) = (terms / width, width - 1);
+    let samples = sampled.samples();
+    let table = sampled.table();
+    let at = |light: usize, c: usize, t: usize| table[(light * 3 + c) * terms + t];
+    let segments: Vec<u8> =
+        (0..n).map(|i| (0..materials).find(|&m| map.plane(0, m * width)[i] == 255).unwrap_or(0) as u8).collect();
+    let planes: Vec<Cow<'_, [u8]>> = (0..np)
+        .map(|p| Cow::Owned((0..n).map(|i| map.plane(0, usize::from(segments[i]) * width + 1 + p)[i]).collect()))
+        .collect();
+    let mut records = Vec::with_capacity(materials);
+    let mut basis = Vec::with_capacity(terms * samples * 3);
+    for m in 0..materials {
+        let mine: Vec<usize> = (0..n).filter(|&i| usize::from(segments[i]) == m).collect();
+        let (mut scale, mut bias, mut range) = (Vec::new(), Vec::new(), Vec::new());
+        // β_p = 255 · bias · scale, the value taken off plane p and given back to the mean.
+        let mut beta = Vec::with_capacity(np);
+        for (p, plane) in planes.iter().enumerate() {
+            let s = q.affine(0, m * width + 1 + p).mul;
+            let centre = mine.iter().map(|&i| f64::from(plane[i])).sum::<f64>() / mine.len().max(1) as f64;
+            beta.push(s * centre as f32);
+            scale.push(s);
+            bias.push(if s != 0.0 { centre as f32 / 255.0 } else { 0.0 });
+            let t = m * width + 1 + p;
+            let largest =
+                (0..samples).flat_map(|l| (0..3).map(move |c| (l, c))).fold(0f32, |a, (l, c)| a.max(at(l, c, t).abs()));
+            range.push(if largest > 0.0 { 127.0 / largest } else { 1.0 });
+        }
+        for t in 0..width {
+            for light in 0..samples {
+                for c in 0..3 {
+                    let byte = if t == 0 {
+                        at(light, c, m * width)
+                            + (0..np).map(|p| beta[p] * at(light, c, m * width + 1 + p)).sum::<f32>()
+                    } else {
+                        127.0 + at(light, c, m * width + t) * range[t - 1]
+                    };
+                    basis.push(byte.round().clamp(0.0, 255.0) as u8);
+                }
+            }
+        }
+        records.push(Material { range: Some(range), scale, bias });
+    }
+    let (kind, lights, sigma, resolution) = match sampled.interpolation() {
+        Interpolation::Bilinear { resolution } => ("bilinear", None, None, Some(resolution)),
+        Interpolation::Gaussian { sigma } => ("rbf", Some(sampled.lights().concat()), Some(sigma), None),
+        Interpolation::Adaptive => ("rbf", Some(sampled.lights().concat()), Some(0.125), None),
+    };
+    let info = RelightInfo {
+        width: map.width(),
+        height: map.height(),
+        format: "jpg".into(),
+        kind: kind.into(),
+        colorspace: "mrgb".into(),
+        nplanes: Some(np),
+        yccplanes: None,
+        lights,
+        sigma,
+        resolution,
+        basis: Some(basis.clone()),
+        quality: Some(u32::from(options.jpeg_quality)),
+        materials: records,
+        pixel_size_in_mm: None,
+    };
+    let mut files = finish(info, &planes, n, options)?;
+    let mut png = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut png)
+        .write_image(&segments, map.width(), map.height(), image::ExtendedColorType::L8)
+        .map_err(|e| WriteErrorKind::Encode(e.to_string()))?;
+    files.insert(files.len() - 1, ("segments.png".to_owned(), png));
     files.insert(files.len() - 1, ("materials.bin".to_owned(), basis));
     Ok(files)
 }

@@ -478,6 +478,16 @@ fn several_materials_render_as_relight_computes_them() {
         let ranges: Vec<f64> = (0..np).map(|p| range(m, p)).collect();
         pca_colour(&blend, rows, samples, &ranges, &values, |_, c| Some(c))
     });
+    // Written back by our writer (merged planes, segments.png, a record per material) and read
+    // again, it renders the same within JPEG error and the basis bytes.
+    let again = dir.path().join("again");
+    let options = WriteOptions { jpeg_quality: 95, ..WriteOptions::default() };
+    Registry::with_builtins().save(&map, &again, "relight", &options).unwrap();
+    let text = std::fs::read_to_string(again.join("info.json")).unwrap();
+    assert_eq!(ptm_io::relight::RelightInfo::parse(text.as_bytes()).unwrap().materials.len(), 2, "{text}");
+    let back = open(&again);
+    let (worst, mean) = render_difference(&map, &back);
+    assert!(mean < 2.0 && worst <= 16, "two materials round trip: mean {mean:.2}, worst {worst}");
     // A pixel naming a material that is not there, or no segments.png, is refused with the reason.
     let grey: Vec<u8> = (0..(W * H) as usize).map(|i| if i == 5 { 2 } else { 0 }).collect();
     image::GrayImage::from_raw(W, H, grey).unwrap().save(path.join("segments.png")).unwrap();
