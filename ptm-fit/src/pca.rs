@@ -27,8 +27,8 @@ pub enum PcaKind {
     /// Radial basis functions over the capture's lights, blended with width `sigma`.
     Rbf {
         /// The Gaussian's width (Relight's `sigma`). `None` chooses it from the capture by
-        /// leave-one-out ([`choose_sigma`]): RelightLab's fixed 0.125 is meant for about 100
-        /// lights and blurs or blocks sparser captures.
+        /// leave-one-out (each photograph predicted from the others): RelightLab's fixed 0.125
+        /// is meant for about 100 lights and blocks sparser captures into patches.
         sigma: Option<f32>,
     },
     /// An octahedral grid of `resolution` × `resolution` sample lights.
@@ -274,7 +274,7 @@ fn relight_gaussian(lights: &[[f32; 3]], target: [f32; 3], sigma: f32, cut: f64,
 /// [`SIGMA_PIXELS`] pixels) and the σ of least squared error wins. Leaving one light out
 /// doubles the gap around it, so the choice leans a little wide, which costs less than a σ
 /// that makes renders jump from one photograph to the next.
-pub fn choose_sigma(photos: &[&[u8]], lights: &[[f32; 3]]) -> f32 {
+pub(crate) fn choose_sigma(photos: &[&[u8]], lights: &[[f32; 3]]) -> f32 {
     let pixels = photos.first().map_or(0, |p| p.len() / 3);
     let stride = pixels.div_ceil(SIGMA_PIXELS).max(1);
     let values: Vec<Vec<f32>> =
