@@ -718,6 +718,68 @@ fn gaussian_blend_psnr(capture: &Capture, held: &[usize], sigma: f64) -> f64 {
     10.0 * (255.0f64 * 255.0 / (sse / count as f64)).log10()
 }
 
+/// What rows that are not photographs could reach (an experiment for docs/rti-formats.md, not
+/// what ptm writes): sample rows T solved so that Relight's Gaussian blend of them reproduces
+/// the used photographs F (ridge k towards F: (ΛᵀΛ + kI) T = (Λᵀ + kI) F), then the held-out
+/// lights blended from T.
+fn interpolating_rows_psnr(capture: &Capture, held: &[usize], sigma: f64, k: f64) -> f64 {
+    let used: Vec<usize> = (0..capture.photos().len()).filter(|i| !held.contains(i)).collect();
+    let lights: Vec<[f64; 3]> = used.iter().map(|&i| capture.photos()[i].light.direction().map(f64::from)).collect();
+    let n = used.len();
+    let mut lambda = vec![0.0f64; n * n];
+    for (j, l) in lights.iter().enumerate() {
+        for (i, w) in gaussian_blend(&lights, sigma, *l) {
+            lambda[j * n + i] = w;
+        }
+    }
+    // The normal matrix and its right-hand side's operator, then Gauss–Jordan elimination.
+    let mut a = vec![0.0f64; n * n];
+    let mut rhs = vec![0.0f64; n * n];
+    for r in 0..n {
+        for c in 0..n {
+            a[r * n + c] =
+                (0..n).map(|j| lambda[j * n + r] * lambda[j * n + c]).sum::<f64>() + if r == c { k } else { 0.0 };
+            rhs[r * n + c] = lambda[c * n + r] + if r == c { k } else { 0.0 };
+        }
+    }
+    for col in 0..n {
+        let pivot = (col..n).max_by(|&x, &y| a[x * n + col].abs().total_cmp(&a[y * n + col].abs())).unwrap();
+        for c in 0..n {
+            a.swap(col * n + c, pivot * n + c);
+            rhs.swap(col * n + c, pivot * n + c);
+        }
+        let d = a[col * n + col];
+        for c in 0..n {
+            a[col * n + c] /= d;
+            rhs[col * n + c] /= d;
+        }
+        for r in (0..n).filter(|&r| r != col) {
+            let f = a[r * n + col];
+            for c in 0..n {
+                a[r * n + c] -= f * a[col * n + c];
+                rhs[r * n + c] -= f * rhs[col * n + c];
+            }
+        }
+    }
+    // rhs now maps photographs to rows: T_r = Σ_c rhs[r][c] · F_c.
+    let (mut sse, mut count) = (0.0f64, 0usize);
+    for &h in held {
+        let l = capture.photos()[h].light.direction().map(f64::from);
+        let blend = gaussian_blend(&lights, sigma, l);
+        for p in 0..capture.photos()[h].pixels.len() {
+            let predicted: f64 = blend
+                .iter()
+                .map(|&(r, w)| {
+                    w * (0..n).map(|c| rhs[r * n + c] * f64::from(capture.photos()[used[c]].pixels[p])).sum::<f64>()
+                })
+                .sum();
+            sse += (predicted.round().clamp(0.0, 255.0) - f64::from(capture.photos()[h].pixels[p])).powi(2);
+            count += 1;
+        }
+    }
+    10.0 * (255.0f64 * 255.0 / (sse / count as f64)).log10()
+}
+
 #[test]
 fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
     // The real capture (12 photographs) and generated ones (48 and 150 diffuse, 80 and 150
@@ -744,6 +806,13 @@ fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
             let ceiling = gaussian_blend_psnr(&capture, &held, 0.3);
             let rbf = scores[3].1;
             eprintln!("  raw photographs blended with σ 0.3: {ceiling:.1} dB");
+            if planes == first {
+                let rows: Vec<String> = [0.2, 0.3, 0.5]
+                    .iter()
+                    .map(|&sg| format!("σ {sg}: {:.1}", interpolating_rows_psnr(&capture, &held, sg, 1e-3)))
+                    .collect();
+                eprintln!("  interpolating rows (experiment): {}", rows.join(", "));
+            }
             assert!(rbf > ceiling - 1.5, "{name}: rbf {rbf:.1} dB, its blend of photographs {ceiling:.1} dB");
             // ... and choosing σ from the capture does no worse than RelightLab's fixed widths.
             let auto = scores[4].1;
