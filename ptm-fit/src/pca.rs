@@ -31,6 +31,15 @@ pub enum PcaKind {
         /// is meant for about 100 lights and blocks sparser captures into patches.
         sigma: Option<f32>,
     },
+    /// An rbf map whose sample rows are not the photographs themselves but the rows whose
+    /// Gaussian blend reproduces the photographs at their lights (docs/rti-formats.md): the
+    /// same file format, rendered exactly by Relight's renderer (and by OpenLIME's shader
+    /// with the Gaussian), far better between lights; OpenLIME's adaptive RBF, which ignores
+    /// σ, does not render such rows faithfully.
+    RbfInterpolating {
+        /// The Gaussian's width; `None` chooses it by 8-fold cross-validation.
+        sigma: Option<f32>,
+    },
     /// An octahedral grid of `resolution` × `resolution` sample lights.
     Bilinear {
         /// Grid side (RelightLab's default is 8).
@@ -66,7 +75,7 @@ const COVARIANCE_PIXELS: usize = 1 << 16;
 pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitError> {
     let used: Vec<usize> = (0..capture.photos().len()).filter(|i| !options.held_out.contains(i)).collect();
     let name = match options.kind {
-        PcaKind::Rbf { .. } => "rbf",
+        PcaKind::Rbf { .. } | PcaKind::RbfInterpolating { .. } => "rbf",
         PcaKind::Bilinear { .. } => "bilinear",
     };
     if options.planes == 0 || options.planes >= MAX_TERMS {
@@ -85,12 +94,22 @@ pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitErr
     // The Gaussian's width: the rbf map's own σ, and for bilinear the prior of the grid's
     // resampling (as in RelightLab, where both are the builder's `sigma`).
     let sigma = match options.kind {
-        PcaKind::Rbf { sigma: Some(s) } => s,
+        PcaKind::Rbf { sigma: Some(s) } | PcaKind::RbfInterpolating { sigma: Some(s) } => s,
+        PcaKind::RbfInterpolating { sigma: None } => choose_interpolating_sigma(&photos, &lights),
         _ => choose_sigma(&photos, &lights),
     };
     // The sample lights and, for each, its blend of the used photographs.
     let (samples, resample): (Vec<[f32; 3]>, Option<Vec<Blend>>) = match options.kind {
         PcaKind::Rbf { .. } => (lights.clone(), None),
+        PcaKind::RbfInterpolating { .. } => {
+            let map = interpolating_map(&lights, &lights, sigma, RIDGE);
+            let blends = (0..lights.len())
+                .map(|r| {
+                    (0..lights.len()).filter(|&c| map[(r, c)].abs() > 1e-7).map(|c| (c, map[(r, c)] as f32)).collect()
+                })
+                .collect();
+            (lights.clone(), Some(blends))
+        }
         PcaKind::Bilinear { resolution } => {
             let grid = octahedral_grid(resolution);
             let blends = resample_map(&lights, &grid, resolution, sigma, REGULARISATION);
@@ -195,7 +214,7 @@ pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitErr
         }
     }
     let sampled = match options.kind {
-        PcaKind::Rbf { .. } => SampledBasis::rbf(samples, sigma, terms, table)?,
+        PcaKind::Rbf { .. } | PcaKind::RbfInterpolating { .. } => SampledBasis::rbf(samples, sigma, terms, table)?,
         PcaKind::Bilinear { resolution } => SampledBasis::bilinear(resolution, terms, table)?,
     };
     let map = ReflectanceMap::new_sampled(
@@ -230,6 +249,10 @@ fn sigma_text(sigma: f32, kind: PcaKind) -> String {
         PcaKind::Rbf { sigma: Some(_) } => format!("{sigma} (given)"),
         PcaKind::Rbf { sigma: None } => format!("{sigma:.3} (chosen by leave-one-out)"),
         PcaKind::Bilinear { .. } => format!("{sigma:.3} (the resampling's prior, chosen by leave-one-out)"),
+        PcaKind::RbfInterpolating { sigma: Some(_) } => format!("{sigma} (given; interpolating rows)"),
+        PcaKind::RbfInterpolating { sigma: None } => {
+            format!("{sigma:.3} (chosen by cross-validation; interpolating rows)")
+        }
     }
 }
 
@@ -298,6 +321,88 @@ pub(crate) fn choose_sigma(photos: &[&[u8]], lights: &[[f32; 3]]) -> f32 {
         return 0.125;
     }
     sigma_candidates().map(|s| (s, error(s))).min_by(|a, b| a.1.total_cmp(&b.1)).map_or(0.125, |(s, _)| s)
+}
+
+/// The ridge of [`interpolating_map`]: small against the blend matrix's entries (up to 1), so
+/// the rows interpolate, large enough to keep them bounded where lights crowd.
+const RIDGE: f64 = 1e-3;
+
+/// The rows of an rbf map that interpolate: with Λ the Gaussian blend (Relight's, with its
+/// cut) of the `samples` at each of the `lights`, the rows T minimise |Λ·T − F|² + k·|T − F|²
+/// for the photographs F at those lights, so T = (ΛᵀΛ + kI)⁻¹ (Λᵀ + kI) · F. The result maps
+/// photographs to rows (row r = Σ_c map[r, c] · photograph c). For a σ near the lights'
+/// spacing Relight's own blend of these rows at a photograph's light gives that photograph
+/// back (up to the ridge; wider σ trade exactness for smoothness), and between lights it
+/// follows the photographs smoothly instead of jumping from one to the next.
+pub(crate) fn interpolating_map(lights: &[[f32; 3]], samples: &[[f32; 3]], sigma: f32, k: f64) -> DMatrix<f64> {
+    let (n, s) = (lights.len(), samples.len());
+    let mut lambda = DMatrix::<f64>::zeros(n, s);
+    for (j, l) in lights.iter().enumerate() {
+        for (i, w) in relight_gaussian(samples, *l, sigma, GAUSSIAN_CUT, None) {
+            lambda[(j, i)] = f64::from(w);
+        }
+    }
+    let mut prior = DMatrix::<f64>::zeros(s, n);
+    for i in 0..s.min(n) {
+        prior[(i, i)] = k;
+    }
+    let normal = lambda.transpose() * &lambda + DMatrix::<f64>::identity(s, s) * k;
+    let rhs = lambda.transpose() + prior;
+    normal.lu().solve(&rhs).unwrap_or_else(|| DMatrix::identity(s, n))
+}
+
+/// The σ for interpolating rows: 8-fold cross-validation (every 8th light left out in turn,
+/// rows solved from the others, the left-out photographs predicted by their blend) over the
+/// widths of [`sigma_candidates`] from 0.1 up, on up to [`SIGMA_PIXELS`] pixels.
+fn choose_interpolating_sigma(photos: &[&[u8]], lights: &[[f32; 3]]) -> f32 {
+    let pixels = photos.first().map_or(0, |p| p.len() / 3);
+    let stride = pixels.div_ceil(SIGMA_PIXELS).max(1);
+    let values: Vec<Vec<f64>> =
+        photos.iter().map(|p| p.chunks_exact(3).step_by(stride).flatten().map(|&v| f64::from(v)).collect()).collect();
+    let folds = 8.min(lights.len());
+    if folds < 2 {
+        return 0.3;
+    }
+    let error = |sigma: f32| -> f64 {
+        (0..folds)
+            .into_par_iter()
+            .map(|f| {
+                let train: Vec<usize> = (0..lights.len()).filter(|i| i % folds != f).collect();
+                let ls: Vec<[f32; 3]> = train.iter().map(|&i| lights[i]).collect();
+                let map = interpolating_map(&ls, &ls, sigma, RIDGE);
+                let len = values[0].len();
+                let rows: Vec<Vec<f64>> = (0..ls.len())
+                    .map(|r| {
+                        let mut row = vec![0.0; len];
+                        for (c, &i) in train.iter().enumerate() {
+                            let w = map[(r, c)];
+                            for (o, v) in row.iter_mut().zip(&values[i]) {
+                                *o += w * v;
+                            }
+                        }
+                        row
+                    })
+                    .collect();
+                (0..lights.len())
+                    .filter(|i| i % folds == f)
+                    .map(|j| {
+                        let blend = relight_gaussian(&ls, lights[j], sigma, GAUSSIAN_CUT, None);
+                        (0..len)
+                            .map(|p| {
+                                let predicted: f64 = blend.iter().map(|&(r, w)| f64::from(w) * rows[r][p]).sum();
+                                (predicted.clamp(0.0, 255.0) - values[j][p]).powi(2)
+                            })
+                            .sum::<f64>()
+                    })
+                    .sum::<f64>()
+            })
+            .sum()
+    };
+    sigma_candidates()
+        .filter(|&s| s >= 0.1)
+        .map(|s| (s, error(s)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(0.3, |(s, _)| s)
 }
 
 /// Relight's renderer drops Gaussian factors at or below this after the first normalisation.
@@ -411,6 +516,33 @@ mod tests {
             // grid is resampled from the photographs, measured 28.0 dB here, the others more).
             assert!(psnr > 25.0, "{name}: held-out PSNR {psnr}");
         }
+    }
+
+    #[test]
+    fn interpolating_rows_give_the_photographs_back_and_predict_better() {
+        // At the capture's own lights Relight's blend of the solved rows is the photographs
+        // (for a σ near the lights' spacing; wider ones trade exactness for smoothness) ...
+        let lights = spread_lights(40, 0.3);
+        let dirs: Vec<[f32; 3]> = lights.iter().map(|l| l.direction()).collect();
+        let map = interpolating_map(&dirs, &dirs, 0.2, RIDGE);
+        for (j, d) in dirs.iter().enumerate() {
+            let blend = relight_gaussian(&dirs, *d, 0.2, GAUSSIAN_CUT, None);
+            // Σ_r λ_r(l_j) · map[r, c] is the factor of photograph c in the render at l_j.
+            for c in 0..dirs.len() {
+                let f: f64 = blend.iter().map(|&(r, w)| f64::from(w) * map[(r, c)]).sum();
+                let want = if c == j { 1.0 } else { 0.0 };
+                assert!((f - want).abs() < 0.02, "light {j}, photograph {c}: {f}");
+            }
+        }
+        // ... and on held-out lights it beats the photographs as rows.
+        let capture = capture(&lights);
+        let held: Vec<usize> = (0..40).step_by(5).collect();
+        let score = |kind| {
+            let fitted = fit_pca(&capture, &PcaOptions { kind, planes: 9, held_out: held.clone() }).unwrap();
+            assess(&capture, &fitted.map, &held).held_out.unwrap().psnr
+        };
+        let (plain, solved) = (score(PcaKind::Rbf { sigma: None }), score(PcaKind::RbfInterpolating { sigma: None }));
+        assert!(solved > plain + 3.0, "interpolating {solved:.1} dB, photographs as rows {plain:.1} dB");
     }
 
     #[test]

@@ -29,7 +29,8 @@ pub struct Args {
     #[arg(long)]
     format: Option<String>,
     /// The basis: ptm (HP's biquadratic, 6 terms), hsh2 (4 terms), hsh3 (9 terms), or Relight's
-    /// PCA bases rbf and bilinear (written with --format relight).
+    /// PCA bases rbf and bilinear (written with --format relight); rbf-interpolating is an rbf
+    /// map whose sample rows are solved to interpolate (docs/rti-formats.md).
     #[arg(long, default_value = "ptm")]
     basis: String,
     /// For rbf and bilinear: the principal components kept, one plane each.
@@ -122,6 +123,7 @@ pub fn run(args: Args) -> Result<()> {
 fn fit_and_write(args: &Args) -> Result<()> {
     let pca = match args.basis.to_ascii_lowercase().as_str() {
         "rbf" => Some(PcaKind::Rbf { sigma: args.sigma }),
+        "rbf-interpolating" => Some(PcaKind::RbfInterpolating { sigma: args.sigma }),
         "bilinear" => Some(PcaKind::Bilinear { resolution: args.resolution }),
         _ => None,
     };

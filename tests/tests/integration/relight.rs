@@ -687,6 +687,15 @@ fn held_out_psnr(capture: &Capture, step: usize, planes: usize) -> Vec<(String, 
         out.push((name.to_owned(), score(&pca(PcaKind::Rbf { sigma }))));
     }
     out.push(("bilinear 8²".to_owned(), score(&pca(PcaKind::Bilinear { resolution: 8 }))));
+    // Interpolating rows, scored as fitted and after our writer and reader (the mean rows are
+    // raw bytes in the file, so what does not fit 0..255 is lost there).
+    let interpolating = pca(PcaKind::RbfInterpolating { sigma: None });
+    out.push(("RBF interpolating".to_owned(), score(&interpolating)));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rbf");
+    let options = WriteOptions { jpeg_quality: 95, ..WriteOptions::default() };
+    Registry::with_builtins().save(&interpolating, &path, "relight", &options).unwrap();
+    out.push(("  written, q95".to_owned(), score(&open(&path))));
     out
 }
 
@@ -817,6 +826,9 @@ fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
             // ... and choosing σ from the capture does no worse than RelightLab's fixed widths.
             let auto = scores[4].1;
             assert!(auto > scores[2].1.max(scores[3].1) - 1.0, "{name}: σ auto {auto:.1} dB, {scores:?}");
+            // Interpolating rows beat the photographs as rows, in memory and as written.
+            let (interpolating, written) = (scores[6].1, scores[7].1);
+            assert!(interpolating > auto + 2.0 && written > auto + 2.0, "{name}: {scores:?}");
         }
     }
 }
