@@ -1,4 +1,4 @@
-//! `ptm fit LIGHTS.lp -o OUT [--format F] [--basis ptm|hsh2|hsh3|rbf|bilinear] [--threads T] [--leave-out IMG,…]`:
+//! `ptm fit LIGHTS.lp -o OUT [--format F] [--basis ptm|hsh2|hsh3|rbf|rbf-interpolating|bilinear] [--threads T] [--leave-out IMG,…]`:
 //! builds a PTM (or an HSH `.rti`) from photographs and their light directions, then reports how
 //! well it predicts them (docs/fitting.md).
 
