@@ -1,4 +1,4 @@
-//! `ptm fit LIGHTS.lp -o OUT [--format F] [--basis ptm|hsh2|hsh3|rbf|bilinear] [--threads T] [--leave-out IMG,…]`:
+//! `ptm fit LIGHTS.lp -o OUT [--format F] [--basis ptm|hsh2|hsh3|rbf|rbf-interpolating|bilinear] [--threads T] [--leave-out IMG,…]`:
 //! builds a PTM (or an HSH `.rti`) from photographs and their light directions, then reports how
 //! well it predicts them (docs/fitting.md).
 
@@ -29,15 +29,17 @@ pub struct Args {
     #[arg(long)]
     format: Option<String>,
     /// The basis: ptm (HP's biquadratic, 6 terms), hsh2 (4 terms), hsh3 (9 terms), or Relight's
-    /// PCA bases rbf and bilinear (written with --format relight).
+    /// PCA bases rbf and bilinear (written with --format relight); rbf-interpolating is an rbf
+    /// map whose sample rows are solved to interpolate (docs/rti-formats.md).
     #[arg(long, default_value = "ptm")]
     basis: String,
     /// For rbf and bilinear: the principal components kept, one plane each.
     #[arg(long, default_value_t = 9)]
     planes: usize,
-    /// For rbf: the width of the Gaussian that blends the capture's lights.
-    #[arg(long, default_value_t = 0.125)]
-    sigma: f32,
+    /// For rbf: the width of the Gaussian that blends the capture's lights (default: the width
+    /// that best predicts each photograph from the others; RelightLab's fixed 0.125 suits ~100 lights).
+    #[arg(long)]
+    sigma: Option<f32>,
     /// For bilinear: the side of the octahedral grid of sample lights.
     #[arg(long, default_value_t = 8)]
     resolution: u32,
@@ -121,6 +123,7 @@ pub fn run(args: Args) -> Result<()> {
 fn fit_and_write(args: &Args) -> Result<()> {
     let pca = match args.basis.to_ascii_lowercase().as_str() {
         "rbf" => Some(PcaKind::Rbf { sigma: args.sigma }),
+        "rbf-interpolating" => Some(PcaKind::RbfInterpolating { sigma: args.sigma }),
         "bilinear" => Some(PcaKind::Bilinear { resolution: args.resolution }),
         _ => None,
     };
