@@ -929,9 +929,8 @@ const NON_FINITE: [u8; 4] = [255, 0, 255, 255];
 impl Pixel for [f32; 4] {
     #[inline(always)]
     fn store(self, px: &mut [u8; 4]) -> usize {
-        // `(v − v) == 0` holds exactly for finite v (∞ − ∞ and NaN − NaN are NaN): one
-        // vector-friendly test for both kinds.
-        let finite = self.iter().all(|v| *v - *v == 0.0);
+        // One test for both kinds (NaN and ±∞); it compiles to a compare of |v| with ∞.
+        let finite = self.iter().all(|v| v.is_finite());
         *px = if finite { self.map(to_byte) } else { NON_FINITE };
         usize::from(!finite)
     }
