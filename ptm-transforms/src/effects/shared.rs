@@ -123,10 +123,10 @@ impl Phong {
 /// clamp(d, 0, 1)^n for n ≥ 1, as 2^(n · log2 d) with both functions by short series, so that
 /// it is vector code (a table of powers needs a gather per pixel, and `powf` is a library call
 /// per lane). The relative error is below 2·10⁻⁵ for n ≤ 150 (tested against `powf`): under
-/// 0.01 of a level on a 255 highlight.
+/// 0.01 of a level on a 255 highlight. Powers below 2⁻⁶⁴ come out as 2⁻⁶⁴.
 #[inline(always)]
 pub fn unit_power(d: f32, n: f32) -> f32 {
-    use std::f32::consts::{FRAC_1_SQRT_2, LN_2, LOG2_E, SQRT_2};
+    use std::f32::consts::{LN_2, LOG2_E, SQRT_2};
     let positive = d > 0.0;
     // d = m · 2^e with m in [√½, √2): log2 m = 2 log2(e) · atanh((m − 1) / (m + 1)), and
     // |t| ≤ 0.172 makes the series' fifth term below 10⁻⁸.
@@ -142,14 +142,20 @@ pub fn unit_power(d: f32, n: f32) -> f32 {
     let t2 = t * t;
     let series = 1.0 + t2 * (1.0 / 3.0 + t2 * (1.0 / 5.0 + t2 * (1.0 / 7.0 + t2 * (1.0 / 9.0))));
     let log2 = e + 2.0 * LOG2_E * t * series;
-    // 2^x for x in [−126, 0]: x = i + f with i = trunc(x) and f in (−1, 0]; 2^f = 2^(f + ½) / √2
-    // with |f + ½| ≤ ½, where six terms of the exponential series are within 1.2·10⁻⁷.
-    let x = (n * log2).max(-126.0);
-    let i = x as i32;
-    let y = (x - i as f32 + 0.5) * LN_2;
+    // 2^x for x in [−64, 0]. Not lower: 2⁻⁶⁴ is nothing a byte sees, while the products of a
+    // power near 2⁻¹²⁶ are subnormal, and each subnormal lane costs a microcode assist (those
+    // made specular 13 directional frames). x = k + f with k = round(x), found by adding
+    // 1.5 · 2²³ (whose unit in the last place is 1) instead of a float-to-integer conversion
+    // (scalar code per lane), and f in [−½, ½], where seven terms of the exponential series of
+    // f · ln 2 are within 1.2·10⁻⁷.
+    const ROUND: f32 = 12_582_912.0;
+    let x = (n * log2).max(-64.0);
+    let r = x + ROUND;
+    let k = r.to_bits() as i32 - ROUND.to_bits() as i32;
+    let y = (x - (r - ROUND)) * LN_2;
     let p = 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0))))));
-    let scale = f32::from_bits(((i + 127) as u32) << 23);
-    if positive { p * FRAC_1_SQRT_2 * scale } else { 0.0 }
+    let scale = f32::from_bits(((k + 127) as u32) << 23);
+    if positive { p * scale } else { 0.0 }
 }
 
 #[cfg(test)]
@@ -174,5 +180,9 @@ mod tests {
         assert_eq!(unit_power(-0.3, 5.0), 0.0);
         assert_eq!(unit_power(f32::NAN, 5.0), 0.0);
         assert!((unit_power(1.7, 5.0) - 1.0).abs() < 1e-6);
+        // Tiny powers stay normal numbers: their products must not be subnormal (slow lanes).
+        for d in [1e-30f32, 1e-6, 0.01, 0.5] {
+            assert!(unit_power(d, 150.0).is_normal() && unit_power(d, 150.0) * 1e-3 > f32::MIN_POSITIVE, "{d}");
+        }
     }
 }

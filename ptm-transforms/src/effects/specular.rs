@@ -200,7 +200,8 @@ fn phong_lrgb<const K: usize, const ENV: bool>(
     // The Q15 scale of the normals folded into the half vector.
     let h = h.map(|c| c * (1.0 / ptm_core::NORMAL_ONE));
     let (kd, ks, exponent) = (phong.kd * (1.0 / 255.0), phong.ks, phong.exponent);
-    for (i, p) in pixels(out)[..n].iter_mut().enumerate() {
+    let out = &mut pixels(out)[..n];
+    for i in 0..n {
         let mut l = constant;
         for k in 0..K {
             l += f32::from(planes[k][i]) * factors[k];
@@ -209,7 +210,7 @@ fn phong_lrgb<const K: usize, const ENV: bool>(
         let highlight = ks * unit_power(d, exponent) * l;
         let diffuse = kd * l;
         let c = [r[i], g[i], b[i]].map(|c| diffuse * f32::from(c) + highlight);
-        *p = if ENV {
+        out[i] = if ENV {
             let e = [env[0][i], env[1][i], env[2][i]].map(|e| f32::from(e) * (1.0 / 255.0));
             rgba(c[0] * e[0], c[1] * e[1], c[2] * e[2])
         } else {
