@@ -300,12 +300,20 @@ fn circle_table() -> &'static CircleTable {
     })
 }
 
-/// One block's working set. Structure of arrays: `a[k][i]` is coefficient k of pixel i.
+/// One block's working set. Structure of arrays: `a[k][i]` is coefficient k of pixel i. PTM
+/// pixels are solved in single precision (eight lanes to a vector); HSH's photometric stereo,
+/// a few dot products, in double (`h`).
 struct Block {
-    a: [[f64; BLOCK]; 6],
-    n: [[f64; BLOCK]; 3],
+    /// The five coefficients of one channel that shape its maximum (a5 only lifts it), / 255.
+    a: [[f32; BLOCK]; 5],
+    /// One channel's normal.
+    n: [[f32; BLOCK]; 3],
+    /// The normal summed over the channels (PTM), or the photometric-stereo normal (HSH).
     sum: [[f64; BLOCK]; 3],
+    /// Pixels whose normal is the maximum on the unit circle.
     on_circle: [bool; BLOCK],
+    /// HSH: one coefficient plane's values, then the three synthetic lights' sums.
+    h: [[f64; BLOCK]; 4],
 }
 
 impl<'a> BlockSolver<'a> {
@@ -331,8 +339,13 @@ impl<'a> BlockSolver<'a> {
     #[inline(always)]
     fn band(&self, start: usize, out: [&mut [i16]; 3]) {
         let [ox, oy, oz] = out;
-        let mut block =
-            Block { a: [[0.0; BLOCK]; 6], n: [[0.0; BLOCK]; 3], sum: [[0.0; BLOCK]; 3], on_circle: [false; BLOCK] };
+        let mut block = Block {
+            a: [[0.0; BLOCK]; 5],
+            n: [[0.0; BLOCK]; 3],
+            sum: [[0.0; BLOCK]; 3],
+            on_circle: [false; BLOCK],
+            h: [[0.0; BLOCK]; 4],
+        };
         let blocks = ox.chunks_mut(BLOCK).zip(oy.chunks_mut(BLOCK)).zip(oz.chunks_mut(BLOCK));
         for (b, ((bx, by), bz)) in blocks.enumerate() {
             let first = start + b * BLOCK;
@@ -342,6 +355,7 @@ impl<'a> BlockSolver<'a> {
                 Some(p) => self.hsh_block(p, &mut block, first, len),
             }
             let [sx, sy, sz] = &block.sum;
+            let (sx, sy, sz) = (&sx[..len], &sy[..len], &sz[..len]);
             for i in 0..len {
                 let q = quantise_fast([sx[i], sy[i], sz[i]]);
                 bx[i] = q[0];
@@ -355,21 +369,30 @@ impl<'a> BlockSolver<'a> {
     /// channels and normalised, into `block.sum`.
     #[inline(always)]
     fn ptm_block(&self, block: &mut Block, first: usize, len: usize) {
-        for s in &mut block.sum {
-            s[..len].fill(0.0);
-        }
         for (ch, affine) in self.affine.iter().enumerate() {
             for (k, (a, af)) in block.a.iter_mut().zip(affine).enumerate() {
                 let plane = &self.map.plane(ch, k)[first..first + len];
+                // The reference's value / 255, as one multiply-add.
+                let (mul, add) = (af.mul * (1.0 / 255.0), af.add * (1.0 / 255.0));
                 for (o, &byte) in a[..len].iter_mut().zip(plane) {
-                    *o = f64::from(af.apply(byte)) / 255.0;
+                    *o = f32::from(byte) * mul + add;
                 }
             }
             interior(block, len);
             circle(block, len);
-            for (s, n) in block.sum.iter_mut().zip(&block.n) {
-                for (s, n) in s[..len].iter_mut().zip(&n[..len]) {
-                    *s += n;
+            let [nx, ny, nz] = &block.n;
+            let [sx, sy, sz] = &mut block.sum;
+            let (sx, sy, sz) = (&mut sx[..len], &mut sy[..len], &mut sz[..len]);
+            let (nx, ny, nz) = (&nx[..len], &ny[..len], &nz[..len]);
+            if ch == 0 {
+                for i in 0..len {
+                    (sx[i], sy[i], sz[i]) = (f64::from(nx[i]), f64::from(ny[i]), f64::from(nz[i]));
+                }
+            } else {
+                for i in 0..len {
+                    sx[i] += f64::from(nx[i]);
+                    sy[i] += f64::from(ny[i]);
+                    sz[i] += f64::from(nz[i]);
                 }
             }
         }
@@ -385,32 +408,26 @@ impl<'a> BlockSolver<'a> {
     /// HSH: photometric stereo with the three synthetic lights, into `block.sum`.
     #[inline(always)]
     fn hsh_block(&self, p: &Photometric, block: &mut Block, first: usize, len: usize) {
-        // f_j = Σ over channels of Σ_k weight_jk · coefficient_k, accumulated in `block.n`.
-        for f in &mut block.n {
+        // f_j = Σ over channels of Σ_k weight_jk · coefficient_k, accumulated in `block.h[1..4]`.
+        let [c, f @ ..] = &mut block.h;
+        for f in f.iter_mut() {
             f[..len].fill(0.0);
         }
         for (ch, affine) in self.affine.iter().enumerate() {
-            let mut acc = [[0.0f64; BLOCK]; 3];
             for (k, af) in affine.iter().enumerate() {
                 let plane = &self.map.plane(ch, k)[first..first + len];
-                let c = &mut block.a[0];
                 for (o, &byte) in c[..len].iter_mut().zip(plane) {
                     *o = f64::from(af.apply(byte));
                 }
-                for (acc, w) in acc.iter_mut().zip(&p.weights) {
+                for (acc, w) in f.iter_mut().zip(&p.weights) {
                     let w = w[ch][k];
                     for (s, c) in acc[..len].iter_mut().zip(&c[..len]) {
                         *s += w * c;
                     }
                 }
             }
-            for (f, acc) in block.n.iter_mut().zip(&acc) {
-                for (f, s) in f[..len].iter_mut().zip(&acc[..len]) {
-                    *f += s;
-                }
-            }
         }
-        let [fx, fy, fz] = &block.n;
+        let [fx, fy, fz] = &*f;
         let [sx, sy, sz] = &mut block.sum;
         for i in 0..len {
             let n = mat_vec(&p.inverse, [fx[i], fy[i], fz[i]]);
@@ -420,19 +437,19 @@ impl<'a> BlockSolver<'a> {
 }
 
 /// The interior maximum of every pixel of the block ([`ptm_normal`]'s first part, the same
-/// operations in the same order, as selects instead of branches), into `block.n`; pixels
-/// without one are flagged in `block.on_circle`.
+/// operations in the same order, as selects instead of branches, in single precision), into
+/// `block.n`; pixels without one are flagged in `block.on_circle`.
 #[inline(always)]
 fn interior(block: &mut Block, len: usize) {
-    let [a0, a1, a2, a3, a4, _] = &block.a;
+    const EPS: f32 = EPSILON as f32;
+    let [a0, a1, a2, a3, a4] = &block.a;
     let [nx, ny, nz] = &mut block.n;
     for i in 0..len {
         let (a0, a1, a2, a3, a4) = (a0[i], a1[i], a2[i], a3[i], a4[i]);
-        let flat =
-            a0.abs() < EPSILON && a1.abs() < EPSILON && a2.abs() < EPSILON && a3.abs() < EPSILON && a4.abs() < EPSILON;
+        let flat = a0.abs() < EPS && a1.abs() < EPS && a2.abs() < EPS && a3.abs() < EPS && a4.abs() < EPS;
         let det = 4.0 * a0 * a1 - a2 * a2;
-        let degenerate = det.abs() < EPSILON;
-        let uncoupled = a2.abs() < EPSILON;
+        let degenerate = det.abs() < EPS;
+        let uncoupled = a2.abs() < EPS;
         // One division per coordinate: the numerator and denominator of the branch taken.
         let (nu, du) = if uncoupled { (-a3, 2.0 * a0) } else { (a2 * a4 - 2.0 * a1 * a3, det) };
         let (nv, dv) = if uncoupled { (-a4, 2.0 * a1) } else { (a2 * a3 - 2.0 * a0 * a4, det) };
@@ -440,19 +457,22 @@ fn interior(block: &mut Block, len: usize) {
         // `safe_div`: a vanishing denominator of the uncoupled case gives 0.
         let lu = if degenerate || (uncoupled && du.abs() < 1e-12) { 0.0 } else { qu };
         let lv = if degenerate || (uncoupled && dv.abs() < 1e-12) { 0.0 } else { qv };
-        let is_maximum = det > EPSILON && a0 < -EPSILON;
-        let inside = lu * lu + lv * lv <= 1.0 - EPSILON && lu.is_finite() && lv.is_finite();
-        // Inside the disc (lu, lv, lw) is a unit vector up to rounding: the reference's
-        // normalisation changes it by a few units in the last place, which no Q15 value sees.
-        let lw = (1.0 - lu * lu - lv * lv).max(0.0).sqrt();
-        let n = [lu, lv, lw];
-        [nx[i], ny[i], nz[i]] = if flat { [0.0, 0.0, 1.0] } else { n };
+        let is_maximum = det > EPS && a0 < -EPS;
+        let r2 = lu * lu + lv * lv;
+        // r2 ≤ 1 − ε is false for NaN, and for infinite lu or lv.
+        let inside = r2 <= 1.0 - EPS;
+        let lw = (1.0 - r2).max(0.0).sqrt();
+        [nx[i], ny[i], nz[i]] = if flat { [0.0, 0.0, 1.0] } else { [lu, lv, lw] };
         block.on_circle[i] = !(flat || is_maximum && inside);
     }
 }
 
-/// The circle maximum of the flagged pixels of the block, into `block.n`. The flagged pixels
-/// are packed together first, so that the vector loops do only their work.
+/// Flagged pixels beyond this many in a block are solved in place rather than packed: on maps
+/// where most pixels have no interior maximum (random bytes, saddles) gathering them costs more
+/// than solving the few others for nothing.
+const PACK_BELOW: usize = BLOCK / 2;
+
+/// The circle maximum of the flagged pixels of the block, into `block.n`.
 #[inline(always)]
 fn circle(block: &mut Block, len: usize) {
     let mut index = [0usize; BLOCK];
@@ -467,21 +487,38 @@ fn circle(block: &mut Block, len: usize) {
     // f(θ) = a0 cos²θ + a1 sin²θ + a2 cosθ sinθ + a3 cosθ + a4 sinθ
     //      = const + b cos2θ + c sin2θ + d cosθ + e sinθ.
     let mut q = [[0.0f32; BLOCK]; 4];
-    for (j, &i) in index[..m].iter().enumerate() {
-        let a: [f64; 6] = std::array::from_fn(|k| block.a[k][i]);
-        q[0][j] = (0.5 * (a[0] - a[1])) as f32;
-        q[1][j] = (0.5 * a[2]) as f32;
-        q[2][j] = a[3] as f32;
-        q[3][j] = a[4] as f32;
-    }
     let mut u = [0.0f32; BLOCK];
     let mut v = [0.0f32; BLOCK];
-    circle_maxima(&q, m, &mut u, &mut v);
-    let [nx, ny, nz] = &mut block.n;
-    for (j, &i) in index[..m].iter().enumerate() {
-        // (u, v) is a unit vector: lw is 0 up to rounding, as in the reference.
-        let (u, v) = (f64::from(u[j]), f64::from(v[j]));
-        [nx[i], ny[i], nz[i]] = [u, v, (1.0 - u * u - v * v).max(0.0).sqrt()];
+    let [a0, a1, a2, a3, a4] = &block.a;
+    if m < PACK_BELOW {
+        for (j, &i) in index[..m].iter().enumerate() {
+            q[0][j] = 0.5 * (a0[i] - a1[i]);
+            q[1][j] = 0.5 * a2[i];
+            q[2][j] = a3[i];
+            q[3][j] = a4[i];
+        }
+        circle_maxima(&q, m, &mut u, &mut v);
+        let [nx, ny, nz] = &mut block.n;
+        for (j, &i) in index[..m].iter().enumerate() {
+            // (u, v) is a unit vector: lw is 0 up to rounding, as in the reference.
+            [nx[i], ny[i], nz[i]] = [u[j], v[j], (1.0 - u[j] * u[j] - v[j] * v[j]).max(0.0).sqrt()];
+        }
+    } else {
+        for i in 0..len {
+            q[0][i] = 0.5 * (a0[i] - a1[i]);
+            q[1][i] = 0.5 * a2[i];
+            q[2][i] = a3[i];
+            q[3][i] = a4[i];
+        }
+        circle_maxima(&q, len, &mut u, &mut v);
+        let [nx, ny, nz] = &mut block.n;
+        let flagged = &block.on_circle[..len];
+        for i in 0..len {
+            let w = (1.0 - u[i] * u[i] - v[i] * v[i]).max(0.0).sqrt();
+            if flagged[i] {
+                [nx[i], ny[i], nz[i]] = [u[i], v[i], w];
+            }
+        }
     }
 }
 
@@ -492,36 +529,31 @@ fn circle(block: &mut Block, len: usize) {
 fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_out: &mut [f32; BLOCK]) {
     let t = circle_table();
     let [b, c, d, e] = q;
-    let half = CIRCLE_SAMPLES / 2;
+    let (b, c, d, e) = (&b[..m], &c[..m], &d[..m], &e[..m]);
+    let quarter = CIRCLE_SAMPLES / 4;
     let step = std::f32::consts::TAU / CIRCLE_SAMPLES as f32;
     let mut best = [f32::NEG_INFINITY; BLOCK];
     let mut best_k = [0u32; BLOCK];
-    // θ and θ + π share the even part p and flip the odd part o; samples are taken in angle
-    // order and the later of two equal values wins, as in the reference.
-    for k in 0..half {
+    let (best, best_k) = (&mut best[..m], &mut best_k[..m]);
+    // Four samples at a time: θ, θ + π/2, θ + π, θ + 3π/2 share the even part p (negated at
+    // θ + π/2) and pair up the odd parts o and o' (negated at θ + π), so one quarter of the
+    // products covers the circle. Each is compared in angle order; the later of two equal values
+    // wins, as in the reference.
+    for k in 0..quarter {
         let (c2, s2, ck, sk) = (t.cos2[k], t.sin2[k], t.cos[k], t.sin[k]);
+        let kf = [k, k + quarter, k + 2 * quarter, k + 3 * quarter].map(|k| k as u32);
         for j in 0..m {
             let p = b[j] * c2 + c[j] * s2;
             let o = d[j] * ck + e[j] * sk;
-            let f = p + o;
-            if f >= best[j] {
-                best[j] = f;
-                best_k[j] = k as u32;
+            let o2 = e[j] * ck - d[j] * sk;
+            for (f, kf) in [p + o, o2 - p, p - o, -p - o2].into_iter().zip(kf) {
+                let better = f >= best[j];
+                best[j] = if better { f } else { best[j] };
+                best_k[j] = if better { kf } else { best_k[j] };
             }
         }
     }
-    for k in 0..half {
-        let (c2, s2, ck, sk) = (t.cos2[k], t.sin2[k], t.cos[k], t.sin[k]);
-        for j in 0..m {
-            let p = b[j] * c2 + c[j] * s2;
-            let o = d[j] * ck + e[j] * sk;
-            let f = p - o;
-            if f >= best[j] {
-                best[j] = f;
-                best_k[j] = (k + half) as u32;
-            }
-        }
-    }
+    let (u_out, v_out) = (&mut u_out[..m], &mut v_out[..m]);
     for j in 0..m {
         let k = best_k[j] as usize % CIRCLE_SAMPLES;
         u_out[j] = t.cos[k];
@@ -540,7 +572,8 @@ fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_ou
             let d1 = 2.0 * (c * c2 - b * s2) + e * u - d * v;
             let d2 = -4.0 * (b * c2 + c * s2) - d * u - e * v;
             // Where the function is not concave, move one quarter step uphill instead.
-            let delta = if d2 < -1e-6 { -d1 / d2 } else { 0.25 * step * d1.signum() };
+            let uphill = if d1 >= 0.0 { 0.25 * step } else { -0.25 * step };
+            let delta = if d2 < -1e-6 { -d1 / d2 } else { uphill };
             s = (s + delta).clamp(-step, step);
             let s2 = s * s;
             let cs = 1.0 - s2 * (0.5 - s2 * (1.0 / 24.0 - s2 * (1.0 / 720.0)));
@@ -550,11 +583,10 @@ fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_ou
         }
         // Never worse than the best sample.
         let value = |u: f32, v: f32| b * (u * u - v * v) + c * 2.0 * u * v + d * u + e * v;
-        if value(u, v) >= value(u0, v0) {
-            let len = (u * u + v * v).sqrt();
-            u_out[j] = u / len;
-            v_out[j] = v / len;
-        }
+        let len = (u * u + v * v).sqrt();
+        let better = value(u, v) >= value(u0, v0);
+        u_out[j] = if better { u / len } else { u0 };
+        v_out[j] = if better { v / len } else { v0 };
     }
 }
 
