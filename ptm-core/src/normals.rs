@@ -10,11 +10,11 @@
 //! (docs/formats.md §3.3).
 //!
 //! [`NormalMap::compute`] solves blocks of 64 pixels with every step a plain loop over the
-//! block, so that it runs as vector code: the interior maximum as selects in double precision
-//! (the reference's operations in its order, so its decisions are the reference's), then the
-//! pixels that need the circle packed together and solved in single precision (the same 32
-//! samples, then a fixed number of Newton steps instead of the golden section). Bands of
-//! blocks run in parallel.
+//! block, so that it runs as vector code (eight lanes with AVX2): for PTM the interior maximum
+//! as selects in single precision (the reference's operations in its order), then the pixels
+//! that need the circle (packed together when they are few) by the same 32 samples and a fixed
+//! number of Newton steps instead of the golden section; for HSH the photometric stereo folded
+//! into three multiply-adds per coefficient byte. Bands of blocks run in parallel.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
@@ -258,8 +258,9 @@ const BAND: usize = BLOCK * 1024;
 const CIRCLE_SAMPLES: usize = 32;
 
 /// Newton steps after the coarse sampling: from within one sample step of the maximum, the
-/// error falls below 1e-6 rad after four (measured against the golden-section reference).
-const NEWTON_STEPS: usize = 5;
+/// error falls below 1e-6 rad after four (measured against the golden-section reference; three
+/// left 0.25° on random bytes, four the same worst angles as five).
+const NEWTON_STEPS: usize = 4;
 
 /// The per-map constants of the block solver: per-channel byte → value maps, and for HSH the
 /// photometric-stereo matrices.
@@ -273,9 +274,12 @@ struct BlockSolver<'a> {
 /// HSH normal recovery: the weights of the three synthetic lights and the inverse of the
 /// matrix of their directions.
 struct Photometric {
-    /// `weights[light][channel][term]`: a sampled basis may weigh each channel differently.
-    weights: [[[f64; MAX_TERMS]; 3]; 3],
-    inverse: [[f64; 3]; 3],
+    /// `folded[channel][term]`: the normal's (x, y, z) per unit of the term's byte, the lights'
+    /// weights (a sampled basis may weigh each channel differently), the inverse of the matrix
+    /// of their directions and the byte → value map multiplied together.
+    folded: Vec<Vec<[f64; 3]>>,
+    /// The normal's part that no byte changes (the byte → value maps' offsets).
+    constant: [f64; 3],
 }
 
 /// The sample angles of the circle: cos, sin and their double-angle values.
@@ -309,7 +313,7 @@ struct Block {
     /// One channel's normal.
     n: [[f32; BLOCK]; 3],
     /// The normal summed over the channels (PTM), or the photometric-stereo normal (HSH).
-    sum: [[f64; BLOCK]; 3],
+    sum: [[f32; BLOCK]; 3],
     /// Pixels whose normal is the maximum on the unit circle.
     on_circle: [bool; BLOCK],
     /// HSH: one coefficient plane's values, then the three synthetic lights' sums.
@@ -326,10 +330,28 @@ impl<'a> BlockSolver<'a> {
             // HSH, SH and sampled bases: photometric stereo from three synthetic lights.
             _ => {
                 let lights = synthetic_lights();
-                let weights = lights.map(|l| {
+                let weights: [[[f64; MAX_TERMS]; 3]; 3] = lights.map(|l| {
                     map.weights(l).map(|w| std::array::from_fn(|k| w.as_slice().get(k).map_or(0.0, |&v| f64::from(v))))
                 });
-                Some(Photometric { weights, inverse: invert3(lights.map(|l| l.direction().map(f64::from))) })
+                let inverse = invert3(lights.map(|l| l.direction().map(f64::from)));
+                let mut constant = [0.0; 3];
+                let folded = (0..channels)
+                    .map(|ch| {
+                        (0..terms)
+                            .map(|k| {
+                                let af = map.quantisation().affine(ch, k);
+                                // f_j per unit of the term's value, then n_c.
+                                let per_value: [f64; 3] = std::array::from_fn(|j| weights[j][ch][k]);
+                                let n: [f64; 3] = mat_vec(&inverse, per_value);
+                                for (c, n) in constant.iter_mut().zip(n) {
+                                    *c += n * f64::from(af.add);
+                                }
+                                n.map(|n| n * f64::from(af.mul))
+                            })
+                            .collect()
+                    })
+                    .collect();
+                Some(Photometric { folded, constant })
             }
         };
         Self { map, affine, photometric }
@@ -386,13 +408,13 @@ impl<'a> BlockSolver<'a> {
             let (nx, ny, nz) = (&nx[..len], &ny[..len], &nz[..len]);
             if ch == 0 {
                 for i in 0..len {
-                    (sx[i], sy[i], sz[i]) = (f64::from(nx[i]), f64::from(ny[i]), f64::from(nz[i]));
+                    (sx[i], sy[i], sz[i]) = (nx[i], ny[i], nz[i]);
                 }
             } else {
                 for i in 0..len {
-                    sx[i] += f64::from(nx[i]);
-                    sy[i] += f64::from(ny[i]);
-                    sz[i] += f64::from(nz[i]);
+                    sx[i] += nx[i];
+                    sy[i] += ny[i];
+                    sz[i] += nz[i];
                 }
             }
         }
@@ -408,30 +430,33 @@ impl<'a> BlockSolver<'a> {
     /// HSH: photometric stereo with the three synthetic lights, into `block.sum`.
     #[inline(always)]
     fn hsh_block(&self, p: &Photometric, block: &mut Block, first: usize, len: usize) {
-        // f_j = Σ over channels of Σ_k weight_jk · coefficient_k, accumulated in `block.h[1..4]`.
-        let [c, f @ ..] = &mut block.h;
-        for f in f.iter_mut() {
-            f[..len].fill(0.0);
+        // n_c = Σ_j inverse_cj · f_j with f_j = Σ over channels and terms of weight_jk · value_k
+        // and value_k = byte_k · mul_k + add_k: folded into n_c = constant_c + Σ g_ck · byte_k
+        // (`Photometric::folded`), three multiply-adds per byte, accumulated in `block.h[1..4]`.
+        let [_, n @ ..] = &mut block.h;
+        for (n, &constant) in n.iter_mut().zip(&p.constant) {
+            n[..len].fill(constant);
         }
-        for (ch, affine) in self.affine.iter().enumerate() {
-            for (k, af) in affine.iter().enumerate() {
+        let [nx, ny, nz] = n;
+        let (nx, ny, nz) = (&mut nx[..len], &mut ny[..len], &mut nz[..len]);
+        for (ch, folded) in p.folded.iter().enumerate() {
+            for (k, g) in folded.iter().enumerate() {
                 let plane = &self.map.plane(ch, k)[first..first + len];
-                for (o, &byte) in c[..len].iter_mut().zip(plane) {
-                    *o = f64::from(af.apply(byte));
-                }
-                for (acc, w) in f.iter_mut().zip(&p.weights) {
-                    let w = w[ch][k];
-                    for (s, c) in acc[..len].iter_mut().zip(&c[..len]) {
-                        *s += w * c;
-                    }
+                for i in 0..len {
+                    let x = f64::from(plane[i]);
+                    nx[i] += g[0] * x;
+                    ny[i] += g[1] * x;
+                    nz[i] += g[2] * x;
                 }
             }
         }
-        let [fx, fy, fz] = &*f;
         let [sx, sy, sz] = &mut block.sum;
         for i in 0..len {
-            let n = mat_vec(&p.inverse, [fx[i], fy[i], fz[i]]);
-            [sx[i], sy[i], sz[i]] = if n[2] <= 0.0 { [0.0, 0.0, 1.0] } else { normalise_fast(n) };
+            let (x, y, z) = (nx[i], ny[i], nz[i]);
+            let len = (x * x + y * y + z * z).sqrt();
+            let inv = 1.0 / len;
+            let n = if z > 0.0 && len.is_finite() { [x * inv, y * inv, z * inv] } else { [0.0, 0.0, 1.0] };
+            [sx[i], sy[i], sz[i]] = n.map(|c| c as f32);
         }
     }
 }
@@ -532,26 +557,30 @@ fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_ou
     let (b, c, d, e) = (&b[..m], &c[..m], &d[..m], &e[..m]);
     let quarter = CIRCLE_SAMPLES / 4;
     let step = std::f32::consts::TAU / CIRCLE_SAMPLES as f32;
-    let mut best = [f32::NEG_INFINITY; BLOCK];
     let mut best_k = [0u32; BLOCK];
-    let (best, best_k) = (&mut best[..m], &mut best_k[..m]);
+    let best_k = &mut best_k[..m];
     // Four samples at a time: θ, θ + π/2, θ + π, θ + 3π/2 share the even part p (negated at
     // θ + π/2) and pair up the odd parts o and o' (negated at θ + π), so one quarter of the
-    // products covers the circle. Each is compared in angle order; the later of two equal values
-    // wins, as in the reference.
-    for k in 0..quarter {
-        let (c2, s2, ck, sk) = (t.cos2[k], t.sin2[k], t.cos[k], t.sin[k]);
-        let kf = [k, k + quarter, k + 2 * quarter, k + 3 * quarter].map(|k| k as u32);
-        for j in 0..m {
-            let p = b[j] * c2 + c[j] * s2;
-            let o = d[j] * ck + e[j] * sk;
-            let o2 = e[j] * ck - d[j] * sk;
-            for (f, kf) in [p + o, o2 - p, p - o, -p - o2].into_iter().zip(kf) {
-                let better = f >= best[j];
-                best[j] = if better { f } else { best[j] };
-                best_k[j] = if better { kf } else { best_k[j] };
+    // products covers the circle. The samples of a pixel are all compared in one iteration (the
+    // best stays in a register); the later of two equal values wins, as in the reference (which
+    // compares them in angle order: equal values at different angles are the ties its tests allow).
+    for j in 0..m {
+        let (b, c, d, e) = (b[j], c[j], d[j], e[j]);
+        let mut best = f32::NEG_INFINITY;
+        let mut best_at = 0u32;
+        for k in 0..quarter {
+            let (c2, s2, ck, sk) = (t.cos2[k], t.sin2[k], t.cos[k], t.sin[k]);
+            let p = b * c2 + c * s2;
+            let o = d * ck + e * sk;
+            let o2 = e * ck - d * sk;
+            let at = [k, k + quarter, k + 2 * quarter, k + 3 * quarter].map(|k| k as u32);
+            for (f, at) in [p + o, o2 - p, p - o, -p - o2].into_iter().zip(at) {
+                let better = f >= best;
+                best = if better { f } else { best };
+                best_at = if better { at } else { best_at };
             }
         }
+        best_k[j] = best_at;
     }
     let (u_out, v_out) = (&mut u_out[..m], &mut v_out[..m]);
     for j in 0..m {
@@ -590,23 +619,25 @@ fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_ou
     }
 }
 
-/// [`normalise`] with one division: the same vector up to a unit in the last place.
+/// [`normalise`] in single precision with one division.
 #[inline(always)]
-fn normalise_fast([x, y, z]: [f64; 3]) -> [f64; 3] {
+fn normalise_fast([x, y, z]: [f32; 3]) -> [f32; 3] {
     let len = (x * x + y * y + z * z).sqrt();
     let inv = 1.0 / len;
     if len > 1e-12 && len.is_finite() { [x * inv, y * inv, z * inv] } else { [0.0, 0.0, 1.0] }
 }
 
-/// [`quantise`] with the rounding written out (half away from zero) so that it vectorises:
-/// `round` is a library call per lane on x86-64.
+/// [`quantise`] in single precision, rounding to nearest (ties to even; the reference rounds
+/// them away from zero, a unit of the last place at exact halves) by adding 1.5 · 2²³, whose
+/// unit in the last place is 1: integer operations on the bits instead of `round` (a library
+/// call per lane) and a saturating float-to-integer conversion (scalar code per lane).
 #[inline(always)]
-fn quantise_fast(v: [f64; 3]) -> [i16; 3] {
+fn quantise_fast(v: [f32; 3]) -> [i16; 3] {
+    const ROUND: f32 = 12_582_912.0;
     v.map(|c| {
-        let x = c.clamp(-1.0, 1.0) * f64::from(NORMAL_ONE);
-        // The largest double below one half: x + it truncates to round(x) for |x| < 2^52.
-        // Through i32, whose conversion is one vector instruction (|x| ≤ 32767).
-        (x + 0.499_999_999_999_999_94f64.copysign(x)) as i32 as i16
+        // NaN (from a file's non-finite scale) goes to 0, as the reference's conversion does.
+        let x = if c.is_nan() { 0.0 } else { c.clamp(-1.0, 1.0) * NORMAL_ONE };
+        ((x + ROUND).to_bits() as i32 - ROUND.to_bits() as i32) as i16
     })
 }
 
@@ -952,17 +983,22 @@ mod tests {
     }
 
     #[test]
-    fn fast_rounding_is_round_half_away_from_zero() {
+    fn fast_rounding_is_round_to_nearest() {
         let mut rng = crate::synthetic::SeededRng::new(3);
-        let mut values: Vec<f64> = (0..100_000).map(|_| f64::from(rng.unit()) * 2.0 - 1.0).collect();
+        let mut values: Vec<f32> = (0..100_000).map(|_| rng.unit() * 2.0 - 1.0).collect();
         // Exact halves of a step, and their neighbours.
         for k in -32767..=32767 {
-            let half = (f64::from(k) + 0.5) / f64::from(NORMAL_ONE);
+            let half = (k as f32 + 0.5) / NORMAL_ONE;
             values.extend([half, half.next_up(), half.next_down()]);
         }
-        values.extend([0.0, -0.0, 1.0, -1.0, 1.5, -7.0]);
+        values.extend([0.0, -0.0, 1.0, -1.0, 1.5, -7.0, f32::INFINITY, f32::NEG_INFINITY]);
+        assert_eq!(quantise_fast([f32::NAN; 3]), [0; 3]);
         for v in values {
-            assert_eq!(quantise_fast([v; 3]), quantise([v; 3]), "{v}");
+            let want = (v.clamp(-1.0, 1.0) * NORMAL_ONE).round_ties_even() as i16;
+            assert_eq!(quantise_fast([v; 3]), [want; 3], "{v}");
+            // Never more than a unit from the reference's rounding.
+            let reference = quantise([f64::from(v); 3]);
+            assert!((i32::from(quantise_fast([v; 3])[0]) - i32::from(reference[0])).abs() <= 1, "{v}");
         }
     }
 
