@@ -6,7 +6,7 @@ use std::sync::Arc;
 use ptm_core::{Affine, Basis, FoldedWeights, Layout, ReflectanceMap};
 
 use super::shared::{AMBIENT, ambient_param, lit_weights};
-use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, read_normals, render_spans};
+use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, pixels, read_normals, render_spans, rgba};
 use crate::{Effect, EffectError, EffectInfo, Frame, Locality, ParamDesc, Params, Prepared};
 
 /// The gain parameter.
@@ -115,6 +115,9 @@ impl SpanKernel for GainKernel<'_> {
     #[inline(always)]
     fn span(&mut self, span: Span, px: &mut [u8]) {
         let map = self.map;
+        if self.span_lrgb(span, px) {
+            return;
+        }
         let n = span.len;
         let (g1, ambient, (lu, lv), affine) = (self.g1, self.ambient, self.light, self.affine);
         self.scratch.light(map, &self.weights, span);
@@ -132,5 +135,51 @@ impl SpanKernel for GainKernel<'_> {
             }
         }
         self.scratch.store_lit(map, span, px);
+    }
+}
+
+impl GainKernel<'_> {
+    /// The one-pass loop of LRGB maps (six terms: PTM only): lighting sum, curvature term and
+    /// store per pixel, nothing written in between. False (nothing done) for RGB and LUM maps.
+    #[inline(always)]
+    fn span_lrgb(&mut self, span: Span, px: &mut [u8]) -> bool {
+        let map = self.map;
+        if map.layout() != Layout::Lrgb || map.basis().term_count() != 6 {
+            return false;
+        }
+        let n = span.len;
+        let mut planes: [&[u8]; 6] = [&[]; 6];
+        for ((p, buf), k) in planes.iter_mut().zip(self.scratch.gather_mut()).zip(0..6) {
+            *p = span.read(map.plane(0, k), buf);
+        }
+        let [gx, gy, _] = &mut self.gather;
+        let np = self.normal_planes;
+        let (nx, ny) = (&span.read(np[0], gx)[..n], &span.read(np[1], gy)[..n]);
+        let [r, g, b] = Scratch::colour(&mut self.bytes, map, span).map(|c| &c[..n]);
+        let planes: [&[u8]; 6] = planes.map(|p| &p[..n]);
+        let factors: [f32; 6] = std::array::from_fn(|k| self.weights[0].factors()[k] * (1.0 / 255.0));
+        let constant = self.weights[0].constant * (1.0 / 255.0);
+        // Q = c0·du² + c1·dv² + c2·du·dv with c_k = byte_k · mul_k + add_k; g1 and the 1/255 of
+        // the colour product folded into the maps, the Q15 scale into the light.
+        let (g1, ambient, (lu, lv)) = (self.g1 * (1.0 / 255.0), self.ambient, self.light);
+        let [f0, f1, f2] = self.affine[0].map(|a| (a.mul * g1, a.add * g1));
+        let q15 = 1.0 / ptm_core::NORMAL_ONE;
+        let out = &mut pixels(px)[..n];
+        for i in 0..n {
+            let mut l = constant;
+            for k in 0..6 {
+                l += f32::from(planes[k][i]) * factors[k];
+            }
+            let (c0, c1, c2) = (
+                f32::from(planes[0][i]) * f0.0 + f0.1,
+                f32::from(planes[1][i]) * f1.0 + f1.1,
+                f32::from(planes[2][i]) * f2.0 + f2.1,
+            );
+            let (x, y) = (f32::from(nx[i]) * q15, f32::from(ny[i]) * q15);
+            let q = |du: f32, dv: f32| c0 * du * du + c1 * dv * dv + c2 * du * dv;
+            let l = l + (q(lu - x, lv - y) + ambient * q(x, y));
+            out[i] = rgba(f32::from(r[i]) * l, f32::from(g[i]) * l, f32::from(b[i]) * l);
+        }
+        true
     }
 }
