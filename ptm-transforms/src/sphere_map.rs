@@ -199,8 +199,15 @@ pub fn generated_pyramid(name: &str) -> Option<&'static Pyramid> {
 /// with the environment turned by `rotation` radians about Z: the seed's eq. (5) with I the
 /// view vector (0, 0, 1), R = 2N(N·I) − I, then eqs. (6)–(8).
 pub fn sphere_coordinates(n: [f32; 3], rotation: f32) -> (f32, f32) {
+    sphere_coordinates_turned(n, rotation.sin_cos())
+}
+
+/// [`sphere_coordinates`] with the rotation given as its (sine, cosine), so that a loop over
+/// pixels computes them once (a library call per pixel was a third of the environment's
+/// preparation).
+#[inline]
+pub fn sphere_coordinates_turned(n: [f32; 3], (sin, cos): (f32, f32)) -> (f32, f32) {
     let r = [2.0 * n[2] * n[0], 2.0 * n[2] * n[1], 2.0 * n[2] * n[2] - 1.0];
-    let (sin, cos) = rotation.sin_cos();
     let (rx, ry) = (r[0] * cos - r[1] * sin, r[0] * sin + r[1] * cos);
     let m = (rx * rx + ry * ry + (r[2] + 1.0) * (r[2] + 1.0)).sqrt();
     if m <= 1e-6 {

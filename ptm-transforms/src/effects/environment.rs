@@ -7,7 +7,7 @@ use ptm_core::ReflectanceMap;
 
 use super::shared::{Phong, ambient_param, phong_params};
 use super::specular::PhongPrepared;
-use crate::sphere_map::{GENERATED, Pyramid, generated_pyramid, sphere_coordinates};
+use crate::sphere_map::{GENERATED, Pyramid, generated_pyramid, sphere_coordinates_turned};
 use crate::{Effect, EffectError, EffectInfo, Locality, ParamDesc, Params, Prepared, memory};
 
 const SCENE: &str = "scene";
@@ -128,7 +128,7 @@ fn load(effect: &str, path: &str) -> Result<crate::sphere_map::SphereMap, Effect
 fn environment_planes(map: &ReflectanceMap, pyramid: &Pyramid, params: &Params) -> [Vec<u8>; 3] {
     let normals = map.normals();
     let roughness = params.float(REFLECTANCE);
-    let rotation = params.float(ROTATION).to_radians();
+    let turn = params.float(ROTATION).to_radians().sin_cos();
     let strength = params.float(STRENGTH);
     let n = map.pixel_count();
     let mut planes = [vec![0u8; n], vec![0u8; n], vec![0u8; n]];
@@ -137,20 +137,24 @@ fn environment_planes(map: &ReflectanceMap, pyramid: &Pyramid, params: &Params) 
     type Rows<'r> = ((&'r mut [u8], &'r mut [u8]), &'r mut [u8]);
     let fill_row = |(y, ((r, g), b)): (usize, Rows<'_>)| {
         for x in 0..r.len() {
-            let (s, t) = sphere_coordinates(normals.get(y * width + x), rotation);
+            let (s, t) = sphere_coordinates_turned(normals.get(y * width + x), turn);
             let e = pyramid
                 .sample(roughness, s, t)
                 .map(|v| crate::kernels::to_byte(255.0 * (1.0 - strength + strength * v)));
             (r[x], g[x], b[x]) = (e[0], e[1], e[2]);
         }
     };
-    let rows = pr.chunks_mut(width).zip(pg.chunks_mut(width)).zip(pb.chunks_mut(width)).enumerate();
     #[cfg(feature = "parallel")]
     {
         use rayon::prelude::*;
-        rows.par_bridge().for_each(fill_row);
+        // Indexed parallel rows: `par_bridge` handed them out one at a time through a lock.
+        pr.par_chunks_mut(width)
+            .zip(pg.par_chunks_mut(width))
+            .zip(pb.par_chunks_mut(width))
+            .enumerate()
+            .for_each(fill_row);
     }
     #[cfg(not(feature = "parallel"))]
-    rows.for_each(fill_row);
+    pr.chunks_mut(width).zip(pg.chunks_mut(width)).zip(pb.chunks_mut(width)).enumerate().for_each(fill_row);
     planes
 }

@@ -140,17 +140,18 @@ impl SpanKernel for PhongKernel<'_> {
 }
 
 impl PhongKernel<'_> {
-    /// The one-pass loop for LRGB maps of 1, 4 or 6 terms: lighting sum, normal, highlight,
+    /// The one-pass loop for LRGB maps of 1, 4, 6, 9 or 16 terms (every PTM and HSH map):
+    /// lighting sum, normal, highlight,
     /// environment and store per pixel with nothing written in between. False (nothing done)
     /// for other maps.
     #[inline(always)]
     fn span_lrgb(&mut self, span: Span, px: &mut [u8]) -> bool {
         let map = self.map;
         let terms = map.basis().term_count();
-        if map.layout() != ptm_core::Layout::Lrgb || !matches!(terms, 1 | 4 | 6) {
+        if map.layout() != ptm_core::Layout::Lrgb || !matches!(terms, 1 | 4 | 6 | 9 | 16) {
             return false;
         }
-        let mut planes: [&[u8]; 6] = [&[]; 6];
+        let mut planes: [&[u8]; ptm_core::MAX_TERMS] = [&[]; ptm_core::MAX_TERMS];
         for ((p, buf), k) in planes.iter_mut().zip(self.scratch.gather_mut()).zip(0..terms) {
             *p = span.read(map.plane(0, k), buf);
         }
@@ -163,14 +164,18 @@ impl PhongKernel<'_> {
         match (terms, self.env) {
             (1, None) => phong_lrgb::<1, false>(lum, normals, h, phong, colour, [&[]; 3], px),
             (4, None) => phong_lrgb::<4, false>(lum, normals, h, phong, colour, [&[]; 3], px),
-            (_, None) => phong_lrgb::<6, false>(lum, normals, h, phong, colour, [&[]; 3], px),
+            (6, None) => phong_lrgb::<6, false>(lum, normals, h, phong, colour, [&[]; 3], px),
+            (9, None) => phong_lrgb::<9, false>(lum, normals, h, phong, colour, [&[]; 3], px),
+            (_, None) => phong_lrgb::<16, false>(lum, normals, h, phong, colour, [&[]; 3], px),
             (_, Some(planes)) => {
                 let [r, g, b] = &mut self.env_buf;
                 let env = [span.read(&planes[0], r), span.read(&planes[1], g), span.read(&planes[2], b)];
                 match terms {
                     1 => phong_lrgb::<1, true>(lum, normals, h, phong, colour, env, px),
                     4 => phong_lrgb::<4, true>(lum, normals, h, phong, colour, env, px),
-                    _ => phong_lrgb::<6, true>(lum, normals, h, phong, colour, env, px),
+                    6 => phong_lrgb::<6, true>(lum, normals, h, phong, colour, env, px),
+                    9 => phong_lrgb::<9, true>(lum, normals, h, phong, colour, env, px),
+                    _ => phong_lrgb::<16, true>(lum, normals, h, phong, colour, env, px),
                 }
             }
         }
