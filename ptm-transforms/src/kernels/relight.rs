@@ -145,15 +145,12 @@ fn lrgb_loop<const K: usize, M: LumMix>(
     let constant = constant / 255.0;
     let mix = mix.first(n);
     let [r, g, b] = colour.map(|c| &c[..n]);
-    // Indexed rather than zipped or enumerated: those loops kept the last 8 pixels of every span
-    // for scalar code (measured: a fifth of the time of a span in cache).
-    let out = &mut pixels(out)[..n];
-    for i in 0..n {
+    for (i, px) in pixels(out)[..n].iter_mut().enumerate() {
         let mut l = constant;
         for k in 0..K {
             l += f32::from(planes[k][i]) * factors[k];
         }
-        out[i] = mix.pixel(i, l, f32::from(r[i]), f32::from(g[i]), f32::from(b[i]));
+        *px = mix.pixel(i, l, f32::from(r[i]), f32::from(g[i]), f32::from(b[i]));
     }
 }
 
@@ -171,14 +168,13 @@ fn rgb_loop<const K: usize>(planes: &[&[u8]], folded: [(&[f32], f32); 3], out: &
     let planes: [[&[u8]; K]; 3] = std::array::from_fn(|c| std::array::from_fn(|k| &planes[c * K + k][..n]));
     let factors: [[f32; K]; 3] = folded.map(|(f, _)| std::array::from_fn(|k| f[k]));
     let constants = folded.map(|(_, c)| c);
-    let out = &mut pixels(out)[..n];
-    for i in 0..n {
+    for (i, px) in pixels(out)[..n].iter_mut().enumerate() {
         let mut v = constants;
         for c in 0..3 {
             for k in 0..K {
                 v[c] += f32::from(planes[c][k][i]) * factors[c][k];
             }
         }
-        out[i] = rgba(v[0], v[1], v[2]);
+        *px = rgba(v[0], v[1], v[2]);
     }
 }
