@@ -10,11 +10,11 @@
 //! (docs/formats.md §3.3).
 //!
 //! [`NormalMap::compute`] solves blocks of 64 pixels with every step a plain loop over the
-//! block, so that it runs as vector code: the interior maximum as selects in double precision
-//! (the reference's operations in its order, so its decisions are the reference's), then the
-//! pixels that need the circle packed together and solved in single precision (the same 32
-//! samples, then a fixed number of Newton steps instead of the golden section). Bands of
-//! blocks run in parallel.
+//! block, so that it runs as vector code (eight lanes with AVX2): for PTM the interior maximum
+//! as selects in single precision (the reference's operations in its order), then the pixels
+//! that need the circle (packed together when they are few) by the same 32 samples and a fixed
+//! number of Newton steps instead of the golden section; for HSH the photometric stereo folded
+//! into three multiply-adds per coefficient byte. Bands of blocks run in parallel.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
@@ -258,8 +258,9 @@ const BAND: usize = BLOCK * 1024;
 const CIRCLE_SAMPLES: usize = 32;
 
 /// Newton steps after the coarse sampling: from within one sample step of the maximum, the
-/// error falls below 1e-6 rad after four (measured against the golden-section reference).
-const NEWTON_STEPS: usize = 5;
+/// error falls below 1e-6 rad after four (measured against the golden-section reference; three
+/// left 0.25° on random bytes, four the same worst angles as five).
+const NEWTON_STEPS: usize = 4;
 
 /// The per-map constants of the block solver: per-channel byte → value maps, and for HSH the
 /// photometric-stereo matrices.
@@ -273,9 +274,12 @@ struct BlockSolver<'a> {
 /// HSH normal recovery: the weights of the three synthetic lights and the inverse of the
 /// matrix of their directions.
 struct Photometric {
-    /// `weights[light][channel][term]`: a sampled basis may weigh each channel differently.
-    weights: [[[f64; MAX_TERMS]; 3]; 3],
-    inverse: [[f64; 3]; 3],
+    /// `folded[channel][term]`: the normal's (x, y, z) per unit of the term's byte, the lights'
+    /// weights (a sampled basis may weigh each channel differently), the inverse of the matrix
+    /// of their directions and the byte → value map multiplied together.
+    folded: Vec<Vec<[f64; 3]>>,
+    /// The normal's part that no byte changes (the byte → value maps' offsets).
+    constant: [f64; 3],
 }
 
 /// The sample angles of the circle: cos, sin and their double-angle values.
@@ -300,12 +304,20 @@ fn circle_table() -> &'static CircleTable {
     })
 }
 
-/// One block's working set. Structure of arrays: `a[k][i]` is coefficient k of pixel i.
+/// One block's working set. Structure of arrays: `a[k][i]` is coefficient k of pixel i. PTM
+/// pixels are solved in single precision (eight lanes to a vector); HSH's photometric stereo,
+/// a few dot products, in double (`h`).
 struct Block {
-    a: [[f64; BLOCK]; 6],
-    n: [[f64; BLOCK]; 3],
-    sum: [[f64; BLOCK]; 3],
+    /// The five coefficients of one channel that shape its maximum (a5 only lifts it), / 255.
+    a: [[f32; BLOCK]; 5],
+    /// One channel's normal.
+    n: [[f32; BLOCK]; 3],
+    /// The normal summed over the channels (PTM), or the photometric-stereo normal (HSH).
+    sum: [[f32; BLOCK]; 3],
+    /// Pixels whose normal is the maximum on the unit circle.
     on_circle: [bool; BLOCK],
+    /// HSH: one coefficient plane's values, then the three synthetic lights' sums.
+    h: [[f64; BLOCK]; 4],
 }
 
 impl<'a> BlockSolver<'a> {
@@ -318,10 +330,28 @@ impl<'a> BlockSolver<'a> {
             // HSH, SH and sampled bases: photometric stereo from three synthetic lights.
             _ => {
                 let lights = synthetic_lights();
-                let weights = lights.map(|l| {
+                let weights: [[[f64; MAX_TERMS]; 3]; 3] = lights.map(|l| {
                     map.weights(l).map(|w| std::array::from_fn(|k| w.as_slice().get(k).map_or(0.0, |&v| f64::from(v))))
                 });
-                Some(Photometric { weights, inverse: invert3(lights.map(|l| l.direction().map(f64::from))) })
+                let inverse = invert3(lights.map(|l| l.direction().map(f64::from)));
+                let mut constant = [0.0; 3];
+                let folded = (0..channels)
+                    .map(|ch| {
+                        (0..terms)
+                            .map(|k| {
+                                let af = map.quantisation().affine(ch, k);
+                                // f_j per unit of the term's value, then n_c.
+                                let per_value: [f64; 3] = std::array::from_fn(|j| weights[j][ch][k]);
+                                let n: [f64; 3] = mat_vec(&inverse, per_value);
+                                for (c, n) in constant.iter_mut().zip(n) {
+                                    *c += n * f64::from(af.add);
+                                }
+                                n.map(|n| n * f64::from(af.mul))
+                            })
+                            .collect()
+                    })
+                    .collect();
+                Some(Photometric { folded, constant })
             }
         };
         Self { map, affine, photometric }
@@ -331,8 +361,13 @@ impl<'a> BlockSolver<'a> {
     #[inline(always)]
     fn band(&self, start: usize, out: [&mut [i16]; 3]) {
         let [ox, oy, oz] = out;
-        let mut block =
-            Block { a: [[0.0; BLOCK]; 6], n: [[0.0; BLOCK]; 3], sum: [[0.0; BLOCK]; 3], on_circle: [false; BLOCK] };
+        let mut block = Block {
+            a: [[0.0; BLOCK]; 5],
+            n: [[0.0; BLOCK]; 3],
+            sum: [[0.0; BLOCK]; 3],
+            on_circle: [false; BLOCK],
+            h: [[0.0; BLOCK]; 4],
+        };
         let blocks = ox.chunks_mut(BLOCK).zip(oy.chunks_mut(BLOCK)).zip(oz.chunks_mut(BLOCK));
         for (b, ((bx, by), bz)) in blocks.enumerate() {
             let first = start + b * BLOCK;
@@ -342,6 +377,7 @@ impl<'a> BlockSolver<'a> {
                 Some(p) => self.hsh_block(p, &mut block, first, len),
             }
             let [sx, sy, sz] = &block.sum;
+            let (sx, sy, sz) = (&sx[..len], &sy[..len], &sz[..len]);
             for i in 0..len {
                 let q = quantise_fast([sx[i], sy[i], sz[i]]);
                 bx[i] = q[0];
@@ -355,21 +391,30 @@ impl<'a> BlockSolver<'a> {
     /// channels and normalised, into `block.sum`.
     #[inline(always)]
     fn ptm_block(&self, block: &mut Block, first: usize, len: usize) {
-        for s in &mut block.sum {
-            s[..len].fill(0.0);
-        }
         for (ch, affine) in self.affine.iter().enumerate() {
             for (k, (a, af)) in block.a.iter_mut().zip(affine).enumerate() {
                 let plane = &self.map.plane(ch, k)[first..first + len];
+                // The reference's value / 255, as one multiply-add.
+                let (mul, add) = (af.mul * (1.0 / 255.0), af.add * (1.0 / 255.0));
                 for (o, &byte) in a[..len].iter_mut().zip(plane) {
-                    *o = f64::from(af.apply(byte)) / 255.0;
+                    *o = f32::from(byte) * mul + add;
                 }
             }
             interior(block, len);
             circle(block, len);
-            for (s, n) in block.sum.iter_mut().zip(&block.n) {
-                for (s, n) in s[..len].iter_mut().zip(&n[..len]) {
-                    *s += n;
+            let [nx, ny, nz] = &block.n;
+            let [sx, sy, sz] = &mut block.sum;
+            let (sx, sy, sz) = (&mut sx[..len], &mut sy[..len], &mut sz[..len]);
+            let (nx, ny, nz) = (&nx[..len], &ny[..len], &nz[..len]);
+            if ch == 0 {
+                for i in 0..len {
+                    (sx[i], sy[i], sz[i]) = (nx[i], ny[i], nz[i]);
+                }
+            } else {
+                for i in 0..len {
+                    sx[i] += nx[i];
+                    sy[i] += ny[i];
+                    sz[i] += nz[i];
                 }
             }
         }
@@ -385,54 +430,51 @@ impl<'a> BlockSolver<'a> {
     /// HSH: photometric stereo with the three synthetic lights, into `block.sum`.
     #[inline(always)]
     fn hsh_block(&self, p: &Photometric, block: &mut Block, first: usize, len: usize) {
-        // f_j = Σ over channels of Σ_k weight_jk · coefficient_k, accumulated in `block.n`.
-        for f in &mut block.n {
-            f[..len].fill(0.0);
+        // n_c = Σ_j inverse_cj · f_j with f_j = Σ over channels and terms of weight_jk · value_k
+        // and value_k = byte_k · mul_k + add_k: folded into n_c = constant_c + Σ g_ck · byte_k
+        // (`Photometric::folded`), three multiply-adds per byte, accumulated in `block.h[1..4]`.
+        let [_, n @ ..] = &mut block.h;
+        for (n, &constant) in n.iter_mut().zip(&p.constant) {
+            n[..len].fill(constant);
         }
-        for (ch, affine) in self.affine.iter().enumerate() {
-            let mut acc = [[0.0f64; BLOCK]; 3];
-            for (k, af) in affine.iter().enumerate() {
+        let [nx, ny, nz] = n;
+        let (nx, ny, nz) = (&mut nx[..len], &mut ny[..len], &mut nz[..len]);
+        for (ch, folded) in p.folded.iter().enumerate() {
+            for (k, g) in folded.iter().enumerate() {
                 let plane = &self.map.plane(ch, k)[first..first + len];
-                let c = &mut block.a[0];
-                for (o, &byte) in c[..len].iter_mut().zip(plane) {
-                    *o = f64::from(af.apply(byte));
-                }
-                for (acc, w) in acc.iter_mut().zip(&p.weights) {
-                    let w = w[ch][k];
-                    for (s, c) in acc[..len].iter_mut().zip(&c[..len]) {
-                        *s += w * c;
-                    }
-                }
-            }
-            for (f, acc) in block.n.iter_mut().zip(&acc) {
-                for (f, s) in f[..len].iter_mut().zip(&acc[..len]) {
-                    *f += s;
+                for i in 0..len {
+                    let x = f64::from(plane[i]);
+                    nx[i] += g[0] * x;
+                    ny[i] += g[1] * x;
+                    nz[i] += g[2] * x;
                 }
             }
         }
-        let [fx, fy, fz] = &block.n;
         let [sx, sy, sz] = &mut block.sum;
         for i in 0..len {
-            let n = mat_vec(&p.inverse, [fx[i], fy[i], fz[i]]);
-            [sx[i], sy[i], sz[i]] = if n[2] <= 0.0 { [0.0, 0.0, 1.0] } else { normalise_fast(n) };
+            let (x, y, z) = (nx[i], ny[i], nz[i]);
+            let len = (x * x + y * y + z * z).sqrt();
+            let inv = 1.0 / len;
+            let n = if z > 0.0 && len.is_finite() { [x * inv, y * inv, z * inv] } else { [0.0, 0.0, 1.0] };
+            [sx[i], sy[i], sz[i]] = n.map(|c| c as f32);
         }
     }
 }
 
 /// The interior maximum of every pixel of the block ([`ptm_normal`]'s first part, the same
-/// operations in the same order, as selects instead of branches), into `block.n`; pixels
-/// without one are flagged in `block.on_circle`.
+/// operations in the same order, as selects instead of branches, in single precision), into
+/// `block.n`; pixels without one are flagged in `block.on_circle`.
 #[inline(always)]
 fn interior(block: &mut Block, len: usize) {
-    let [a0, a1, a2, a3, a4, _] = &block.a;
+    const EPS: f32 = EPSILON as f32;
+    let [a0, a1, a2, a3, a4] = &block.a;
     let [nx, ny, nz] = &mut block.n;
     for i in 0..len {
         let (a0, a1, a2, a3, a4) = (a0[i], a1[i], a2[i], a3[i], a4[i]);
-        let flat =
-            a0.abs() < EPSILON && a1.abs() < EPSILON && a2.abs() < EPSILON && a3.abs() < EPSILON && a4.abs() < EPSILON;
+        let flat = a0.abs() < EPS && a1.abs() < EPS && a2.abs() < EPS && a3.abs() < EPS && a4.abs() < EPS;
         let det = 4.0 * a0 * a1 - a2 * a2;
-        let degenerate = det.abs() < EPSILON;
-        let uncoupled = a2.abs() < EPSILON;
+        let degenerate = det.abs() < EPS;
+        let uncoupled = a2.abs() < EPS;
         // One division per coordinate: the numerator and denominator of the branch taken.
         let (nu, du) = if uncoupled { (-a3, 2.0 * a0) } else { (a2 * a4 - 2.0 * a1 * a3, det) };
         let (nv, dv) = if uncoupled { (-a4, 2.0 * a1) } else { (a2 * a3 - 2.0 * a0 * a4, det) };
@@ -440,19 +482,22 @@ fn interior(block: &mut Block, len: usize) {
         // `safe_div`: a vanishing denominator of the uncoupled case gives 0.
         let lu = if degenerate || (uncoupled && du.abs() < 1e-12) { 0.0 } else { qu };
         let lv = if degenerate || (uncoupled && dv.abs() < 1e-12) { 0.0 } else { qv };
-        let is_maximum = det > EPSILON && a0 < -EPSILON;
-        let inside = lu * lu + lv * lv <= 1.0 - EPSILON && lu.is_finite() && lv.is_finite();
-        // Inside the disc (lu, lv, lw) is a unit vector up to rounding: the reference's
-        // normalisation changes it by a few units in the last place, which no Q15 value sees.
-        let lw = (1.0 - lu * lu - lv * lv).max(0.0).sqrt();
-        let n = [lu, lv, lw];
-        [nx[i], ny[i], nz[i]] = if flat { [0.0, 0.0, 1.0] } else { n };
+        let is_maximum = det > EPS && a0 < -EPS;
+        let r2 = lu * lu + lv * lv;
+        // r2 ≤ 1 − ε is false for NaN, and for infinite lu or lv.
+        let inside = r2 <= 1.0 - EPS;
+        let lw = (1.0 - r2).max(0.0).sqrt();
+        [nx[i], ny[i], nz[i]] = if flat { [0.0, 0.0, 1.0] } else { [lu, lv, lw] };
         block.on_circle[i] = !(flat || is_maximum && inside);
     }
 }
 
-/// The circle maximum of the flagged pixels of the block, into `block.n`. The flagged pixels
-/// are packed together first, so that the vector loops do only their work.
+/// Flagged pixels beyond this many in a block are solved in place rather than packed: on maps
+/// where most pixels have no interior maximum (random bytes, saddles) gathering them costs more
+/// than solving the few others for nothing.
+const PACK_BELOW: usize = BLOCK / 2;
+
+/// The circle maximum of the flagged pixels of the block, into `block.n`.
 #[inline(always)]
 fn circle(block: &mut Block, len: usize) {
     let mut index = [0usize; BLOCK];
@@ -467,21 +512,38 @@ fn circle(block: &mut Block, len: usize) {
     // f(θ) = a0 cos²θ + a1 sin²θ + a2 cosθ sinθ + a3 cosθ + a4 sinθ
     //      = const + b cos2θ + c sin2θ + d cosθ + e sinθ.
     let mut q = [[0.0f32; BLOCK]; 4];
-    for (j, &i) in index[..m].iter().enumerate() {
-        let a: [f64; 6] = std::array::from_fn(|k| block.a[k][i]);
-        q[0][j] = (0.5 * (a[0] - a[1])) as f32;
-        q[1][j] = (0.5 * a[2]) as f32;
-        q[2][j] = a[3] as f32;
-        q[3][j] = a[4] as f32;
-    }
     let mut u = [0.0f32; BLOCK];
     let mut v = [0.0f32; BLOCK];
-    circle_maxima(&q, m, &mut u, &mut v);
-    let [nx, ny, nz] = &mut block.n;
-    for (j, &i) in index[..m].iter().enumerate() {
-        // (u, v) is a unit vector: lw is 0 up to rounding, as in the reference.
-        let (u, v) = (f64::from(u[j]), f64::from(v[j]));
-        [nx[i], ny[i], nz[i]] = [u, v, (1.0 - u * u - v * v).max(0.0).sqrt()];
+    let [a0, a1, a2, a3, a4] = &block.a;
+    if m < PACK_BELOW {
+        for (j, &i) in index[..m].iter().enumerate() {
+            q[0][j] = 0.5 * (a0[i] - a1[i]);
+            q[1][j] = 0.5 * a2[i];
+            q[2][j] = a3[i];
+            q[3][j] = a4[i];
+        }
+        circle_maxima(&q, m, &mut u, &mut v);
+        let [nx, ny, nz] = &mut block.n;
+        for (j, &i) in index[..m].iter().enumerate() {
+            // (u, v) is a unit vector: lw is 0 up to rounding, as in the reference.
+            [nx[i], ny[i], nz[i]] = [u[j], v[j], (1.0 - u[j] * u[j] - v[j] * v[j]).max(0.0).sqrt()];
+        }
+    } else {
+        for i in 0..len {
+            q[0][i] = 0.5 * (a0[i] - a1[i]);
+            q[1][i] = 0.5 * a2[i];
+            q[2][i] = a3[i];
+            q[3][i] = a4[i];
+        }
+        circle_maxima(&q, len, &mut u, &mut v);
+        let [nx, ny, nz] = &mut block.n;
+        let flagged = &block.on_circle[..len];
+        for i in 0..len {
+            let w = (1.0 - u[i] * u[i] - v[i] * v[i]).max(0.0).sqrt();
+            if flagged[i] {
+                [nx[i], ny[i], nz[i]] = [u[i], v[i], w];
+            }
+        }
     }
 }
 
@@ -492,36 +554,35 @@ fn circle(block: &mut Block, len: usize) {
 fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_out: &mut [f32; BLOCK]) {
     let t = circle_table();
     let [b, c, d, e] = q;
-    let half = CIRCLE_SAMPLES / 2;
+    let (b, c, d, e) = (&b[..m], &c[..m], &d[..m], &e[..m]);
+    let quarter = CIRCLE_SAMPLES / 4;
     let step = std::f32::consts::TAU / CIRCLE_SAMPLES as f32;
-    let mut best = [f32::NEG_INFINITY; BLOCK];
     let mut best_k = [0u32; BLOCK];
-    // θ and θ + π share the even part p and flip the odd part o; samples are taken in angle
-    // order and the later of two equal values wins, as in the reference.
-    for k in 0..half {
-        let (c2, s2, ck, sk) = (t.cos2[k], t.sin2[k], t.cos[k], t.sin[k]);
-        for j in 0..m {
-            let p = b[j] * c2 + c[j] * s2;
-            let o = d[j] * ck + e[j] * sk;
-            let f = p + o;
-            if f >= best[j] {
-                best[j] = f;
-                best_k[j] = k as u32;
+    let best_k = &mut best_k[..m];
+    // Four samples at a time: θ, θ + π/2, θ + π, θ + 3π/2 share the even part p (negated at
+    // θ + π/2) and pair up the odd parts o and o' (negated at θ + π), so one quarter of the
+    // products covers the circle. The samples of a pixel are all compared in one iteration (the
+    // best stays in a register); the later of two equal values wins, as in the reference (which
+    // compares them in angle order: equal values at different angles are the ties its tests allow).
+    for j in 0..m {
+        let (b, c, d, e) = (b[j], c[j], d[j], e[j]);
+        let mut best = f32::NEG_INFINITY;
+        let mut best_at = 0u32;
+        for k in 0..quarter {
+            let (c2, s2, ck, sk) = (t.cos2[k], t.sin2[k], t.cos[k], t.sin[k]);
+            let p = b * c2 + c * s2;
+            let o = d * ck + e * sk;
+            let o2 = e * ck - d * sk;
+            let at = [k, k + quarter, k + 2 * quarter, k + 3 * quarter].map(|k| k as u32);
+            for (f, at) in [p + o, o2 - p, p - o, -p - o2].into_iter().zip(at) {
+                let better = f >= best;
+                best = if better { f } else { best };
+                best_at = if better { at } else { best_at };
             }
         }
+        best_k[j] = best_at;
     }
-    for k in 0..half {
-        let (c2, s2, ck, sk) = (t.cos2[k], t.sin2[k], t.cos[k], t.sin[k]);
-        for j in 0..m {
-            let p = b[j] * c2 + c[j] * s2;
-            let o = d[j] * ck + e[j] * sk;
-            let f = p - o;
-            if f >= best[j] {
-                best[j] = f;
-                best_k[j] = (k + half) as u32;
-            }
-        }
-    }
+    let (u_out, v_out) = (&mut u_out[..m], &mut v_out[..m]);
     for j in 0..m {
         let k = best_k[j] as usize % CIRCLE_SAMPLES;
         u_out[j] = t.cos[k];
@@ -540,7 +601,8 @@ fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_ou
             let d1 = 2.0 * (c * c2 - b * s2) + e * u - d * v;
             let d2 = -4.0 * (b * c2 + c * s2) - d * u - e * v;
             // Where the function is not concave, move one quarter step uphill instead.
-            let delta = if d2 < -1e-6 { -d1 / d2 } else { 0.25 * step * d1.signum() };
+            let uphill = if d1 >= 0.0 { 0.25 * step } else { -0.25 * step };
+            let delta = if d2 < -1e-6 { -d1 / d2 } else { uphill };
             s = (s + delta).clamp(-step, step);
             let s2 = s * s;
             let cs = 1.0 - s2 * (0.5 - s2 * (1.0 / 24.0 - s2 * (1.0 / 720.0)));
@@ -550,31 +612,32 @@ fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_ou
         }
         // Never worse than the best sample.
         let value = |u: f32, v: f32| b * (u * u - v * v) + c * 2.0 * u * v + d * u + e * v;
-        if value(u, v) >= value(u0, v0) {
-            let len = (u * u + v * v).sqrt();
-            u_out[j] = u / len;
-            v_out[j] = v / len;
-        }
+        let len = (u * u + v * v).sqrt();
+        let better = value(u, v) >= value(u0, v0);
+        u_out[j] = if better { u / len } else { u0 };
+        v_out[j] = if better { v / len } else { v0 };
     }
 }
 
-/// [`normalise`] with one division: the same vector up to a unit in the last place.
+/// [`normalise`] in single precision with one division.
 #[inline(always)]
-fn normalise_fast([x, y, z]: [f64; 3]) -> [f64; 3] {
+fn normalise_fast([x, y, z]: [f32; 3]) -> [f32; 3] {
     let len = (x * x + y * y + z * z).sqrt();
     let inv = 1.0 / len;
     if len > 1e-12 && len.is_finite() { [x * inv, y * inv, z * inv] } else { [0.0, 0.0, 1.0] }
 }
 
-/// [`quantise`] with the rounding written out (half away from zero) so that it vectorises:
-/// `round` is a library call per lane on x86-64.
+/// [`quantise`] in single precision, rounding to nearest (ties to even; the reference rounds
+/// them away from zero, a unit of the last place at exact halves) by adding 1.5 · 2²³, whose
+/// unit in the last place is 1: integer operations on the bits instead of `round` (a library
+/// call per lane) and a saturating float-to-integer conversion (scalar code per lane).
 #[inline(always)]
-fn quantise_fast(v: [f64; 3]) -> [i16; 3] {
+fn quantise_fast(v: [f32; 3]) -> [i16; 3] {
+    const ROUND: f32 = 12_582_912.0;
     v.map(|c| {
-        let x = c.clamp(-1.0, 1.0) * f64::from(NORMAL_ONE);
-        // The largest double below one half: x + it truncates to round(x) for |x| < 2^52.
-        // Through i32, whose conversion is one vector instruction (|x| ≤ 32767).
-        (x + 0.499_999_999_999_999_94f64.copysign(x)) as i32 as i16
+        // NaN (from a file's non-finite scale) goes to 0, as the reference's conversion does.
+        let x = if c.is_nan() { 0.0 } else { c.clamp(-1.0, 1.0) * NORMAL_ONE };
+        ((x + ROUND).to_bits() as i32 - ROUND.to_bits() as i32) as i16
     })
 }
 
@@ -920,17 +983,22 @@ mod tests {
     }
 
     #[test]
-    fn fast_rounding_is_round_half_away_from_zero() {
+    fn fast_rounding_is_round_to_nearest() {
         let mut rng = crate::synthetic::SeededRng::new(3);
-        let mut values: Vec<f64> = (0..100_000).map(|_| f64::from(rng.unit()) * 2.0 - 1.0).collect();
+        let mut values: Vec<f32> = (0..100_000).map(|_| rng.unit() * 2.0 - 1.0).collect();
         // Exact halves of a step, and their neighbours.
         for k in -32767..=32767 {
-            let half = (f64::from(k) + 0.5) / f64::from(NORMAL_ONE);
+            let half = (k as f32 + 0.5) / NORMAL_ONE;
             values.extend([half, half.next_up(), half.next_down()]);
         }
-        values.extend([0.0, -0.0, 1.0, -1.0, 1.5, -7.0]);
+        values.extend([0.0, -0.0, 1.0, -1.0, 1.5, -7.0, f32::INFINITY, f32::NEG_INFINITY]);
+        assert_eq!(quantise_fast([f32::NAN; 3]), [0; 3]);
         for v in values {
-            assert_eq!(quantise_fast([v; 3]), quantise([v; 3]), "{v}");
+            let want = (v.clamp(-1.0, 1.0) * NORMAL_ONE).round_ties_even() as i16;
+            assert_eq!(quantise_fast([v; 3]), [want; 3], "{v}");
+            // Never more than a unit from the reference's rounding.
+            let reference = quantise([f64::from(v); 3]);
+            assert!((i32::from(quantise_fast([v; 3])[0]) - i32::from(reference[0])).abs() <= 1, "{v}");
         }
     }
 
