@@ -8,7 +8,7 @@ use image::ImageReader;
 use ptm_core::Light;
 use rayon::prelude::*;
 
-use crate::{FitError, LightFile, Progress};
+use crate::{FitError, LightEntry, LightFile, MemoryPlan, Progress};
 
 /// One photograph: interleaved RGB bytes, rows top-down, and its light.
 #[derive(Clone, Debug)]
@@ -30,44 +30,26 @@ pub struct Capture {
     warnings: Vec<String>,
 }
 
-impl Capture {
-    /// A capture from photographs already in memory; checks that each has width · height · 3 bytes.
-    pub fn new(width: u32, height: u32, photos: Vec<Photo>) -> Result<Self, FitError> {
-        let expected = width as usize * height as usize * 3;
-        if let Some(p) = photos.iter().find(|p| p.pixels.len() != expected) {
-            return Err(FitError::PixelCount { name: p.name.clone(), width, height, expected, found: p.pixels.len() });
-        }
-        Ok(Self { width, height, photos, warnings: Vec::new() })
-    }
+/// A light file whose photographs have been checked from their headers (each exists, is a
+/// readable image, and all have one size) but not decoded yet: then decoded into memory
+/// ([`CaptureFiles::decode`]) or into a row-band store on disk ([`CaptureFiles::store`]), as
+/// [`CaptureFiles::plan`] chooses for a memory budget.
+#[derive(Clone, Debug)]
+pub struct CaptureFiles {
+    pub(crate) lights: LightFile,
+    pub(crate) width: u32,
+    pub(crate) height: u32,
+}
 
-    /// Reads a light file and decodes its photographs (JPEG, PNG or TIFF).
-    ///
-    /// Everything that can be checked without decoding is checked first, so a bad capture fails
-    /// before any long work: each image must exist and be a readable image of the same size as
-    /// the first. `progress` is told (images decoded, images).
-    pub fn load(light_file: &Path, progress: Option<Progress<'_>>) -> Result<Self, FitError> {
-        Self::load_within(light_file, u64::MAX, progress)
-    }
-
-    /// [`Capture::load`], refusing before anything is decoded when the decoded photographs and
-    /// the fit's working memory ([`Capture::memory_needed`]) would exceed `memory` bytes.
-    pub fn load_within(light_file: &Path, memory: u64, progress: Option<Progress<'_>>) -> Result<Self, FitError> {
+impl CaptureFiles {
+    /// Reads the light file and every photograph's header.
+    pub fn open(light_file: &Path) -> Result<Self, FitError> {
         let lights = LightFile::read(light_file)?;
-        let image_error = |entry: &crate::LightEntry, problem: String| FitError::Image {
-            file: entry.path.display().to_string(),
-            line: entry.line,
-            problem,
-        };
-        let open = |entry: &crate::LightEntry| {
-            ImageReader::open(&entry.path)
-                .map_err(|e| image_error(entry, format!("cannot open the image named in the light file: {e}")))?
-                .with_guessed_format()
-                .map_err(|e| image_error(entry, format!("cannot read: {e}")))
-        };
         let mut size = None;
         for entry in &lights.entries {
-            let (width, height) =
-                open(entry)?.into_dimensions().map_err(|e| image_error(entry, format!("not a readable image: {e}")))?;
+            let (width, height) = open_image(entry)?
+                .into_dimensions()
+                .map_err(|e| image_error(entry, format!("not a readable image: {e}")))?;
             match size {
                 None => size = Some((width, height, entry)),
                 Some((w, h, first)) if (w, h) != (width, height) => {
@@ -84,37 +66,139 @@ impl Capture {
             }
         }
         let (width, height, _) = size.expect("a light file has at least one entry");
-        let needed = Self::memory_needed(width, height, lights.entries.len());
-        if needed > memory {
-            return Err(FitError::Memory { photos: lights.entries.len(), width, height, needed, budget: memory });
-        }
+        Ok(Self { lights, width, height })
+    }
+
+    /// Pixels per row.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Rows.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// The light file read.
+    pub fn light_file(&self) -> &LightFile {
+        &self.lights
+    }
+
+    /// As [`Capture::indices_of`], before anything is decoded.
+    pub fn indices_of(&self, items: &[String]) -> Result<Vec<usize>, FitError> {
+        let names: Vec<&str> = self.lights.entries.iter().map(|e| e.name.as_str()).collect();
+        indices_of(&names, items)
+    }
+
+    /// Photographs.
+    pub fn len(&self) -> usize {
+        self.lights.entries.len()
+    }
+
+    /// Whether there are none (never: a light file has at least one entry).
+    pub fn is_empty(&self) -> bool {
+        self.lights.entries.is_empty()
+    }
+
+    /// The bytes of the decoded photographs (3 a pixel).
+    pub fn decoded_bytes(&self) -> u64 {
+        u64::from(self.width) * u64::from(self.height) * 3 * self.len() as u64
+    }
+
+    /// Where a fit with `options` within `memory` bytes holds the photographs
+    /// ([`MemoryPlan::new`]).
+    pub fn plan(&self, options: &crate::FitOptions, memory: u64) -> Result<MemoryPlan, FitError> {
+        MemoryPlan::new(self.width, self.height, self.len(), options, memory)
+    }
+
+    /// Decodes every photograph into memory, in parallel; `progress` is told (images decoded,
+    /// images).
+    pub fn decode(self, progress: Option<Progress<'_>>) -> Result<Capture, FitError> {
+        let (width, height) = (self.width, self.height);
         let done = std::sync::atomic::AtomicU64::new(0);
-        let total = lights.entries.len() as u64;
-        let photos = lights
+        let total = self.len() as u64;
+        let photos = self
+            .lights
             .entries
             .par_iter()
             .map(|entry| {
-                let decoded =
-                    open(entry)?.decode().map_err(|e| image_error(entry, format!("cannot decode the image: {e}")))?;
-                if (decoded.width(), decoded.height()) != (width, height) {
-                    return Err(image_error(entry, "the decoded size differs from the header's".into()));
-                }
-                let [x, y, z] = entry.direction.map(|v| v as f32);
-                let photo = Photo {
-                    name: entry.name.clone(),
-                    light: Light::from_direction(x, y, z),
-                    pixels: decoded.into_rgb8().into_raw(),
-                };
+                let photo = decode_photo(entry, width, height)?;
                 let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 if let Some(p) = progress {
                     p(n, total);
                 }
                 Ok(photo)
             })
-            .collect::<Result<Vec<_>, _>>()?;
-        let mut capture = Self::new(width, height, photos)?;
-        capture.warnings = lights.warnings;
+            .collect::<Result<Vec<_>, FitError>>()?;
+        let mut capture = Capture::new(width, height, photos)?;
+        capture.warnings = self.lights.warnings;
         Ok(capture)
+    }
+}
+
+/// An error about the photograph of a light file entry.
+pub(crate) fn image_error(entry: &LightEntry, problem: String) -> FitError {
+    FitError::Image { file: entry.path.display().to_string(), line: entry.line, problem }
+}
+
+fn open_image(entry: &LightEntry) -> Result<ImageReader<std::io::BufReader<std::fs::File>>, FitError> {
+    ImageReader::open(&entry.path)
+        .map_err(|e| image_error(entry, format!("cannot open the image named in the light file: {e}")))?
+        .with_guessed_format()
+        .map_err(|e| image_error(entry, format!("cannot read: {e}")))
+}
+
+/// Decodes the photograph of `entry`, which must be `width` × `height`, to 8-bit RGB.
+pub(crate) fn decode_photo(entry: &LightEntry, width: u32, height: u32) -> Result<Photo, FitError> {
+    let decoded =
+        open_image(entry)?.decode().map_err(|e| image_error(entry, format!("cannot decode the image: {e}")))?;
+    if (decoded.width(), decoded.height()) != (width, height) {
+        return Err(image_error(entry, "the decoded size differs from the header's".into()));
+    }
+    let [x, y, z] = entry.direction.map(|v| v as f32);
+    Ok(Photo {
+        name: entry.name.clone(),
+        light: Light::from_direction(x, y, z),
+        pixels: decoded.into_rgb8().into_raw(),
+    })
+}
+
+impl Capture {
+    /// A capture from photographs already in memory; checks that each has width · height · 3 bytes.
+    pub fn new(width: u32, height: u32, photos: Vec<Photo>) -> Result<Self, FitError> {
+        let expected = width as usize * height as usize * 3;
+        if let Some(p) = photos.iter().find(|p| p.pixels.len() != expected) {
+            return Err(FitError::PixelCount { name: p.name.clone(), width, height, expected, found: p.pixels.len() });
+        }
+        Ok(Self { width, height, photos, warnings: Vec::new() })
+    }
+
+    /// Reads a light file and decodes its photographs (JPEG, PNG or TIFF).
+    ///
+    /// Everything that can be checked without decoding is checked first, so a bad capture fails
+    /// before any long work: each image must exist and be a readable image of the same size as
+    /// the first. `progress` is told (images decoded, images).
+    pub fn load(light_file: &Path, progress: Option<Progress<'_>>) -> Result<Self, FitError> {
+        CaptureFiles::open(light_file)?.decode(progress)
+    }
+
+    /// [`Capture::load`], refusing before anything is decoded when the decoded photographs and
+    /// the fit's working memory ([`Capture::memory_needed`]) would exceed `memory` bytes.
+    /// ([`CaptureFiles::plan`] chooses the row-band store on disk instead.)
+    pub fn load_within(light_file: &Path, memory: u64, progress: Option<Progress<'_>>) -> Result<Self, FitError> {
+        let files = CaptureFiles::open(light_file)?;
+        let needed = Self::memory_needed(files.width, files.height, files.len());
+        if needed > memory {
+            return Err(FitError::Memory {
+                photos: files.len(),
+                width: files.width,
+                height: files.height,
+                needed,
+                banded: None,
+                budget: memory,
+            });
+        }
+        files.decode(progress)
     }
 
     /// The bytes a fit of `photos` photographs of `width` × `height` needs: the decoded RGB
@@ -159,17 +243,22 @@ impl Capture {
     /// The indices of the photographs named by `items`: each an image name as in the light file
     /// or a 1-based position.
     pub fn indices_of(&self, items: &[String]) -> Result<Vec<usize>, FitError> {
-        let mut out = Vec::with_capacity(items.len());
-        for item in items {
-            let by_name = self.photos.iter().position(|p| p.name == *item);
-            let by_position =
-                item.parse::<usize>().ok().filter(|&i| (1..=self.photos.len()).contains(&i)).map(|i| i - 1);
-            let index =
-                by_name.or(by_position).ok_or_else(|| FitError::UnknownLeaveOut(item.clone(), self.photos.len()))?;
-            if !out.contains(&index) {
-                out.push(index);
-            }
-        }
-        Ok(out)
+        let names: Vec<&str> = self.photos.iter().map(|p| p.name.as_str()).collect();
+        indices_of(&names, items)
     }
+}
+
+/// The indices of the photographs named by `items` among `names`: each an image name or a
+/// 1-based position.
+pub(crate) fn indices_of(names: &[&str], items: &[String]) -> Result<Vec<usize>, FitError> {
+    let mut out = Vec::with_capacity(items.len());
+    for item in items {
+        let by_name = names.iter().position(|n| n == item);
+        let by_position = item.parse::<usize>().ok().filter(|&i| (1..=names.len()).contains(&i)).map(|i| i - 1);
+        let index = by_name.or(by_position).ok_or_else(|| FitError::UnknownLeaveOut(item.clone(), names.len()))?;
+        if !out.contains(&index) {
+            out.push(index);
+        }
+    }
+    Ok(out)
 }

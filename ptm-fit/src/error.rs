@@ -103,8 +103,9 @@ pub enum FitError {
     UnsupportedBasis(String),
     /// The decoded photographs would not fit in the memory allowed.
     #[error(
-        "the {photos} photographs of {width} × {height} need {} to decode and fit, but {} may be used; free memory, fit fewer or smaller photographs, or set the budget with --memory BYTES",
+        "the {photos} photographs of {width} × {height} need {} to decode and fit in memory{}, but {} may be used; free memory, fit fewer or smaller photographs, or set the budget with --memory BYTES",
         gigabytes(*needed),
+        banded.map(|b| format!(" and at least {} band by band from a store on disk", gigabytes(b))).unwrap_or_default(),
         gigabytes(*budget)
     )]
     Memory {
@@ -114,10 +115,25 @@ pub enum FitError {
         width: u32,
         /// Their height.
         height: u32,
-        /// Bytes needed.
+        /// Bytes needed in memory.
         needed: u64,
+        /// Bytes the banded fit from a store on disk needs at least, when it was considered.
+        banded: Option<u64>,
         /// Bytes allowed.
         budget: u64,
+    },
+    /// The row-band store of the decoded photographs (for captures larger than memory) could not
+    /// be made, written or read.
+    #[error(
+        "{dir}: cannot {action} the temporary row-band store of the decoded photographs: {source}; free space there or choose another directory (ptm fit --store-dir DIR)"
+    )]
+    Store {
+        /// The directory of the store.
+        dir: String,
+        /// "create", "write" or "read".
+        action: &'static str,
+        /// What the OS said.
+        source: std::io::Error,
     },
     /// The lights could not be detected from the photographs.
     #[error("{file}: {problem}")]
@@ -136,7 +152,7 @@ pub enum FitError {
 }
 
 /// Bytes as "1.23 GB" (10⁹), "123.4 MB" or "5400 bytes".
-fn gigabytes(bytes: u64) -> String {
+pub(crate) fn gigabytes(bytes: u64) -> String {
     match bytes {
         1_000_000_000.. => format!("{:.2} GB", bytes as f64 / 1e9),
         1_000_000.. => format!("{:.1} MB", bytes as f64 / 1e6),

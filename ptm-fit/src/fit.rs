@@ -5,14 +5,23 @@
 //! photographs, less the output) they are kept between the two steps; otherwise the fit is run
 //! twice, once for the ranges and once for the bytes, so memory never exceeds the photographs
 //! plus 25%.
+//!
+//! The photographs come through [`Rows`]: all at once from memory, or a band of rows at a time
+//! from the row-band store on disk (`store.rs`). Either way the same parallel tasks fit the same
+//! pixels with the same code, so the bytes do not depend on where the photographs were. With the
+//! quality report on, its squared errors are summed in the second pass, right after each task's
+//! bytes are made, while the task's photograph rows are still in the cache.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use ptm_core::{Basis, Layout, MAX_TERMS, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use std::ops::Range;
+
+use ptm_core::{Basis, Layout, Light, MAX_TERMS, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 use rayon::prelude::*;
 
 use crate::kernel::{BLOCK, Block, Fitter};
-use crate::{Capture, Design, FitError, Progress};
+use crate::quality::band_squared_errors;
+use crate::{Capture, Design, FitError, Progress, QualityReport};
 
 /// What to fit.
 #[derive(Clone, Debug, PartialEq)]
@@ -84,19 +93,51 @@ pub struct Fitted {
     pub rejected: [u64; 3],
 }
 
-/// What [`prepare`] returns.
-type Prepared<'a> = (Design, Vec<&'a [u8]>, Vec<ptm_core::Light>);
+/// What [`Rows::bands`] calls for each band: (first row, rows, every photograph's rows).
+pub(crate) type EachBand<'e> = dyn FnMut(usize, usize, &[&[u8]]) + 'e;
 
-/// The design of the photographs that are not held out, their bytes and their lights.
-pub(crate) fn prepare<'a>(capture: &'a Capture, options: &FitOptions) -> Result<Prepared<'a>, FitError> {
+/// The rows of a capture's photographs, handed out band by band from the top: all rows at once
+/// when the photographs are in memory ([`Capture`]), one band at a time from the row-band store
+/// on disk ([`crate::StoredCapture`]).
+pub(crate) trait Rows: Sync {
+    /// Calls `each(first_row, rows, photos)` for consecutive bands covering the image, where
+    /// `photos[k]` holds photograph k's rows of the band (every photograph, light-file order),
+    /// interleaved RGB.
+    fn bands(&self, each: &mut EachBand<'_>) -> Result<(), FitError>;
+}
+
+impl Rows for Capture {
+    fn bands(&self, each: &mut EachBand<'_>) -> Result<(), FitError> {
+        let photos: Vec<&[u8]> = self.photos().iter().map(|p| p.pixels.as_slice()).collect();
+        each(0, self.height() as usize, &photos);
+        Ok(())
+    }
+}
+
+/// The design of the photographs that are not held out, and their indices.
+pub(crate) fn design_of(lights: &[Light], options: &FitOptions) -> Result<(Design, Vec<usize>), FitError> {
     if !matches!(options.layout, Layout::Lrgb | Layout::Rgb) {
         return Err(FitError::UnsupportedLayout(options.layout.name()));
     }
-    let fitted: Vec<_> =
-        capture.photos().iter().enumerate().filter(|(i, _)| !options.held_out.contains(i)).map(|(_, p)| p).collect();
-    let lights: Vec<_> = fitted.iter().map(|p| p.light).collect();
-    let design = Design::new(options.basis, &lights)?;
-    Ok((design, fitted.iter().map(|p| p.pixels.as_slice()).collect(), lights))
+    let fitted: Vec<usize> = (0..lights.len()).filter(|i| !options.held_out.contains(i)).collect();
+    let fitted_lights: Vec<Light> = fitted.iter().map(|&i| lights[i]).collect();
+    Ok((Design::new(options.basis, &fitted_lights)?, fitted))
+}
+
+/// A fitter of the fitted photographs' rows of one band (`photos`: every photograph's rows).
+pub(crate) fn band_fitter<'a>(
+    design: &'a Design,
+    options: &FitOptions,
+    fitted: &[usize],
+    fitted_lights: &[Light],
+    photos: &[&'a [u8]],
+) -> Fitter<'a> {
+    Fitter::new(
+        design,
+        options.layout,
+        fitted.iter().map(|&i| photos[i]).collect(),
+        options.rejection.map(|r| (r, fitted_lights)),
+    )
 }
 
 /// Rows per parallel task: about 16 K pixels.
@@ -122,31 +163,77 @@ pub(crate) fn for_each_block(
     }
 }
 
-/// Splits each plane into bands of `band` elements: result[b][plane].
-fn bands_of<T>(planes: &mut [Vec<T>], band: usize) -> Vec<Vec<&mut [T]>> {
-    let count = planes.first().map_or(0, |p| p.len().div_ceil(band));
-    let mut chunks: Vec<_> = planes.iter_mut().map(|p| p.chunks_mut(band)).collect();
+/// Splits `range` of each plane into bands of `band` elements: result[b][plane]; as many
+/// (empty) bands as the range holds when there are no planes.
+pub(crate) fn bands_of<T>(planes: &mut [Vec<T>], range: Range<usize>, band: usize) -> Vec<Vec<&mut [T]>> {
+    let count = range.len().div_ceil(band);
+    let mut chunks: Vec<_> = planes.iter_mut().map(|p| p[range.clone()].chunks_mut(band)).collect();
     (0..count).map(|_| chunks.iter_mut().filter_map(Iterator::next).collect()).collect()
 }
 
 /// Fits a capture; `progress` is told (rows done, rows to do).
 pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_>>) -> Result<Fitted, FitError> {
-    let (design, photos, lights) = prepare(capture, options)?;
-    let fitter = Fitter::new(&design, options.layout, photos, options.rejection.map(|r| (r, lights.as_slice())));
-    let (width, height) = (capture.width() as usize, capture.height() as usize);
+    let keep = keep_floats_in_memory(capture, options);
+    let lights: Vec<Light> = capture.photos().iter().map(|p| p.light).collect();
+    let size = (capture.width(), capture.height());
+    Ok(fit_rows(capture, size, &lights, options, keep, false, progress)?.0)
+}
+
+/// [`fit`], and the quality report of [`crate::assess`] with its sums taken while the bytes are
+/// made, band by band, while each band's photographs are still in the cache (the same figures
+/// as `assess(capture, &fitted.map, &options.held_out)`).
+pub fn fit_and_assess(
+    capture: &Capture,
+    options: &FitOptions,
+    progress: Option<Progress<'_>>,
+) -> Result<(Fitted, QualityReport), FitError> {
+    let keep = keep_floats_in_memory(capture, options);
+    let lights: Vec<Light> = capture.photos().iter().map(|p| p.light).collect();
+    let size = (capture.width(), capture.height());
+    let (fitted, squared) = fit_rows(capture, size, &lights, options, keep, true, progress)?;
+    let names: Vec<&str> = capture.photos().iter().map(|p| p.name.as_str()).collect();
+    let report = QualityReport::from_errors(&names, capture.pixel_count(), &options.held_out, &squared);
+    Ok((fitted, report))
+}
+
+/// Whether the float coefficients of an in-memory fit fit in the allowance of a quarter of the
+/// decoded photographs, with the output and some headroom (else the fit runs twice).
+fn keep_floats_in_memory(capture: &Capture, options: &FitOptions) -> bool {
     let pixels = capture.pixel_count();
-    let terms = design.terms();
+    let terms = options.basis.term_count();
     let sets = options.layout.coefficient_channels();
     let lrgb = options.layout == Layout::Lrgb;
     let output_bytes = pixels * (sets * terms + if lrgb { 3 } else { 0 });
     let float_bytes = pixels * sets * terms * 4;
     // Headroom for the blocks, thread stacks and allocator rounding.
     let slack = capture.decoded_bytes() / 50;
-    let keep_floats = float_bytes + output_bytes + slack <= capture.decoded_bytes() / 4;
+    float_bytes + output_bytes + slack <= capture.decoded_bytes() / 4
+}
 
-    let band = band_rows(capture.width()) * width;
+/// The fit of photographs handed out by `rows`, of `size` with `lights` (every photograph's, in
+/// order). Pass 1 finds every term's range (and the colour bytes, and keeps the floats when
+/// `keep_floats`); pass 2 makes the bytes, from the kept floats or by fitting again, and with
+/// `report` also the squared error of every photograph (returned, else empty). Both passes go
+/// through the same bands and sub-bands whatever the source, so the bytes do not depend on it.
+pub(crate) fn fit_rows(
+    rows: &dyn Rows,
+    (width, height): (u32, u32),
+    lights: &[Light],
+    options: &FitOptions,
+    keep_floats: bool,
+    report: bool,
+    progress: Option<Progress<'_>>,
+) -> Result<(Fitted, Vec<f64>), FitError> {
+    let (design, fitted) = design_of(lights, options)?;
+    let fitted_lights: Vec<Light> = fitted.iter().map(|&i| lights[i]).collect();
+    let (w, pixels) = (width as usize, width as usize * height as usize);
+    let terms = design.terms();
+    let sets = options.layout.coefficient_channels();
+    let lrgb = options.layout == Layout::Lrgb;
+
+    let band = band_rows(width) * w;
     let done = AtomicU64::new(0);
-    let total = height as u64 * if keep_floats { 1 } else { 2 };
+    let total = height as u64 * if keep_floats && !report { 1 } else { 2 };
     let report_rows = |rows: usize| {
         let n = done.fetch_add(rows as u64, Ordering::Relaxed) + rows as u64;
         if let Some(p) = progress {
@@ -157,96 +244,130 @@ pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_
     // Pass 1: ranges of every term, the colour bytes, and the floats when they are kept.
     let mut floats: Vec<Vec<f32>> = if keep_floats { vec![vec![0.0; pixels]; sets * terms] } else { Vec::new() };
     let mut albedo: Vec<Vec<u8>> = if lrgb { vec![vec![0; pixels]; 3] } else { Vec::new() };
-    let mut float_bands = bands_of(&mut floats, band);
-    let mut albedo_bands = bands_of(&mut albedo, band);
-    float_bands.resize_with(pixels.div_ceil(band), Vec::new);
-    albedo_bands.resize_with(pixels.div_ceil(band), Vec::new);
-    let ranges = float_bands
-        .into_par_iter()
-        .zip(albedo_bands)
-        .enumerate()
-        .map(|(b, (mut float_out, mut albedo_out))| {
-            let first = b * band;
-            let count = band.min(pixels - first);
-            let mut ranges = [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS];
-            let mut block = Block::new();
-            for_each_block(&fitter, width, first, count, &mut block, |at, block| {
-                for s in 0..sets {
-                    for (j, range) in ranges[..terms].iter_mut().enumerate() {
-                        let values = &block.coef[s * terms + j][..block.len];
-                        for &v in values {
-                            range.0 = range.0.min(v);
-                            range.1 = range.1.max(v);
-                        }
-                        if let Some(out) = float_out.get_mut(s * terms + j) {
-                            out[at..at + block.len].copy_from_slice(values);
+    let mut ranges = [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS];
+    let mut rejected = [0u64; 3];
+    rows.bands(&mut |first_row, band_height, photos| {
+        let fitter = band_fitter(&design, options, &fitted, &fitted_lights, photos);
+        let span = first_row * w..(first_row + band_height) * w;
+        let count = span.len();
+        let float_bands = bands_of(&mut floats, span.clone(), band);
+        let albedo_bands = bands_of(&mut albedo, span, band);
+        let found = float_bands
+            .into_par_iter()
+            .zip(albedo_bands)
+            .enumerate()
+            .map(|(b, (mut float_out, mut albedo_out))| {
+                let first = b * band;
+                let count = band.min(count - first);
+                let mut ranges = [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS];
+                let mut block = Block::new();
+                for_each_block(&fitter, w, first, count, &mut block, |at, block| {
+                    for s in 0..sets {
+                        for (j, range) in ranges[..terms].iter_mut().enumerate() {
+                            let values = &block.coef[s * terms + j][..block.len];
+                            for &v in values {
+                                range.0 = range.0.min(v);
+                                range.1 = range.1.max(v);
+                            }
+                            if let Some(out) = float_out.get_mut(s * terms + j) {
+                                out[at..at + block.len].copy_from_slice(values);
+                            }
                         }
                     }
-                }
-                for (c, out) in albedo_out.iter_mut().enumerate() {
-                    for (o, v) in out[at..at + block.len].iter_mut().zip(&block.colour[c]) {
-                        *o = v.round().clamp(0.0, 255.0) as u8;
+                    for (c, out) in albedo_out.iter_mut().enumerate() {
+                        for (o, v) in out[at..at + block.len].iter_mut().zip(&block.colour[c]) {
+                            *o = v.round().clamp(0.0, 255.0) as u8;
+                        }
                     }
-                }
-            });
-            report_rows(count / width);
-            ranges
-        })
-        .reduce(
-            || [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS],
-            |mut a, b| {
-                for (x, y) in a.iter_mut().zip(b) {
-                    *x = (x.0.min(y.0), x.1.max(y.1));
-                }
-                a
-            },
-        );
+                });
+                report_rows(count / w);
+                ranges
+            })
+            .reduce(|| [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS], merge_ranges);
+        ranges = merge_ranges(ranges, found);
+        for (total, n) in rejected.iter_mut().zip(fitter.rejected()) {
+            *total += n;
+        }
+    })?;
     let quantisation = choose_quantisation(options.basis, &ranges[..terms]);
-    let rejected = fitter.rejected();
 
-    // Pass 2: the bytes, rounded to the nearest step.
+    // Pass 2: the bytes, and the report's squared errors.
     let mut coefficients = vec![vec![0u8; pixels]; sets * terms];
     let quantiser = Quantiser::new(&quantisation, design.gram(), terms, options.rounding);
-    if keep_floats {
-        bands_of(&mut coefficients, band).into_par_iter().enumerate().for_each(|(b, mut out)| {
-            let first = b * band;
-            let count = band.min(pixels - first);
-            let mut values = [0.0f32; MAX_TERMS];
-            for i in 0..count {
-                for s in 0..sets {
-                    for (j, v) in values[..terms].iter_mut().enumerate() {
-                        *v = floats[s * terms + j][first + i];
-                    }
-                    let bytes = quantiser.bytes(&values);
-                    for (j, &byte) in bytes[..terms].iter().enumerate() {
-                        out[s * terms + j][i] = byte;
-                    }
+    let quantise_floats = |first: usize, out: &mut [&mut [u8]]| {
+        let mut values = [0.0f32; MAX_TERMS];
+        for i in 0..out.first().map_or(0, |o| o.len()) {
+            for s in 0..sets {
+                for (j, v) in values[..terms].iter_mut().enumerate() {
+                    *v = floats[s * terms + j][first + i];
+                }
+                let bytes = quantiser.bytes(&values);
+                for (j, &byte) in bytes[..terms].iter().enumerate() {
+                    out[s * terms + j][i] = byte;
                 }
             }
+        }
+    };
+    let mut squared = vec![0.0f64; if report { lights.len() } else { 0 }];
+    if keep_floats && !report {
+        bands_of(&mut coefficients, 0..pixels, band).into_par_iter().enumerate().for_each(|(b, mut out)| {
+            quantise_floats(b * band, &mut out);
         });
-        drop(floats);
     } else {
-        bands_of(&mut coefficients, band).into_par_iter().enumerate().for_each(|(b, mut out)| {
-            let first = b * band;
-            let count = band.min(pixels - first);
-            let mut block = Block::new();
-            let mut values = [0.0f32; MAX_TERMS];
-            for_each_block(&fitter, width, first, count, &mut block, |at, block| {
-                for x in 0..block.len {
-                    for s in 0..sets {
-                        for (j, v) in values[..terms].iter_mut().enumerate() {
-                            *v = block.coef[s * terms + j][x];
-                        }
-                        let bytes = quantiser.bytes(&values);
-                        for (j, &byte) in bytes[..terms].iter().enumerate() {
-                            out[s * terms + j][at + x] = byte;
+        let folds: Vec<_> =
+            lights.iter().map(|&l| quantisation.fold_channels(&[options.basis.weights(l); 3])).collect();
+        rows.bands(&mut |first_row, band_height, photos| {
+            let fitter = (!keep_floats).then(|| band_fitter(&design, options, &fitted, &fitted_lights, photos));
+            let span = first_row * w..(first_row + band_height) * w;
+            let (offset, count) = (span.start, span.len());
+            let errors: Vec<Vec<f64>> = bands_of(&mut coefficients, span, band)
+                .into_par_iter()
+                .enumerate()
+                .map(|(b, mut out)| {
+                    let first = b * band;
+                    let count = band.min(count - first);
+                    match &fitter {
+                        None => quantise_floats(offset + first, &mut out),
+                        Some(fitter) => {
+                            let mut block = Block::new();
+                            let mut values = [0.0f32; MAX_TERMS];
+                            for_each_block(fitter, w, first, count, &mut block, |at, block| {
+                                for x in 0..block.len {
+                                    for s in 0..sets {
+                                        for (j, v) in values[..terms].iter_mut().enumerate() {
+                                            *v = block.coef[s * terms + j][x];
+                                        }
+                                        let bytes = quantiser.bytes(&values);
+                                        for (j, &byte) in bytes[..terms].iter().enumerate() {
+                                            out[s * terms + j][at + x] = byte;
+                                        }
+                                    }
+                                }
+                            });
+                            report_rows(count / w);
                         }
                     }
-                }
-            });
-            report_rows(count / width);
-        });
+                    if !report {
+                        return Vec::new();
+                    }
+                    let planes: Vec<&[u8]> = out.iter().map(|p| &**p).collect();
+                    let colour: Vec<&[u8]> =
+                        albedo.iter().map(|p| &p[offset + first..offset + first + count]).collect();
+                    let photos: Vec<&[u8]> = photos.iter().map(|p| &p[first * 3..(first + count) * 3]).collect();
+                    let errors = band_squared_errors(options.layout, terms, &planes, &colour, &photos, &folds);
+                    if keep_floats {
+                        report_rows(count / w);
+                    }
+                    errors
+                })
+                .collect();
+            // Summed in band order, so the figures do not depend on how the threads ran.
+            for band_errors in errors {
+                squared.iter_mut().zip(band_errors).for_each(|(s, e)| *s += e);
+            }
+        })?;
     }
+    drop(floats);
 
     let mut warnings: Vec<String> = design.warning().into_iter().collect();
     if options.layout == Layout::Lrgb && !matches!(options.basis, Basis::Ptm) {
@@ -262,8 +383,8 @@ pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_
         ],
     };
     let map = ReflectanceMap::new(MapParts {
-        width: capture.width(),
-        height: capture.height(),
+        width,
+        height,
         basis: options.basis,
         layout: options.layout,
         quantisation,
@@ -271,7 +392,15 @@ pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_
         albedo,
         source,
     })?;
-    Ok(Fitted { map, condition: design.condition(), kept_floats: keep_floats, warnings, rejected })
+    let fitted = Fitted { map, condition: design.condition(), kept_floats: keep_floats, warnings, rejected };
+    Ok((fitted, squared))
+}
+
+fn merge_ranges(mut a: [(f32, f32); MAX_TERMS], b: [(f32, f32); MAX_TERMS]) -> [(f32, f32); MAX_TERMS] {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x = (x.0.min(y.0), x.1.max(y.1));
+    }
+    a
 }
 
 /// Turns one pixel's fitted values into bytes.

@@ -14,6 +14,11 @@
 //! Before the fit, [`lights::detect`] finds the light of each photograph from the highlight on a
 //! reflective sphere ([`lights::Sphere`], [`lights::Detection`]); after it, [`surface`] turns any
 //! map into normal maps, albedo and a height map ([`surface::HeightMap`]) with its mesh.
+//!
+//! A capture too large for memory is decoded once into a row-band store on disk and fitted band
+//! by band with the same code, so the bytes are the same ([`CaptureFiles::plan`],
+//! [`MemoryPlan`], [`StoredCapture`]); [`fit_and_assess`] takes the quality report's sums in the
+//! fit's second pass.
 //! [`synthetic::SphereScene`] generates captures of a relief and a glossy sphere with known lights.
 //!
 //! ```
@@ -43,16 +48,18 @@ mod kernel;
 pub mod lights;
 mod pca;
 mod quality;
+mod store;
 pub mod surface;
 pub mod synthetic;
 
-pub use capture::{Capture, Photo};
+pub use capture::{Capture, CaptureFiles, Photo};
 pub use design::{Design, MAX_CONDITION, MIN_LIGHTS, WARN_CONDITION};
 pub use error::FitError;
-pub use fit::{FitOptions, Fitted, Rejection, Rounding, choose_quantisation, fit};
+pub use fit::{FitOptions, Fitted, Rejection, Rounding, choose_quantisation, fit, fit_and_assess};
 pub use kernel::LUMA;
 pub use lights::{LightEntry, LightFile, UNIT_TOLERANCE};
 pub use pca::{PcaKind, PcaOptions, fit_pca, octahedral_grid};
 pub use quality::{ImageQuality, QualityReport, Summary, assess, float_ceiling, psnr};
+pub use store::{MemoryPlan, Residence, StoredCapture};
 
 pub use ptm_core::Progress;

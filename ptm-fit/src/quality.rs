@@ -6,12 +6,11 @@
 //! [`float_ceiling`] scores the unquantised least-squares fit the same way: the best any
 //! quantisation of that model can do, so the gap to it is what the bytes cost.
 
-use ptm_core::{Basis, Layout, ReflectanceMap};
+use ptm_core::{Basis, FoldedWeights, Layout, Light, ReflectanceMap};
 use rayon::prelude::*;
 
-use crate::fit::{band_rows, for_each_block, prepare};
-use crate::kernel::{Block, Fitter};
-use crate::synthetic::predict;
+use crate::fit::{Rows, band_fitter, band_rows, design_of, for_each_block};
+use crate::kernel::{BLOCK, Block};
 use crate::{Capture, FitError, FitOptions};
 
 /// The error of one photograph.
@@ -55,16 +54,17 @@ pub fn psnr(rmse: f64) -> f64 {
 }
 
 impl QualityReport {
-    fn from_errors(capture: &Capture, held_out: &[usize], squared: &[f64]) -> Self {
-        let samples = capture.pixel_count() as f64 * 3.0;
-        let images = capture
-            .photos()
+    /// The report of the summed squared errors of each photograph (`names`, light-file order)
+    /// over `pixels` pixels.
+    pub(crate) fn from_errors(names: &[&str], pixels: usize, held_out: &[usize], squared: &[f64]) -> Self {
+        let samples = pixels as f64 * 3.0;
+        let images = names
             .iter()
             .zip(squared)
             .enumerate()
-            .map(|(i, (p, &sse))| {
+            .map(|(i, (name, &sse))| {
                 let rmse = (sse / samples).sqrt();
-                ImageQuality { name: p.name.clone(), held_out: held_out.contains(&i), rmse, psnr: psnr(rmse) }
+                ImageQuality { name: (*name).to_owned(), held_out: held_out.contains(&i), rmse, psnr: psnr(rmse) }
             })
             .collect();
         let summary = |held: bool| {
@@ -106,76 +106,159 @@ pub fn assess(capture: &Capture, map: &ReflectanceMap, held_out: &[usize]) -> Qu
     assert_eq!((map.width(), map.height()), (capture.width(), capture.height()), "map and capture sizes differ");
     let pixels = capture.pixel_count();
     let band = band_rows(capture.width()) * capture.width() as usize;
-    let folded: Vec<_> =
+    let folds: Vec<_> =
         capture.photos().iter().map(|p| map.quantisation().fold_channels(&map.weights(p.light))).collect();
-    let squared = (0..pixels.div_ceil(band))
+    let terms = map.basis().term_count();
+    let errors: Vec<Vec<f64>> = (0..pixels.div_ceil(band))
         .into_par_iter()
         .map(|b| {
             let range = b * band..(b * band + band).min(pixels);
-            let mut sse = vec![0.0f64; capture.photos().len()];
-            for (photo, (fold, out)) in capture.photos().iter().zip(folded.iter().zip(&mut sse)) {
-                let mut sum = 0.0f64;
-                for i in range.clone() {
-                    let observed = &photo.pixels[i * 3..i * 3 + 3];
-                    let predicted = predict(map, fold, i);
-                    sum += f64::from(squared_error(predicted, observed));
-                }
-                *out += sum;
-            }
-            sse
+            let planes: Vec<&[u8]> = map.planes().iter().map(|p| &p[range.clone()]).collect();
+            let colour: Vec<&[u8]> = map.albedo().iter().map(|p| &p[range.clone()]).collect();
+            let photos: Vec<&[u8]> =
+                capture.photos().iter().map(|p| &p.pixels[range.start * 3..range.end * 3]).collect();
+            band_squared_errors(map.layout(), terms, &planes, &colour, &photos, &folds)
         })
-        .reduce(|| vec![0.0; capture.photos().len()], add_vectors);
-    QualityReport::from_errors(capture, held_out, &squared)
+        .collect();
+    // Summed in band order, as the fit's report (fit_and_assess) does, so both agree exactly.
+    let mut squared = vec![0.0f64; capture.photos().len()];
+    for band_errors in errors {
+        squared.iter_mut().zip(band_errors).for_each(|(s, e)| *s += e);
+    }
+    let names: Vec<&str> = capture.photos().iter().map(|p| p.name.as_str()).collect();
+    QualityReport::from_errors(&names, pixels, held_out, &squared)
+}
+
+/// The summed squared error of each photograph's pixels (`photos[k]`: interleaved RGB of one band
+/// of pixels) against the map's prediction from its bytes of the same pixels (`planes`: channel ·
+/// terms + term, or one set shared by every channel; `colour`: the LRGB colour planes) under
+/// the photograph's folded light (`folds[k]`, one per coefficient channel).
+///
+/// The prediction is the one of [`crate::synthetic`]'s `predict` (the constant plus the terms'
+/// bytes times their factors, in term order), computed a block of pixels at a time so the
+/// per-term loop runs across pixels and vectorises.
+pub(crate) fn band_squared_errors(
+    layout: Layout,
+    terms: usize,
+    planes: &[&[u8]],
+    colour: &[&[u8]],
+    photos: &[&[u8]],
+    folds: &[[FoldedWeights; 3]],
+) -> Vec<f64> {
+    let count = planes.first().map_or(0, |p| p.len());
+    let shared = planes.len() == terms;
+    let sets = if layout == Layout::Rgb { 3 } else { 1 };
+    let mut squared = vec![0.0f64; photos.len()];
+    let mut bytes = vec![[0.0f32; BLOCK]; planes.len()];
+    let mut albedo = [[0.0f32; BLOCK]; 3];
+    let mut predicted = [[0.0f32; BLOCK]; 3];
+    let mut errors = [0.0f32; BLOCK];
+    for start in (0..count).step_by(BLOCK) {
+        let len = BLOCK.min(count - start);
+        for (out, plane) in bytes.iter_mut().zip(planes) {
+            for (o, &b) in out.iter_mut().zip(&plane[start..start + len]) {
+                *o = f32::from(b);
+            }
+        }
+        if layout == Layout::Lrgb {
+            for (out, plane) in albedo.iter_mut().zip(colour) {
+                for (o, &b) in out.iter_mut().zip(&plane[start..start + len]) {
+                    *o = f32::from(b);
+                }
+            }
+        }
+        for ((photo, fold), total) in photos.iter().zip(folds).zip(&mut squared) {
+            for (s, (sum, fold)) in predicted.iter_mut().zip(fold).take(sets).enumerate() {
+                sum.fill(0.0);
+                let first = if shared { 0 } else { s * terms };
+                for (plane, &factor) in bytes[first..first + terms].iter().zip(fold.factors()) {
+                    for (v, &b) in sum.iter_mut().zip(plane) {
+                        *v += b * factor;
+                    }
+                }
+                sum.iter_mut().for_each(|v| *v += fold.constant);
+            }
+            let observed = &photo[start * 3..(start + len) * 3];
+            for (x, (e, o)) in errors.iter_mut().zip(observed.chunks_exact(3)).enumerate() {
+                let rgb = match layout {
+                    Layout::Lrgb => {
+                        let l = predicted[0][x] / 255.0;
+                        [albedo[0][x] * l, albedo[1][x] * l, albedo[2][x] * l]
+                    }
+                    Layout::Rgb => [predicted[0][x], predicted[1][x], predicted[2][x]],
+                    Layout::Lum => [predicted[0][x]; 3],
+                };
+                *e = squared_error(rgb, o);
+            }
+            *total += errors[..len].iter().map(|&e| f64::from(e)).sum::<f64>();
+        }
+    }
+    squared
 }
 
 /// Scores the unquantised least-squares fit of `options` (no bytes, no map; fitted band by band,
 /// so it needs no more memory than the fit).
 pub fn float_ceiling(capture: &Capture, options: &FitOptions) -> Result<QualityReport, FitError> {
-    let (design, photos, lights) = prepare(capture, options)?;
-    let fitter = Fitter::new(&design, options.layout, photos, options.rejection.map(|r| (r, lights.as_slice())));
-    let width = capture.width() as usize;
-    let pixels = capture.pixel_count();
-    let band = band_rows(capture.width()) * width;
+    let lights: Vec<Light> = capture.photos().iter().map(|p| p.light).collect();
+    let squared = float_ceiling_rows(capture, capture.width(), &lights, options)?;
+    let names: Vec<&str> = capture.photos().iter().map(|p| p.name.as_str()).collect();
+    Ok(QualityReport::from_errors(&names, capture.pixel_count(), &options.held_out, &squared))
+}
+
+/// The squared errors of [`float_ceiling`] for photographs handed out by `rows`.
+pub(crate) fn float_ceiling_rows(
+    rows: &dyn Rows,
+    width: u32,
+    lights: &[Light],
+    options: &FitOptions,
+) -> Result<Vec<f64>, FitError> {
+    let (design, fitted) = design_of(lights, options)?;
+    let fitted_lights: Vec<Light> = fitted.iter().map(|&i| lights[i]).collect();
+    let w = width as usize;
+    let band = band_rows(width) * w;
     let basis: Basis = options.basis;
     let terms = basis.term_count();
-    let weights: Vec<_> = capture.photos().iter().map(|p| basis.weights(p.light)).collect();
-    let squared = (0..pixels.div_ceil(band))
-        .into_par_iter()
-        .map(|b| {
-            let first = b * band;
-            let mut sse = vec![0.0f64; capture.photos().len()];
-            let mut block = Block::new();
-            for_each_block(&fitter, width, first, band.min(pixels - first), &mut block, |at, block| {
-                for ((photo, w), out) in capture.photos().iter().zip(&weights).zip(&mut sse) {
-                    let w = w.as_slice();
-                    let mut sum = 0.0f64;
-                    for x in 0..block.len {
-                        let value = |s: usize| (0..terms).map(|j| block.coef[s * terms + j][x] * w[j]).sum::<f32>();
-                        let predicted = match options.layout {
-                            Layout::Lrgb => {
-                                let l = value(0) / 255.0;
-                                [0, 1, 2].map(|c| block.colour[c][x] * l)
-                            }
-                            _ => [value(0), value(1), value(2)],
-                        };
-                        let i = first + at + x;
-                        sum += f64::from(squared_error(predicted, &photo.pixels[i * 3..i * 3 + 3]));
+    let weights: Vec<_> = lights.iter().map(|&l| basis.weights(l)).collect();
+    let mut squared = vec![0.0f64; lights.len()];
+    rows.bands(&mut |_, band_height, photos| {
+        let fitter = band_fitter(&design, options, &fitted, &fitted_lights, photos);
+        let pixels = band_height * w;
+        let errors: Vec<Vec<f64>> = (0..pixels.div_ceil(band))
+            .into_par_iter()
+            .map(|b| {
+                let first = b * band;
+                let mut sse = vec![0.0f64; photos.len()];
+                let mut block = Block::new();
+                for_each_block(&fitter, w, first, band.min(pixels - first), &mut block, |at, block| {
+                    for ((photo, w), out) in photos.iter().zip(&weights).zip(&mut sse) {
+                        let w = w.as_slice();
+                        let mut sum = 0.0f64;
+                        for x in 0..block.len {
+                            let value = |s: usize| (0..terms).map(|j| block.coef[s * terms + j][x] * w[j]).sum::<f32>();
+                            let predicted = match options.layout {
+                                Layout::Lrgb => {
+                                    let l = value(0) / 255.0;
+                                    [0, 1, 2].map(|c| block.colour[c][x] * l)
+                                }
+                                _ => [value(0), value(1), value(2)],
+                            };
+                            let i = first + at + x;
+                            sum += f64::from(squared_error(predicted, &photo[i * 3..i * 3 + 3]));
+                        }
+                        *out += sum;
                     }
-                    *out += sum;
-                }
-            });
-            sse
-        })
-        .reduce(|| vec![0.0; capture.photos().len()], add_vectors);
-    Ok(QualityReport::from_errors(capture, &options.held_out, &squared))
+                });
+                sse
+            })
+            .collect();
+        for band_errors in errors {
+            squared.iter_mut().zip(band_errors).for_each(|(s, e)| *s += e);
+        }
+    })?;
+    Ok(squared)
 }
 
 #[inline]
 fn squared_error(predicted: [f32; 3], observed: &[u8]) -> f32 {
     predicted.iter().zip(observed).map(|(p, &o)| (p.clamp(0.0, 255.0) - f32::from(o)).powi(2)).sum()
-}
-
-fn add_vectors(mut a: Vec<f64>, b: Vec<f64>) -> Vec<f64> {
-    a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-    a
 }

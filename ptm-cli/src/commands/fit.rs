@@ -2,14 +2,15 @@
 //! builds a PTM (or an HSH `.rti`) from photographs and their light directions, then reports how
 //! well it predicts them (docs/fitting.md).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use ptm_core::{Basis, Layout};
 use ptm_fit::{
-    Capture, FitOptions, PcaKind, PcaOptions, QualityReport, Rejection, Rounding, assess, fit, fit_pca, float_ceiling,
+    Capture, CaptureFiles, FitOptions, Fitted, PcaKind, PcaOptions, QualityReport, Rejection, Residence, Rounding,
+    StoredCapture, assess, fit, fit_and_assess, fit_pca, float_ceiling,
 };
 use ptm_io::{Registry, WriteOptions};
 
@@ -44,9 +45,15 @@ pub struct Args {
     #[command(flatten)]
     threads: super::ThreadArgs,
     /// The memory the photographs and the fit may use, in bytes (suffixes K, M, G, T and KiB,
-    /// MiB, GiB, TiB); default: 80% of the memory available now.
+    /// MiB, GiB, TiB); default: 80% of the memory available now. When the decoded photographs
+    /// do not fit, each is decoded once into a temporary row-band store on disk and the map is
+    /// fitted band by band (the same bytes); the command says which it does and why.
     #[arg(long, value_parser = ptm_transforms::memory::parse_bytes, value_name = "BYTES")]
     memory: Option<u64>,
+    /// Where the row-band store goes when the photographs do not fit in memory (a directory on
+    /// a disk with room for the decoded photographs); default: the output's directory.
+    #[arg(long, value_name = "DIR")]
+    store_dir: Option<PathBuf>,
     /// Photographs to leave out of the fit, by name or 1-based position in the light file
     /// (comma-separated or repeated); the report gives the error on them.
     #[arg(long = "leave-out", value_delimiter = ',', value_name = "IMAGE")]
@@ -118,6 +125,14 @@ pub fn run(args: Args) -> Result<()> {
     args.threads.install(|| fit_and_write(&args))
 }
 
+/// The directory of `path` (the current one for a bare name).
+fn parent_dir(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => dir.to_owned(),
+        _ => PathBuf::from("."),
+    }
+}
+
 fn fit_and_write(args: &Args) -> Result<()> {
     let pca = match args.basis.to_ascii_lowercase().as_str() {
         "rbf" => Some(PcaKind::Rbf { sigma: args.sigma }),
@@ -135,7 +150,9 @@ fn fit_and_write(args: &Args) -> Result<()> {
     registry.writer(&format).map_err(|k| ptm_io::WriteError::new(args.output.display().to_string(), k))?;
 
     // The output may not replace the light file or a photograph (checked before any work).
-    let light_file = ptm_fit::LightFile::read(&args.lights)?;
+    let started = Instant::now();
+    let files = CaptureFiles::open(&args.lights)?;
+    let light_file = files.light_file();
     if super::same_file(&args.lights, &args.output) {
         bail!("{}: the output is the light file; choose another name", args.output.display());
     }
@@ -147,23 +164,38 @@ fn fit_and_write(args: &Args) -> Result<()> {
             e.line
         );
     }
+    let held_out = files.indices_of(&args.leave_out)?;
+    let rounding = if args.nearest_rounding { Rounding::Nearest } else { Rounding::Lattice };
+    let rejection = (args.reject_dark.is_some() || args.reject_bright.is_some())
+        .then(|| Rejection { dark: args.reject_dark.unwrap_or(0), bright: args.reject_bright.unwrap_or(255) });
+    let options = FitOptions { basis, layout, held_out, rounding, rejection };
+    let memory = args.memory.unwrap_or_else(ptm_transforms::memory::available);
+    let plan = files.plan(&options, memory)?;
+    eprintln!("ptm: {}", plan.describe());
+    let (width, height, count) = (files.width(), files.height(), files.len());
+    let headers = started.elapsed().as_secs_f64();
 
+    let started = Instant::now();
     let loading = bar(0, "decoding");
     let report_loading = |done: u64, total: u64| {
         loading.set_length(total);
         loading.set_position(done);
     };
-    let memory = args.memory.unwrap_or_else(ptm_transforms::memory::available);
-    let capture = Capture::load_within(&args.lights, memory, Some(&report_loading))?;
+    let photographs = match plan.residence {
+        Residence::InMemory => Photographs::Memory(files.decode(Some(&report_loading))?),
+        Residence::Banded { rows, keep_floats } => {
+            let dir = match &args.store_dir {
+                Some(dir) => dir.clone(),
+                None => parent_dir(&args.output),
+            };
+            Photographs::Disk(files.store(&dir, rows, keep_floats, Some(&report_loading))?)
+        }
+    };
     loading.finish_and_clear();
-    for w in capture.warnings() {
+    let decoding = started.elapsed().as_secs_f64();
+    for w in photographs.warnings() {
         eprintln!("ptm: warning: {w}");
     }
-    let held_out = capture.indices_of(&args.leave_out)?;
-    let rounding = if args.nearest_rounding { Rounding::Nearest } else { Rounding::Lattice };
-    let rejection = (args.reject_dark.is_some() || args.reject_bright.is_some())
-        .then(|| Rejection { dark: args.reject_dark.unwrap_or(0), bright: args.reject_bright.unwrap_or(255) });
-    let options = FitOptions { basis, layout, held_out, rounding, rejection };
 
     let started = Instant::now();
     let fitting = bar(0, "fitting");
@@ -171,20 +203,19 @@ fn fit_and_write(args: &Args) -> Result<()> {
         fitting.set_length(total);
         fitting.set_position(done);
     };
-    let fitted = fit(&capture, &options, Some(&report_rows))?;
+    let (fitted, report) = photographs.fit(&options, !args.no_report, Some(&report_rows))?;
     fitting.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
     for w in &fitted.warnings {
         eprintln!("ptm: warning: {w}");
     }
-    let used = capture.photos().len() - options.held_out.len();
+    let used = count - options.held_out.len();
     eprintln!(
-        "fitted {used} photographs of {} × {} ({}, {}) in {seconds:.2} s: {:.0} Mpixel·images/s; condition number {:.1}",
-        capture.width(),
-        capture.height(),
+        "fitted {used} photographs of {width} × {height} ({}, {}) in {seconds:.2} s{}: {:.0} Mpixel·images/s; condition number {:.1}",
         basis.label(),
         layout.name(),
-        (capture.pixel_count() * used) as f64 / seconds / 1e6,
+        if report.is_some() { " with the report's sums" } else { "" },
+        (width as usize * height as usize * used) as f64 / seconds / 1e6,
         fitted.condition
     );
 
@@ -195,18 +226,62 @@ fn fit_and_write(args: &Args) -> Result<()> {
             r.dark, r.bright
         );
     }
+    let started = Instant::now();
     let write_options = WriteOptions { jpeg_quality: args.quality, ..WriteOptions::default() };
     registry.save(&fitted.map, &args.output, &format, &write_options)?;
+    let writing = started.elapsed().as_secs_f64();
+    eprintln!(
+        "stages: headers {headers:.3} s, decoding{} {decoding:.3} s, fitting{} {seconds:.3} s, writing {writing:.3} s; total {:.3} s",
+        if matches!(photographs, Photographs::Disk(_)) { " into the store" } else { "" },
+        if report.is_some() { " with the report" } else { "" },
+        headers + decoding + seconds + writing
+    );
 
-    if !args.no_report {
-        let report = assess(&capture, &fitted.map, &options.held_out);
+    if let Some(report) = report {
         crate::out!("{}", report.to_text());
         if args.ceiling {
-            let ceiling = float_ceiling(&capture, &options)?;
+            let ceiling = photographs.float_ceiling(&options)?;
             print_gap(&report, &ceiling);
         }
     }
     Ok(())
+}
+
+/// The decoded photographs, in memory or in the row-band store on disk.
+enum Photographs {
+    Memory(Capture),
+    Disk(StoredCapture),
+}
+
+impl Photographs {
+    fn warnings(&self) -> &[String] {
+        match self {
+            Self::Memory(c) => c.warnings(),
+            Self::Disk(c) => c.warnings(),
+        }
+    }
+
+    /// The fit, and the quality report (its sums taken in the fit's second pass) when `report`.
+    fn fit(
+        &self,
+        options: &FitOptions,
+        report: bool,
+        progress: Option<ptm_fit::Progress<'_>>,
+    ) -> Result<(Fitted, Option<QualityReport>)> {
+        Ok(match (self, report) {
+            (Self::Memory(c), true) => fit_and_assess(c, options, progress).map(|(f, r)| (f, Some(r)))?,
+            (Self::Memory(c), false) => (fit(c, options, progress)?, None),
+            (Self::Disk(c), true) => c.fit_and_assess(options, progress).map(|(f, r)| (f, Some(r)))?,
+            (Self::Disk(c), false) => (c.fit(options, progress)?, None),
+        })
+    }
+
+    fn float_ceiling(&self, options: &FitOptions) -> Result<QualityReport> {
+        Ok(match self {
+            Self::Memory(c) => float_ceiling(c, options)?,
+            Self::Disk(c) => c.float_ceiling(options)?,
+        })
+    }
 }
 
 /// `--basis rbf|bilinear`: the PCA fit of ptm_fit::pca, written as a Relight directory.

@@ -542,14 +542,19 @@ fn ptm_fit_refuses_absurd_lights_caps_threads_and_checks_memory_first() {
     assert_eq!(output.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("--threads") && stderr.contains("256"), "{stderr}");
 
-    // A budget below what 12 photographs of 8 × 5 need is refused before decoding, naming both
-    // figures and the option.
+    // A budget below what 12 photographs of 8 × 5 need, in memory and band by band from a
+    // store on disk, is refused before decoding, naming the figures and the option.
     assert!(!out.exists());
     let output =
-        run_ptm(["fit".as_ref(), lp.as_os_str(), "-o".as_ref(), out.as_os_str(), "--memory".as_ref(), "1K".as_ref()]);
+        run_ptm(["fit".as_ref(), lp.as_os_str(), "-o".as_ref(), out.as_os_str(), "--memory".as_ref(), "500".as_ref()]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success(), "{stderr}");
-    assert!(stderr.contains("the 12 photographs of 8 × 5 need") && stderr.contains("--memory"), "{stderr}");
+    assert!(
+        stderr.contains("the 12 photographs of 8 × 5 need")
+            && stderr.contains("band by band")
+            && stderr.contains("--memory"),
+        "{stderr}"
+    );
     assert!(!out.exists());
     let needed = Capture::memory_needed(8, 5, 12);
     assert!(needed >= 12 * 8 * 5 * 3, "{needed}");

@@ -6,6 +6,7 @@ mod cli_ptm;
 mod docs;
 mod effects;
 mod fit;
+mod fit_memory;
 mod fixtures;
 mod hello_example;
 mod jpeg;

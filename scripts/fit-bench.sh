@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Times `ptm fit` end to end as a user runs it (decode + fit + write, with and without the
+# quality report), on a generated capture of JPEG photographs, and prints the command's own
+# stage figures, the wall time and the peak resident memory (/usr/bin/time -v) of every run.
+#
+#   scripts/fit-bench.sh                 # 50 photographs of 1024², 2 threads, 3 runs of each
+#   N=60 W=4000 H=3000 RUNS=1 MODES="--memory=600M ''" FORMATS=LRGB REPORTS=on scripts/fit-bench.sh
+#
+# Environment: N, W, H (the capture), THREADS (default 2), RUNS (default 3, alternating the
+# variants), FORMATS (default "LRGB RGB"), REPORTS (default "on off"), MODES (extra arguments
+# per variant, space-separated, '' for none; default ''), DIR (default /tmp/ptm-fit-bench: the
+# capture is made once per size and reused; it is never written into the repository).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+N=${N:-50}
+W=${W:-1024}
+H=${H:-$W}
+THREADS=${THREADS:-2}
+RUNS=${RUNS:-3}
+FORMATS=${FORMATS:-LRGB RGB}
+REPORTS=${REPORTS:-on off}
+MODES=${MODES:-"''"}
+DIR=${DIR:-/tmp/ptm-fit-bench}
+capture="$DIR/${N}x${W}x${H}"
+
+nice -n 10 cargo build --release -q -p ptm-cli -p ptm-fit --example make_capture
+target=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')
+ptm="$target/release/ptm"
+if [ ! -f "$capture/lights.lp" ]; then
+    "$target/release/examples/make_capture" "$capture" "$N" "$W" "$H"
+fi
+
+echo "fit-bench: $N photographs of $W × $H in $capture, $THREADS threads, $RUNS runs; $(uptime)"
+eval "modes=($MODES)"
+for run in $(seq 1 "$RUNS"); do
+    for format in $FORMATS; do
+        for report in $REPORTS; do
+            for mode in "${modes[@]}"; do
+                args=(fit "$capture/lights.lp" -o "$capture/out-$format.ptm" --format "$format" --threads "$THREADS")
+                [ "$report" = off ] && args+=(--no-report)
+                [ -n "$mode" ] && args+=("$mode")
+                log=$(mktemp)
+                /usr/bin/time -v "$ptm" "${args[@]}" >/dev/null 2>"$log"
+                wall=$(sed -n 's/.*Elapsed (wall clock) time (h:mm:ss or m:ss): //p' "$log")
+                rss=$(sed -n 's/.*Maximum resident set size (kbytes): //p' "$log")
+                stages=$(grep '^stages:' "$log" || true)
+                where=$(grep -o 'fitting in memory\|fitting band by band[^:]*' "$log" | head -1 || true)
+                printf 'run %d %-4s report %-3s %-14s wall %s, peak RSS %d MB; %s; %s\n' \
+                    "$run" "$format" "$report" "${mode:-default}" "$wall" $((rss / 1024)) "$where" "$stages"
+                rm -f "$log"
+            done
+        done
+    done
+done
+echo "fit-bench: done; $(uptime)"
