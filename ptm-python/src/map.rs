@@ -285,8 +285,7 @@ impl Map {
         let kept = self.planes.get_or_try_init(py, || -> PyResult<_> {
             let map = Arc::clone(&self.inner);
             let bytes = py.detach(|| arrays::plane_bytes(&map));
-            let kept =
-                array(py, &[self.channels() * self.terms(), map.height() as usize, map.width() as usize], bytes)?;
+            let kept = array(py, &[self.channels() * self.terms(), map.height() as usize, map.width() as usize], bytes)?;
             kept.call_method1("setflags", (false,))?;
             Ok(kept.unbind())
         })?;
