@@ -24,7 +24,8 @@ MODES=${MODES:-"''"}
 DIR=${DIR:-/tmp/ptm-fit-bench}
 capture="$DIR/${N}x${W}x${H}"
 
-nice -n 10 cargo build --release -q -p ptm-cli -p ptm-fit --example make_capture
+nice -n 10 cargo build --release -q -p ptm-cli
+nice -n 10 cargo build --release -q -p ptm-fit --example make_capture
 target=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')
 ptm="$target/release/ptm"
 if [ ! -f "$capture/lights.lp" ]; then
@@ -41,7 +42,7 @@ for run in $(seq 1 "$RUNS"); do
                 [ "$report" = off ] && args+=(--no-report)
                 [ -n "$mode" ] && args+=("$mode")
                 log=$(mktemp)
-                /usr/bin/time -v "$ptm" "${args[@]}" >/dev/null 2>"$log"
+                /usr/bin/time -v "$ptm" "${args[@]}" >/dev/null 2>"$log" || { cat "$log"; exit 1; }
                 wall=$(sed -n 's/.*Elapsed (wall clock) time (h:mm:ss or m:ss): //p' "$log")
                 rss=$(sed -n 's/.*Maximum resident set size (kbytes): //p' "$log")
                 stages=$(grep '^stages:' "$log" || true)
