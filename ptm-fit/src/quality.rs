@@ -190,7 +190,14 @@ pub(crate) fn band_squared_errors(
                 };
                 *e = squared_error(rgb, o);
             }
-            *total += errors[..len].iter().map(|&e| f64::from(e)).sum::<f64>();
+            // Eight running sums: one sum would be a chain of dependent additions.
+            let mut lanes = [0.0f64; 8];
+            for chunk in errors[..len].chunks(8) {
+                for (lane, &e) in lanes.iter_mut().zip(chunk) {
+                    *lane += f64::from(e);
+                }
+            }
+            *total += lanes.iter().sum::<f64>();
         }
     }
     squared

@@ -1,4 +1,4 @@
-//! `ptm normals FILE -o OUT.png|OUT.tif [--depth 8|16] [--convention opengl|directx]`.
+//! `ptm normals FILE -o OUT.png|OUT.tif|OUT.exr [--depth 8|16] [--convention opengl|directx]`.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -13,8 +13,8 @@ use ptm_transforms::{EffectRegistry, Frame, Params, Region, Renderer};
 pub struct Args {
     /// The file whose normals to write.
     file: PathBuf,
-    /// The image to write: `.png` (8 or 16 bits, (n + 1) / 2 per channel) or `.tif`/`.tiff`
-    /// (32-bit float, n itself in −1..1).
+    /// The image to write: `.png` (8 or 16 bits, (n + 1) / 2 per channel), or `.tif`/`.tiff` or
+    /// `.exr` (OpenEXR) as 32-bit float, n itself in −1..1.
     #[arg(short, long)]
     output: PathBuf,
     /// Bits per channel of a PNG: 8 or 16.
@@ -46,17 +46,15 @@ fn parse_convention(text: &str) -> Result<NormalConvention, String> {
 enum Kind {
     Png,
     FloatTiff,
+    FloatExr,
 }
 
 fn kind_of(path: &Path) -> Result<Kind> {
     match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
         Some("png") => Ok(Kind::Png),
         Some("tif" | "tiff") => Ok(Kind::FloatTiff),
-        Some("exr") => bail!(
-            "{}: OpenEXR is not built into ptm; write 32-bit float normals as .tif (TIFF), which the same tools read",
-            path.display()
-        ),
-        _ => bail!("{}: write the normals as .png (8 or 16 bits) or .tif (32-bit float)", path.display()),
+        Some("exr") => Ok(Kind::FloatExr),
+        _ => bail!("{}: write the normals as .png (8 or 16 bits), or .tif or .exr (32-bit float)", path.display()),
     }
 }
 
@@ -90,13 +88,11 @@ pub fn run(args: Args) -> Result<()> {
                 image::ImageFormat::Png,
             )
         }
-        (Kind::FloatTiff, _, convention) => {
+        (kind @ (Kind::FloatTiff | Kind::FloatExr), _, convention) => {
             let image = image::Rgb32FImage::from_raw(w, h, normals_f32(map.normals(), convention));
-            super::surface::save_image(
-                &args.output,
-                image.map(image::DynamicImage::ImageRgb32F),
-                image::ImageFormat::Tiff,
-            )
+            let format =
+                if matches!(kind, Kind::FloatExr) { image::ImageFormat::OpenExr } else { image::ImageFormat::Tiff };
+            super::surface::save_image(&args.output, image.map(image::DynamicImage::ImageRgb32F), format)
         }
     };
     spinner.finish_and_clear();

@@ -333,9 +333,11 @@ fn ptm_normals_and_ptm_surface_write_what_they_say() {
             assert!((f[c] - n[c]).abs() < 1e-6, "float {c}: {f:?} vs {n:?}");
         }
     }
-    // EXR is not built in: said, not half-done.
-    let out = run_ptm(["normals".as_ref(), ptm.as_os_str(), "-o".as_ref(), path("n.exr").as_os_str()]);
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("OpenEXR is not built into ptm"));
+    // OpenEXR holds the same floats as the TIFF.
+    run(&[p("normals"), &ptm, p("-o"), &path("float.exr")]);
+    let exr = image::open(path("float.exr")).unwrap().into_rgb32f();
+    assert_eq!((exr.width(), exr.height()), (float.width(), float.height()));
+    assert!(exr.as_raw().iter().zip(float.as_raw()).all(|(a, b)| a == b), "the EXR's floats differ from the TIFF's");
 
     let said = run(&[
         p("surface"),
