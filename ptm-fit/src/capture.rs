@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use image::ImageReader;
+use image::{ImageDecoder, ImageReader};
 use ptm_core::Light;
 use rayon::prelude::*;
 
@@ -146,6 +146,31 @@ fn open_image(entry: &LightEntry) -> Result<ImageReader<std::io::BufReader<std::
         .map_err(|e| image_error(entry, format!("cannot open the image named in the light file: {e}")))?
         .with_guessed_format()
         .map_err(|e| image_error(entry, format!("cannot read: {e}")))
+}
+
+/// Decodes the photograph of `entry`, which must be `width` × `height`, to 8-bit RGB in
+/// `pixels`, reusing its allocation when the file is 8-bit RGB already (most JPEGs): a fresh
+/// buffer per photograph would be paged in anew each time. Returns the photograph's light.
+pub(crate) fn decode_photo_into(
+    entry: &LightEntry,
+    width: u32,
+    height: u32,
+    pixels: &mut Vec<u8>,
+) -> Result<Light, FitError> {
+    let decoder =
+        open_image(entry)?.into_decoder().map_err(|e| image_error(entry, format!("cannot decode the image: {e}")))?;
+    if decoder.color_type() != image::ColorType::Rgb8 {
+        let photo = decode_photo(entry, width, height)?;
+        *pixels = photo.pixels;
+        return Ok(photo.light);
+    }
+    if decoder.dimensions() != (width, height) {
+        return Err(image_error(entry, "the decoded size differs from the header's".into()));
+    }
+    pixels.resize(width as usize * height as usize * 3, 0);
+    decoder.read_image(pixels).map_err(|e| image_error(entry, format!("cannot decode the image: {e}")))?;
+    let [x, y, z] = entry.direction.map(|v| v as f32);
+    Ok(Light::from_direction(x, y, z))
 }
 
 /// Decodes the photograph of `entry`, which must be `width` × `height`, to 8-bit RGB.

@@ -5,7 +5,7 @@
 //! the process is killed). It holds the image in bands of `rows` rows; band b holds the rows of
 //! photograph 0, then of photograph 1, and so on, so one band of every photograph is one
 //! contiguous read. Decoding writes each photograph's rows band by band at their offsets
-//! (photographs decoded in parallel, one per thread); the fit reads the bands in order, the next
+//! (photographs decoded in parallel, one per thread, each thread into one reused buffer); the fit reads the bands in order, the next
 //! one on a reader thread while the threads fit the current one, so two band buffers are alive
 //! at a time.
 //!
@@ -21,7 +21,7 @@ use std::sync::mpsc;
 use ptm_core::{Layout, Light};
 use rayon::prelude::*;
 
-use crate::capture::{decode_photo, indices_of};
+use crate::capture::{decode_photo_into, indices_of};
 use crate::error::gigabytes;
 use crate::fit::{EachBand, Rows, band_rows, fit_rows};
 use crate::quality::float_ceiling_rows;
@@ -194,14 +194,14 @@ impl CaptureFiles {
             .entries
             .par_iter()
             .enumerate()
-            .map(|(k, entry)| {
-                let photo = decode_photo(entry, width, height)?;
-                store.write_photo(k, &photo.pixels)?;
+            .map_init(Vec::new, |pixels, (k, entry)| {
+                let light = decode_photo_into(entry, width, height, pixels)?;
+                store.write_photo(k, pixels)?;
                 let n = done.fetch_add(1, Ordering::Relaxed) + 1;
                 if let Some(p) = progress {
                     p(n, total);
                 }
-                Ok(photo.light)
+                Ok(light)
             })
             .collect::<Result<Vec<_>, FitError>>()?;
         Ok(StoredCapture {
