@@ -175,12 +175,7 @@ fn encode_pca(
         scale.push(a.mul);
         bias.push(if a.mul != 0.0 { -a.add / (255.0 * a.mul) } else { 0.0 });
     }
-    let (kind, lights, sigma, resolution) = match sampled.interpolation() {
-        Interpolation::Bilinear { resolution } => ("bilinear", None, None, Some(resolution)),
-        Interpolation::Gaussian { sigma } => ("rbf", Some(sampled.lights().concat()), Some(sigma), None),
-        // OpenLIME's adaptive blend ignores sigma; Relight needs one: a width near the lights' spacing.
-        Interpolation::Adaptive => ("rbf", Some(sampled.lights().concat()), Some(0.125), None),
-    };
+    let (kind, lights, sigma, resolution) = interpolation_fields(sampled);
     let info = RelightInfo {
         width: map.width(),
         height: map.height(),
@@ -286,11 +281,7 @@ fn encode_materials(
         }
         records.push(Material { range: Some(range), scale, bias });
     }
-    let (kind, lights, sigma, resolution) = match sampled.interpolation() {
-        Interpolation::Bilinear { resolution } => ("bilinear", None, None, Some(resolution)),
-        Interpolation::Gaussian { sigma } => ("rbf", Some(sampled.lights().concat()), Some(sigma), None),
-        Interpolation::Adaptive => ("rbf", Some(sampled.lights().concat()), Some(0.125), None),
-    };
+    let (kind, lights, sigma, resolution) = interpolation_fields(sampled);
     let info = RelightInfo {
         width: map.width(),
         height: map.height(),
@@ -543,5 +534,16 @@ mod tests {
             .count();
         assert_eq!(leftovers, 0, "no temporary directory is left behind");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+/// The `type`, `lights`, `sigma` and `resolution` of info.json for a sampled basis.
+#[allow(clippy::type_complexity)]
+fn interpolation_fields(sampled: &SampledBasis) -> (&'static str, Option<Vec<f32>>, Option<f32>, Option<u32>) {
+    match sampled.interpolation() {
+        Interpolation::Bilinear { resolution } => ("bilinear", None, None, Some(resolution)),
+        Interpolation::Gaussian { sigma } => ("rbf", Some(sampled.lights().concat()), Some(sigma), None),
+        // OpenLIME's adaptive blend ignores sigma; Relight needs one: a width near the lights' spacing.
+        Interpolation::Adaptive => ("rbf", Some(sampled.lights().concat()), Some(0.125), None),
     }
 }
