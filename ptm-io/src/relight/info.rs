@@ -68,6 +68,33 @@ fn default_format() -> String {
 }
 
 impl RelightInfo {
+    /// The `info.json` of `nplanes` JPEG coefficient planes of a `width` × `height` map, as our
+    /// writers write it: the fields every basis sets, the sampled bases' light fields unset.
+    pub(crate) fn for_planes(
+        (width, height): (u32, u32),
+        (kind, colorspace): (&str, &str),
+        nplanes: usize,
+        quality: u8,
+        materials: Vec<Material>,
+    ) -> Self {
+        Self {
+            width,
+            height,
+            format: "jpg".into(),
+            kind: kind.into(),
+            colorspace: colorspace.into(),
+            nplanes: Some(nplanes),
+            yccplanes: None,
+            lights: None,
+            sigma: None,
+            resolution: None,
+            basis: None,
+            quality: Some(u32::from(quality)),
+            materials,
+            pixel_size_in_mm: None,
+        }
+    }
+
     /// Parses `info.json`; the error says the line and column.
     pub fn parse(bytes: &[u8]) -> Result<Self, String> {
         serde_json::from_slice(bytes).map_err(|e| format!("info.json line {}, column {}: {e}", e.line(), e.column()))

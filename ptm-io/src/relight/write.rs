@@ -63,22 +63,15 @@ pub fn encode(map: &ReflectanceMap, options: &WriteOptions) -> Result<Vec<(Strin
         Basis::Sh { .. } => "sh",
         _ => "hsh",
     };
-    let info = RelightInfo {
-        width,
-        height,
-        format: "jpg".into(),
-        kind: kind.into(),
-        colorspace: if write_layout == Layout::Rgb { "rgb" } else { "lrgb" }.into(),
-        nplanes: Some(planes.len()),
-        yccplanes: None,
-        lights: None,
-        sigma: None,
-        resolution: None,
-        basis: None,
-        quality: Some(u32::from(options.jpeg_quality)),
-        materials: vec![Material { range: None, scale, bias }],
-        pixel_size_in_mm: None,
-    };
+    let colorspace = if write_layout == Layout::Rgb { "rgb" } else { "lrgb" };
+    let material = Material { range: None, scale, bias };
+    let info = RelightInfo::for_planes(
+        (width, height),
+        (kind, colorspace),
+        planes.len(),
+        options.jpeg_quality,
+        vec![material],
+    );
     finish(info, &planes, n, options)
 }
 
@@ -175,23 +168,8 @@ fn encode_pca(
         scale.push(a.mul);
         bias.push(if a.mul != 0.0 { -a.add / (255.0 * a.mul) } else { 0.0 });
     }
-    let (kind, lights, sigma, resolution) = interpolation_fields(sampled);
-    let info = RelightInfo {
-        width: map.width(),
-        height: map.height(),
-        format: "jpg".into(),
-        kind: kind.into(),
-        colorspace: "mrgb".into(),
-        nplanes: Some(terms - 1),
-        yccplanes: None,
-        lights,
-        sigma,
-        resolution,
-        basis: Some(basis.clone()),
-        quality: Some(u32::from(options.jpeg_quality)),
-        materials: vec![Material { range: Some(range), scale, bias }],
-        pixel_size_in_mm: None,
-    };
+    let material = Material { range: Some(range), scale, bias };
+    let info = sampled_info(map, sampled, terms - 1, options.jpeg_quality, vec![material], basis.clone());
     let mut files = finish(info, &planes, map.pixel_count(), options)?;
     files.insert(files.len() - 1, ("materials.bin".to_owned(), basis));
     Ok(files)
@@ -281,23 +259,7 @@ fn encode_materials(
         }
         records.push(Material { range: Some(range), scale, bias });
     }
-    let (kind, lights, sigma, resolution) = interpolation_fields(sampled);
-    let info = RelightInfo {
-        width: map.width(),
-        height: map.height(),
-        format: "jpg".into(),
-        kind: kind.into(),
-        colorspace: "mrgb".into(),
-        nplanes: Some(np),
-        yccplanes: None,
-        lights,
-        sigma,
-        resolution,
-        basis: Some(basis.clone()),
-        quality: Some(u32::from(options.jpeg_quality)),
-        materials: records,
-        pixel_size_in_mm: None,
-    };
+    let info = sampled_info(map, sampled, np, options.jpeg_quality, records, basis.clone());
     let mut files = finish(info, &planes, n, options)?;
     let mut png = Vec::new();
     image::codecs::png::PngEncoder::new(&mut png)
@@ -381,22 +343,9 @@ pub fn encode_ycc(map: &ReflectanceMap, options: &WriteOptions) -> Result<Vec<(S
         bias.push(-lo / (255.0 * step));
         planes.push(Cow::Owned(v.iter().map(|x| ((x - lo) / step).round().clamp(0.0, 255.0) as u8).collect()));
     }
-    let info = RelightInfo {
-        width: map.width(),
-        height: map.height(),
-        format: "jpg".into(),
-        kind: kind.into(),
-        colorspace: "ycc".into(),
-        nplanes: Some(planes.len()),
-        yccplanes: None,
-        lights: None,
-        sigma: None,
-        resolution: None,
-        basis: None,
-        quality: Some(u32::from(options.jpeg_quality)),
-        materials: vec![Material { range: None, scale, bias }],
-        pixel_size_in_mm: None,
-    };
+    let material = Material { range: None, scale, bias };
+    let size = (map.width(), map.height());
+    let info = RelightInfo::for_planes(size, (kind, "ycc"), planes.len(), options.jpeg_quality, vec![material]);
     finish(info, &planes, n, options)
 }
 
@@ -537,13 +486,29 @@ mod tests {
     }
 }
 
-/// The `type`, `lights`, `sigma` and `resolution` of info.json for a sampled basis.
-#[allow(clippy::type_complexity)]
-fn interpolation_fields(sampled: &SampledBasis) -> (&'static str, Option<Vec<f32>>, Option<f32>, Option<u32>) {
-    match sampled.interpolation() {
+/// The `info.json` of a sampled (PCA) basis written in `mrgb`: its `type` and light fields from
+/// the interpolation, and `materials.bin`'s basis rows.
+fn sampled_info(
+    map: &ReflectanceMap,
+    sampled: &SampledBasis,
+    nplanes: usize,
+    quality: u8,
+    materials: Vec<Material>,
+    basis: Vec<u8>,
+) -> RelightInfo {
+    let lights = Some(sampled.lights().concat());
+    let (kind, lights, sigma, resolution) = match sampled.interpolation() {
         Interpolation::Bilinear { resolution } => ("bilinear", None, None, Some(resolution)),
-        Interpolation::Gaussian { sigma } => ("rbf", Some(sampled.lights().concat()), Some(sigma), None),
+        Interpolation::Gaussian { sigma } => ("rbf", lights, Some(sigma), None),
         // OpenLIME's adaptive blend ignores sigma; Relight needs one: a width near the lights' spacing.
-        Interpolation::Adaptive => ("rbf", Some(sampled.lights().concat()), Some(0.125), None),
+        Interpolation::Adaptive => ("rbf", lights, Some(0.125), None),
+    };
+    let size = (map.width(), map.height());
+    RelightInfo {
+        lights,
+        sigma,
+        resolution,
+        basis: Some(basis),
+        ..RelightInfo::for_planes(size, (kind, "mrgb"), nplanes, quality, materials)
     }
 }
