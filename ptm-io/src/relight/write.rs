@@ -454,6 +454,33 @@ pub(crate) fn replace_directory(path: &Path, files: &[(String, Vec<u8>)]) -> Res
     Ok(())
 }
 
+/// The `info.json` of a sampled (PCA) basis written in `mrgb`: its `type` and light fields from
+/// the interpolation, and `materials.bin`'s basis rows.
+fn sampled_info(
+    map: &ReflectanceMap,
+    sampled: &SampledBasis,
+    nplanes: usize,
+    quality: u8,
+    materials: Vec<Material>,
+    basis: Vec<u8>,
+) -> RelightInfo {
+    let lights = Some(sampled.lights().concat());
+    let (kind, lights, sigma, resolution) = match sampled.interpolation() {
+        Interpolation::Bilinear { resolution } => ("bilinear", None, None, Some(resolution)),
+        Interpolation::Gaussian { sigma } => ("rbf", lights, Some(sigma), None),
+        // OpenLIME's adaptive blend ignores sigma; Relight needs one: a width near the lights' spacing.
+        Interpolation::Adaptive => ("rbf", lights, Some(0.125), None),
+    };
+    let size = (map.width(), map.height());
+    RelightInfo {
+        lights,
+        sigma,
+        resolution,
+        basis: Some(basis),
+        ..RelightInfo::for_planes(size, (kind, "mrgb"), nplanes, quality, materials)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -483,32 +510,5 @@ mod tests {
             .count();
         assert_eq!(leftovers, 0, "no temporary directory is left behind");
         std::fs::remove_dir_all(&dir).unwrap();
-    }
-}
-
-/// The `info.json` of a sampled (PCA) basis written in `mrgb`: its `type` and light fields from
-/// the interpolation, and `materials.bin`'s basis rows.
-fn sampled_info(
-    map: &ReflectanceMap,
-    sampled: &SampledBasis,
-    nplanes: usize,
-    quality: u8,
-    materials: Vec<Material>,
-    basis: Vec<u8>,
-) -> RelightInfo {
-    let lights = Some(sampled.lights().concat());
-    let (kind, lights, sigma, resolution) = match sampled.interpolation() {
-        Interpolation::Bilinear { resolution } => ("bilinear", None, None, Some(resolution)),
-        Interpolation::Gaussian { sigma } => ("rbf", lights, Some(sigma), None),
-        // OpenLIME's adaptive blend ignores sigma; Relight needs one: a width near the lights' spacing.
-        Interpolation::Adaptive => ("rbf", lights, Some(0.125), None),
-    };
-    let size = (map.width(), map.height());
-    RelightInfo {
-        lights,
-        sigma,
-        resolution,
-        basis: Some(basis),
-        ..RelightInfo::for_planes(size, (kind, "mrgb"), nplanes, quality, materials)
     }
 }
