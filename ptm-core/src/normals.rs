@@ -10,10 +10,11 @@
 //! (docs/formats.md §3.3).
 //!
 //! [`NormalMap::compute`] solves blocks of 64 pixels with every step a plain loop over the
-//! block, so that it runs as vector code (eight lanes with AVX2): for PTM the interior maximum
-//! as selects in single precision (the reference's operations in its order), then the pixels
-//! that need the circle (packed together when they are few) by the same 32 samples and a fixed
-//! number of Halley steps instead of the golden section; for HSH the photometric stereo folded
+//! block, so that it runs as vector code (eight lanes with AVX2) with no branch per pixel: for
+//! PTM the interior maximum as selects in single precision (the reference's operations in its
+//! order), then, in blocks where any pixel needs it, the circle maximum of every pixel by the
+//! secular equation of the trust-region subproblem ([`circle_point`]: a fixed number of Newton
+//! steps that find the global maximum without sampling); for HSH the photometric stereo folded
 //! into three multiply-adds per coefficient byte. Bands of blocks run in parallel.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -56,7 +57,9 @@ impl NormalMap {
     /// Computes the normals of a map: in bands of pixels (in parallel with the `parallel`
     /// feature), each band in blocks whose loops are vector code (AVX2 when the processor has
     /// it). The results agree with [`NormalMap::compute_reference`] within 0.5° on every pixel
-    /// (tested on real files, generated maps and random bytes).
+    /// (tested on real files, generated maps and random bytes) but those where a channel's
+    /// circle maximum is a tie, or where the reference's 32 samples lead it to the lower of two
+    /// maxima and this solver finds the higher (about 1 pixel in 2000 of random bytes).
     pub fn compute(map: &ReflectanceMap) -> Self {
         let never = AtomicBool::new(false);
         Self::compute_with(map, &|_| {}, &never).expect("a computation nobody cancels finishes")
@@ -253,13 +256,6 @@ const BLOCK: usize = 64;
 /// nothing, small enough that two cores share a 4096² map evenly.
 const BAND: usize = BLOCK * 1024;
 
-/// The circle is sampled at this many angles before the refinement, as the reference does, so
-/// that both pick the same one of two maxima.
-const CIRCLE_SAMPLES: usize = 32;
-
-/// Halley steps after the coarse sampling (each uses f′, f″ and f‴: cubic convergence).
-const HALLEY_STEPS: usize = 3;
-
 /// The per-map constants of the block solver: per-channel byte → value maps, and for HSH the
 /// photometric-stereo matrices.
 struct BlockSolver<'a> {
@@ -278,28 +274,6 @@ struct Photometric {
     folded: Vec<Vec<[f64; 3]>>,
     /// The normal's part that no byte changes (the byte → value maps' offsets).
     constant: [f64; 3],
-}
-
-/// The sample angles of the circle: cos, sin and their double-angle values.
-struct CircleTable {
-    cos: [f32; CIRCLE_SAMPLES],
-    sin: [f32; CIRCLE_SAMPLES],
-    cos2: [f32; CIRCLE_SAMPLES / 2],
-    sin2: [f32; CIRCLE_SAMPLES / 2],
-}
-
-fn circle_table() -> &'static CircleTable {
-    static TABLE: std::sync::OnceLock<CircleTable> = std::sync::OnceLock::new();
-    TABLE.get_or_init(|| {
-        let step = std::f64::consts::TAU / CIRCLE_SAMPLES as f64;
-        let angle = |k: usize| k as f64 * step;
-        CircleTable {
-            cos: std::array::from_fn(|k| angle(k).cos() as f32),
-            sin: std::array::from_fn(|k| angle(k).sin() as f32),
-            cos2: std::array::from_fn(|k| (2.0 * angle(k)).cos() as f32),
-            sin2: std::array::from_fn(|k| (2.0 * angle(k)).sin() as f32),
-        }
-    })
 }
 
 /// One block's working set. Structure of arrays: `a[k][i]` is coefficient k of pixel i. PTM
@@ -518,156 +492,109 @@ fn interior(block: &mut Block, len: usize) {
     }
 }
 
-/// Flagged pixels beyond this many in a block are solved in place rather than packed: on maps
-/// where most pixels have no interior maximum (random bytes, saddles) gathering them costs more
-/// than solving the few others for nothing.
-const PACK_BELOW: usize = BLOCK / 2;
-
-/// The circle maximum of the flagged pixels of the block, into `block.n`.
+/// The circle maximum of the block's flagged pixels, into `block.n`: every pixel of the block
+/// is solved (the same operations for all, no branch per pixel) when any is flagged, and the
+/// flagged ones take the result.
 #[inline(always)]
 fn circle(block: &mut Block, len: usize) {
-    let mut index = [0usize; BLOCK];
-    let mut m = 0;
-    for (i, &c) in block.on_circle[..len].iter().enumerate() {
-        index[m] = i;
-        m += usize::from(c);
-    }
-    if m == 0 {
+    if !block.on_circle[..len].iter().any(|&c| c) {
         return;
     }
-    // f(θ) = a0 cos²θ + a1 sin²θ + a2 cosθ sinθ + a3 cosθ + a4 sinθ
-    //      = const + b cos2θ + c sin2θ + d cosθ + e sinθ.
-    let mut q = [[0.0f32; BLOCK]; 4];
-    let mut u = [0.0f32; BLOCK];
-    let mut v = [0.0f32; BLOCK];
     let [a0, a1, a2, a3, a4] = &block.a;
-    if m < PACK_BELOW {
-        for (j, &i) in index[..m].iter().enumerate() {
-            q[0][j] = 0.5 * (a0[i] - a1[i]);
-            q[1][j] = 0.5 * a2[i];
-            q[2][j] = a3[i];
-            q[3][j] = a4[i];
-        }
-        circle_maxima(&q, m, &mut u, &mut v);
-        let [nx, ny, nz] = &mut block.n;
-        for (j, &i) in index[..m].iter().enumerate() {
-            // (u, v) is a unit vector: lw is 0 up to rounding, as in the reference.
-            [nx[i], ny[i], nz[i]] = [u[j], v[j], (1.0 - u[j] * u[j] - v[j] * v[j]).max(0.0).sqrt()];
-        }
-    } else {
-        for i in 0..len {
-            q[0][i] = 0.5 * (a0[i] - a1[i]);
-            q[1][i] = 0.5 * a2[i];
-            q[2][i] = a3[i];
-            q[3][i] = a4[i];
-        }
-        circle_maxima(&q, len, &mut u, &mut v);
-        let [nx, ny, nz] = &mut block.n;
-        let flagged = &block.on_circle[..len];
-        for i in 0..len {
-            let w = (1.0 - u[i] * u[i] - v[i] * v[i]).max(0.0).sqrt();
-            if flagged[i] {
-                [nx[i], ny[i], nz[i]] = [u[i], v[i], w];
-            }
+    let [nx, ny, nz] = &mut block.n;
+    for i in 0..len {
+        let (u, v) = circle_point([a0[i], a1[i], a2[i], a3[i], a4[i]]);
+        // On the circle lw is 0 (the reference's is 0 up to its rounding, 10⁻⁸): not √(1 − u² −
+        // v²) of single-precision u and v, whose 3 · 10⁻⁴ would tilt an RGB pixel whose three
+        // channel normals nearly cancel.
+        if block.on_circle[i] {
+            [nx[i], ny[i], nz[i]] = [u, v, 0.0];
         }
     }
 }
 
-/// The maximum on the unit circle of b cos2θ + c sin2θ + d cosθ + e sinθ for `m` pixels
-/// (`q = [b, c, d, e]`), as the unit vector (u, v): the best of [`CIRCLE_SAMPLES`] angles,
-/// refined by [`HALLEY_STEPS`] Halley steps kept within one sample step of it.
+/// Newton steps on the secular equation (below): enough to put the point in the right lobe and
+/// near its top; measured on 2 · 10⁶ random coefficient sets, the worst angle to the reference
+/// after them and [`POLISH_STEPS`] is 0.23°.
+const SECULAR_STEPS: usize = 3;
+
+/// Newton steps on f′(θ) = 0 from the secular equation's point (quadratic convergence).
+const POLISH_STEPS: usize = 2;
+
+/// The point (u, v) of the unit circle where the biquadratic of `a` (a5 only lifts it) is
+/// highest, by the same operations for every pixel.
+///
+/// On the circle f = xᵀAx + g·x with A = [[a0, a2/2], [a2/2, a1]] and g = (a3, a4). At a
+/// stationary point 2Ax + g = 2μx, and the global maximum is the one with μ ≥ λ1, the larger
+/// eigenvalue of A (the trust-region subproblem's characterisation): no sampling has to guess
+/// which of two maxima is higher. In A's eigenvectors e1, e2 (λ1 − λ2 = δ ≥ 0) with
+/// γ = (g·e1, g·e2)/2 and r = μ − λ1 ≥ 0, the point is x1 = γ1/r, x2 = γ2/(r + δ), and r solves
+/// the secular equation γ1²/r² + γ2²/(r + δ)² = 1. Newton's method on 1/|x(r)| − 1 (nearly
+/// linear and concave in r) from the lower bound max(|γ1|, |γ| − δ) climbs to the root without
+/// overshooting. Where γ1 ≈ 0 (the "hard case": two mirror-image maxima and r → 0), x1 comes
+/// from |x| = 1 instead, with γ1's sign; that is also the better-conditioned choice whenever
+/// x1² δ > r. Then [`POLISH_STEPS`] Newton steps on f′(θ) with the rotation to first order and
+/// the vector normalised.
 #[inline(always)]
-fn circle_maxima(q: &[[f32; BLOCK]; 4], m: usize, u_out: &mut [f32; BLOCK], v_out: &mut [f32; BLOCK]) {
-    let t = circle_table();
-    let [b, c, d, e] = q;
-    let (b, c, d, e) = (&b[..m], &c[..m], &d[..m], &e[..m]);
-    let quarter = CIRCLE_SAMPLES / 4;
-    let step = std::f32::consts::TAU / CIRCLE_SAMPLES as f32;
-    let mut best_k = [0u32; BLOCK];
-    let best_k = &mut best_k[..m];
-    // Four samples at a time: θ, θ + π/2, θ + π, θ + 3π/2 share the even part p (negated at
-    // θ + π/2) and pair up the odd parts o and o' (negated at θ + π), so one quarter of the
-    // products covers the circle.
-    //
-    // The best sample without a compare and two selects per sample: the function has no
-    // constant term, so the mean of the 32 samples is 0 and the best is ≥ 0; the bits of a
-    // float ≥ 0 order as the float does when read as an integer (and every negative float reads
-    // as a negative integer, below them). The sample's index replaces the low five bits, so one
-    // integer maximum keeps both the value and where it is. Values within 32 units in the last
-    // place of the best (2·10⁻⁶ of the function's range, which bounds its values) compare as
-    // equal and the higher index wins: a neighbouring sample, from which the refinement reaches
-    // the same maximum, or a tie by the tests' rule (within 10⁻⁵ of the range).
-    const INDEX_BITS: i32 = (CIRCLE_SAMPLES - 1) as i32;
-    for j in 0..m {
-        let (b, c, d, e) = (b[j], c[j], d[j], e[j]);
-        let mut best = i32::MIN;
-        for k in 0..quarter {
-            let (c2, s2, ck, sk) = (t.cos2[k], t.sin2[k], t.cos[k], t.sin[k]);
-            let p = b * c2 + c * s2;
-            let o = d * ck + e * sk;
-            let o2 = e * ck - d * sk;
-            let at = [k, k + quarter, k + 2 * quarter, k + 3 * quarter].map(|k| k as i32);
-            for (f, at) in [p + o, o2 - p, p - o, -p - o2].into_iter().zip(at) {
-                best = best.max((f.to_bits() as i32 & !INDEX_BITS) | at);
-            }
-        }
-        best_k[j] = (best & INDEX_BITS) as u32;
+fn circle_point([a0, a1, a2, a3, a4]: [f32; 5]) -> (f32, f32) {
+    let dd = 0.5 * (a0 - a1);
+    let h = 0.5 * a2;
+    let s = (dd * dd + h * h).sqrt();
+    let delta = 2.0 * s;
+    // e1 from whichever row of A − λ1 I is the larger (λ1 = (a0 + a1)/2 + s), then normalised;
+    // A = λ I (s = 0) has every direction as eigenvector.
+    let (ex, ey) = if dd >= 0.0 { (s + dd, h) } else { (h, s - dd) };
+    let e2 = ex * ex + ey * ey;
+    let inv = 1.0 / e2.sqrt();
+    let (ex, ey) = if e2 > 1e-30 { (ex * inv, ey * inv) } else { (1.0, 0.0) };
+    let g1 = 0.5 * (a3 * ex + a4 * ey);
+    let g2 = 0.5 * (a4 * ex - a3 * ey);
+    let (p1, p2) = (g1 * g1, g2 * g2);
+    // r ≥ |γ1| (x1² ≤ 1) and r + δ ≥ |γ| (x1² + x2² ≥ |γ|²/(r + δ)²); the floor keeps the
+    // reciprocals finite. Then γ1²/r² ≤ 1 and γ2²/(r + δ)² ≤ 1 at every iterate.
+    let lo = g1.abs().max((p1 + p2).sqrt() - delta).max(1e-18);
+    let mut r = lo;
+    for _ in 0..SECULAR_STEPS {
+        // 1/r and 1/(r + δ) from one division.
+        let q = 1.0 / (r * (r + delta));
+        let (i1, i2) = ((r + delta) * q, r * q);
+        let (t1, t2) = (p1 * i1 * i1, p2 * i2 * i2);
+        // S = |x|², S′ = −2T; the Newton step on S^(−1/2) − 1 is S (√S − 1) / T.
+        let sum = t1 + t2;
+        let t = t1 * i1 + t2 * i2;
+        let next = r + sum * (sum.sqrt() - 1.0) / t;
+        // T = 0 only for g = 0, where r stays at the floor.
+        r = if t > 0.0 { next.max(lo) } else { r };
     }
-    let (u_out, v_out) = (&mut u_out[..m], &mut v_out[..m]);
-    for j in 0..m {
-        let k = best_k[j] as usize % CIRCLE_SAMPLES;
-        u_out[j] = t.cos[k];
-        v_out[j] = t.sin[k];
+    let q = 1.0 / (r * (r + delta));
+    let x2 = g2 * r * q;
+    let x1_secular = g1 * (r + delta) * q;
+    let c2 = (1.0 - x2 * x2).max(0.0);
+    let x1 = if c2 * delta > r { c2.sqrt().copysign(g1) } else { x1_secular };
+    let (u, v) = (x1 * ex - x2 * ey, x1 * ey + x2 * ex);
+    // Only A = λ I with g = 0 leaves (0, 0): f is constant on the circle and e1 will do.
+    let (mut u, mut v) = unit_or(u, v, (ex, ey));
+    let (b, c, d, e) = (dd, h, a3, a4);
+    for _ in 0..POLISH_STEPS {
+        // f(θ) = b cos2θ + c sin2θ + d cosθ + e sinθ + const,
+        // f′ = 2 (c cos2θ − b sin2θ) + e cosθ − d sinθ, f″ = −4 (b cos2θ + c sin2θ) − (d cosθ + e sinθ).
+        let (cos2, sin2) = (u * u - v * v, 2.0 * u * v);
+        let d1 = 2.0 * (c * cos2 - b * sin2) + e * u - d * v;
+        let d2 = -4.0 * (b * cos2 + c * sin2) - (d * u + e * v);
+        // No step where f is not concave (the point is not near a maximum's top there), and
+        // none long enough to leave the lobe where f″ is nearly 0.
+        let step = if d2 < 0.0 { (-d1 / d2).clamp(-0.25, 0.25) } else { 0.0 };
+        (u, v) = unit_or(u - step * v, v + step * u, (u, v));
     }
-    // Halley's method on the offset s from the best sample (cubic convergence), with cos s and
-    // sin s by their Taylor series (|s| ≤ one step, 0.2 rad: error below 1e-8), s kept within
-    // one step of the sample. With A = 2 (c cos2θ − b sin2θ), B = e cosθ − d sinθ,
-    // P = b cos2θ + c sin2θ and Q = d cosθ + e sinθ: f′ = A + B, f″ = −4P − Q, f‴ = −4A − B.
-    for j in 0..m {
-        let (u0, v0) = (u_out[j], v_out[j]);
-        let (b, c, d, e) = (b[j], c[j], d[j], e[j]);
-        let mut s = 0.0f32;
-        let (mut u, mut v) = (u0, v0);
-        for i in 0..HALLEY_STEPS {
-            if i > 0 {
-                (u, v) = rotated(u0, v0, s);
-            }
-            let (c2, s2) = (u * u - v * v, 2.0 * u * v);
-            let big_a = 2.0 * (c * c2 - b * s2);
-            let big_b = e * u - d * v;
-            let big_p = b * c2 + c * s2;
-            let big_q = d * u + e * v;
-            let d1 = big_a + big_b;
-            let d2 = -4.0 * big_p - big_q;
-            let d3 = -4.0 * big_a - big_b;
-            // Halley: −2 f′ f″ / (2 f″² − f′ f‴); Newton's −f′ / f″ where that would more than
-            // double Newton's step. One division either way.
-            let halley_den = 2.0 * d2 * d2 - d1 * d3;
-            let halley = halley_den >= d2 * d2;
-            let (num, den) = if halley { (-2.0 * d1 * d2, halley_den) } else { (-d1, d2) };
-            // Where the function is not concave, move one quarter step uphill instead.
-            let uphill = if d1 >= 0.0 { 0.25 * step } else { -0.25 * step };
-            let delta = if d2 < -1e-6 { num / den } else { uphill };
-            s = (s + delta).clamp(-step, step);
-        }
-        (u, v) = rotated(u0, v0, s);
-        // Never worse than the best sample.
-        let value = |u: f32, v: f32| b * (u * u - v * v) + c * 2.0 * u * v + d * u + e * v;
-        let inv = 1.0 / (u * u + v * v).sqrt();
-        let better = value(u, v) >= value(u0, v0);
-        u_out[j] = if better { u * inv } else { u0 };
-        v_out[j] = if better { v * inv } else { v0 };
-    }
+    (u, v)
 }
 
-/// (u0, v0) turned by the angle s (|s| ≤ one sample step), with cos s and sin s by their
-/// Taylor series.
+/// (u, v) / |(u, v)|, or `fallback` where that is not finite.
 #[inline(always)]
-fn rotated(u0: f32, v0: f32, s: f32) -> (f32, f32) {
-    let s2 = s * s;
-    let cs = 1.0 - s2 * (0.5 - s2 * (1.0 / 24.0 - s2 * (1.0 / 720.0)));
-    let sn = s * (1.0 - s2 * (1.0 / 6.0 - s2 * (1.0 / 120.0 - s2 * (1.0 / 5040.0))));
-    (u0 * cs - v0 * sn, v0 * cs + u0 * sn)
+fn unit_or(u: f32, v: f32, fallback: (f32, f32)) -> (f32, f32) {
+    let l2 = u * u + v * v;
+    let inv = 1.0 / l2.sqrt();
+    if l2 > 1e-30 && inv.is_finite() { (u * inv, v * inv) } else { fallback }
 }
 
 /// [`normalise`] in single precision with one division.
@@ -890,57 +817,102 @@ mod tests {
         }
     }
 
-    /// Whether the reference's choice between two circle maxima is decided by rounding: two
-    /// of its 32 samples at least two steps apart (so around different maxima) within 1e-5 of
-    /// the function's range. Either answer is then right, and they may differ by any angle.
-    fn circle_tie(a: &[f64; 6]) -> bool {
-        let a = a.map(|v| v / 255.0);
-        let f: Vec<f64> = (0..32)
+    /// The circle function of `a` (on the reference's scale) at 36 000 angles, and its range.
+    fn circle_scan(a: &[f64; 6]) -> (Vec<f64>, f64) {
+        let scan: Vec<f64> = (0..36_000)
             .map(|k| {
-                let (v, u) = (f64::from(k) * std::f64::consts::TAU / 32.0).sin_cos();
+                let (v, u) = (f64::from(k) / 36_000.0 * std::f64::consts::TAU).sin_cos();
                 a[0] * u * u + a[1] * v * v + a[2] * u * v + a[3] * u + a[4] * v
             })
             .collect();
-        let (lo, hi) = f.iter().fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
-        let best = (0..32).max_by(|&i, &j| f[i].total_cmp(&f[j])).unwrap_or(0);
-        (0..32).any(|k| {
-            let d = (k + 32 - best) % 32;
-            (2..=30).contains(&d) && f[best] - f[k] <= 1e-5 * (hi - lo)
-        })
+        let (lo, hi) = scan.iter().fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+        (scan, hi - lo)
+    }
+
+    /// Whether the choice between two circle maxima is decided by rounding: the function has
+    /// two maxima on the circle within 10⁻⁵ of its range of each other. Either answer is then
+    /// right, and they may differ by any angle.
+    fn circle_tie(a: &[f64; 6]) -> bool {
+        let (f, range) = circle_scan(&a.map(|v| v / 255.0));
+        let n = f.len();
+        let mut maxima: Vec<f64> =
+            (0..n).filter(|&k| f[k] >= f[(k + n - 1) % n] && f[k] > f[(k + 1) % n]).map(|k| f[k]).collect();
+        maxima.sort_by(|x, y| y.total_cmp(x));
+        maxima.len() >= 2 && maxima[0] - maxima[1] <= 1e-5 * range
+    }
+
+    /// The value of the circle function of `a` (on the reference's scale) at (u, v) less the
+    /// highest of the scan, in units of the function's range: 0 at the circle's maximum.
+    fn below_circle_maximum(a: &[f64; 6], u: f64, v: f64) -> f64 {
+        let a = a.map(|v| v / 255.0);
+        let (f, range) = circle_scan(&a);
+        let best = f.iter().copied().fold(f64::MIN, f64::max);
+        (a[0] * u * u + a[1] * v * v + a[2] * u * v + a[3] * u + a[4] * v - best) / range
+    }
+
+    /// Whether the reference's circle maximum of `a` is not the highest point of the circle: its
+    /// 32 samples put it on the lower of two maxima (samples that tie exactly, as f(π/2) and
+    /// f(3π/2) do when a4 = 0, go to the later one). The scan finds a point higher by more
+    /// than 10⁻⁵ of the function's range.
+    fn reference_misses(a: &[f64; 6]) -> bool {
+        let (v, u) = circle_maximum(&a.map(|v| v / 255.0)).sin_cos();
+        below_circle_maximum(a, u, v) < -1e-5
     }
 
     /// Compares the fast solver with the reference on every pixel: within 0.5°, except where
-    /// a PTM channel's circle maximum is a tie (counted; must be rare). Returns the worst angle.
-    fn assert_agrees_with_reference(map: &ReflectanceMap) -> f64 {
+    /// a PTM channel's circle maximum is a tie or the reference's is not the highest point of
+    /// the circle (counted; fewer than 1 in 1000 per channel; on a one-channel map the fast
+    /// normal must then be the circle's maximum). Returns the worst and the mean angle of the others.
+    fn assert_agrees_with_reference(map: &ReflectanceMap) -> (f64, f64) {
         let fast = NormalMap::compute(map);
         let reference = NormalMap::compute_reference(map);
         let terms = map.basis().term_count();
-        let mut worst = 0f64;
-        let mut ties = 0;
+        let (mut worst, mut sum) = (0f64, 0f64);
+        let (mut ties, mut misses) = (0, 0);
         for i in 0..map.pixel_count() {
             let (f, r) = (fast.get(i).map(f64::from), reference.get(i).map(f64::from));
             let angle = angle_deg(f, r);
             if angle <= 0.5 {
                 worst = worst.max(angle);
+                sum += angle;
                 continue;
             }
-            let tie = map.basis() == Basis::Ptm
-                && (0..map.layout().coefficient_channels()).any(|ch| {
-                    let a: [f64; 6] =
-                        std::array::from_fn(|k| f64::from(map.quantisation().affine(ch, k).apply(map.plane(ch, k)[i])));
-                    circle_tie(&a)
-                });
-            assert!(tie, "pixel {i} of {terms}-term map: fast {f:?}, reference {r:?}, {angle:.3}°");
-            ties += 1;
+            let coefficients = |ch: usize| -> [f64; 6] {
+                std::array::from_fn(|k| f64::from(map.quantisation().affine(ch, k).apply(map.plane(ch, k)[i])))
+            };
+            let channels = 0..map.layout().coefficient_channels();
+            let ptm = map.basis() == Basis::Ptm;
+            if ptm && channels.clone().any(|ch| circle_tie(&coefficients(ch))) {
+                ties += 1;
+            } else if ptm && channels.clone().any(|ch| reference_misses(&coefficients(ch))) {
+                // With one channel the fast normal is that channel's: it must be the maximum.
+                if channels.len() == 1 {
+                    // On the unit circle: the quantised normal's length is 1 only to 3 · 10⁻⁵.
+                    let l = f[0].hypot(f[1]);
+                    let below = below_circle_maximum(&coefficients(0), f[0] / l, f[1] / l);
+                    assert!(below > -1e-5, "pixel {i}: fast {f:?} is {below:e} of the range below the maximum");
+                }
+                misses += 1;
+            } else {
+                panic!("pixel {i} of {terms}-term map: fast {f:?}, reference {r:?}, {angle:.3}°");
+            }
         }
-        assert!(ties * 10_000 <= map.pixel_count(), "{ties} ties in {} pixels", map.pixel_count());
+        let others = map.pixel_count() - ties - misses;
         println!(
-            "{:?} {:?}: worst {worst:.4}°, {ties} ties in {} pixels",
+            "{:?} {:?}: worst {worst:.4}°, mean {:.5}°; {ties} ties and {misses} pixels where the reference misses \
+             the circle's maximum, in {} pixels",
             map.basis(),
             map.layout(),
+            sum / others.max(1) as f64,
             map.pixel_count()
         );
-        worst
+        let channels = if map.basis() == Basis::Ptm { map.layout().coefficient_channels() } else { 1 };
+        assert!(
+            (ties + misses) * 1_000 <= map.pixel_count() * channels,
+            "{ties} ties, {misses} misses in {} pixels",
+            map.pixel_count()
+        );
+        (worst, sum / others.max(1) as f64)
     }
 
     #[test]
@@ -999,7 +971,7 @@ mod tests {
             [u / l, v / l, z / l]
         };
         let map = crate::synthetic::from_normals(121, 121, truth, |_, _| [200, 180, 160]).unwrap();
-        let worst = assert_agrees_with_reference(&map);
+        let (worst, _) = assert_agrees_with_reference(&map);
         // Interior maxima take the reference's operations (the same bits); the rim pixels take
         // the circle, solved in single precision: 0.012° measured.
         assert!(worst < 0.05, "{worst}°");
