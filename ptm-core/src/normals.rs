@@ -13,7 +13,7 @@
 //! block, so that it runs as vector code (eight lanes with AVX2) with no branch per pixel: for
 //! PTM the interior maximum as selects in single precision (the reference's operations in its
 //! order), then, in blocks where any pixel needs it, the circle maximum of every pixel by the
-//! secular equation of the trust-region subproblem ([`circle_point`]: a fixed number of Newton
+//! secular equation of the trust-region subproblem ([`circle`]: a fixed number of Newton
 //! steps that find the global maximum without sampling); for HSH the photometric stereo folded
 //! into three multiply-adds per coefficient byte. Bands of blocks run in parallel.
 
@@ -492,39 +492,21 @@ fn interior(block: &mut Block, len: usize) {
     }
 }
 
-/// The circle maximum of the block's flagged pixels, into `block.n`: every pixel of the block
-/// is solved (the same operations for all, no branch per pixel) when any is flagged, and the
-/// flagged ones take the result.
-#[inline(always)]
-fn circle(block: &mut Block, len: usize) {
-    if !block.on_circle[..len].iter().any(|&c| c) {
-        return;
-    }
-    let [a0, a1, a2, a3, a4] = &block.a;
-    let [nx, ny, nz] = &mut block.n;
-    for i in 0..len {
-        let (u, v) = circle_point([a0[i], a1[i], a2[i], a3[i], a4[i]]);
-        // On the circle lw is 0 (the reference's is 0 up to its rounding, 10⁻⁸): not √(1 − u² −
-        // v²) of single-precision u and v, whose 3 · 10⁻⁴ would tilt an RGB pixel whose three
-        // channel normals nearly cancel.
-        if block.on_circle[i] {
-            [nx[i], ny[i], nz[i]] = [u, v, 0.0];
-        }
-    }
-}
-
-/// Newton steps on the secular equation (below): enough to put the point in the right lobe and
-/// near its top; measured on 2 · 10⁶ random coefficient sets, the worst angle to the reference
-/// after them and [`POLISH_STEPS`] is 0.23°.
+/// Newton steps on the secular equation (see [`circle`]): enough to put the point in the right
+/// lobe and near its top; measured on 2 · 10⁶ random coefficient sets, the worst angle to the
+/// reference after them and [`POLISH_STEPS`] is 0.23°.
 const SECULAR_STEPS: usize = 3;
 
 /// Newton steps on f′(θ) = 0 from the secular equation's point (quadratic convergence).
 const POLISH_STEPS: usize = 2;
 
-/// The point (u, v) of the unit circle where the biquadratic of `a` (a5 only lifts it) is
-/// highest, by the same operations for every pixel.
+/// The circle maximum of the block's flagged pixels, into `block.n`: every pixel of the block
+/// is solved (the same operations for all, no branch per pixel) when any is flagged, and the
+/// flagged ones take the result. Each step is its own loop over the block, so that the
+/// divisions and square roots of many pixels are in flight together instead of one vector's
+/// chain of them waiting on each other.
 ///
-/// On the circle f = xᵀAx + g·x with A = [[a0, a2/2], [a2/2, a1]] and g = (a3, a4). At a
+/// The maths: on the circle f = xᵀAx + g·x with A = [[a0, a2/2], [a2/2, a1]] and g = (a3, a4). At a
 /// stationary point 2Ax + g = 2μx, and the global maximum is the one with μ ≥ λ1, the larger
 /// eigenvalue of A (the trust-region subproblem's characterisation): no sampling has to guess
 /// which of two maxima is higher. In A's eigenvectors e1, e2 (λ1 − λ2 = δ ≥ 0) with
@@ -536,57 +518,124 @@ const POLISH_STEPS: usize = 2;
 /// x1² δ > r. Then [`POLISH_STEPS`] Newton steps on f′(θ) with the rotation to first order and
 /// the vector normalised.
 #[inline(always)]
-fn circle_point([a0, a1, a2, a3, a4]: [f32; 5]) -> (f32, f32) {
-    let dd = 0.5 * (a0 - a1);
-    let h = 0.5 * a2;
-    let s = (dd * dd + h * h).sqrt();
-    let delta = 2.0 * s;
-    // e1 from whichever row of A − λ1 I is the larger (λ1 = (a0 + a1)/2 + s), then normalised;
-    // A = λ I (s = 0) has every direction as eigenvector.
-    let (ex, ey) = if dd >= 0.0 { (s + dd, h) } else { (h, s - dd) };
-    let e2 = ex * ex + ey * ey;
-    let inv = 1.0 / e2.sqrt();
-    let (ex, ey) = if e2 > 1e-30 { (ex * inv, ey * inv) } else { (1.0, 0.0) };
-    let g1 = 0.5 * (a3 * ex + a4 * ey);
-    let g2 = 0.5 * (a4 * ex - a3 * ey);
-    let (p1, p2) = (g1 * g1, g2 * g2);
-    // r ≥ |γ1| (x1² ≤ 1) and r + δ ≥ |γ| (x1² + x2² ≥ |γ|²/(r + δ)²); the floor keeps the
-    // reciprocals finite. Then γ1²/r² ≤ 1 and γ2²/(r + δ)² ≤ 1 at every iterate.
-    let lo = g1.abs().max((p1 + p2).sqrt() - delta).max(1e-18);
+fn circle(block: &mut Block, len: usize) {
+    if !block.on_circle[..len].iter().any(|&c| c) {
+        return;
+    }
+    // Structure of arrays, as the block's: a vector loads each field of eight pixels at once.
+    let mut ex = [0.0f32; BLOCK];
+    let mut ey = [0.0f32; BLOCK];
+    let mut g1 = [0.0f32; BLOCK];
+    let mut g2 = [0.0f32; BLOCK];
+    let mut delta = [0.0f32; BLOCK];
+    let mut lo = [0.0f32; BLOCK];
+    let [a0, a1, a2, a3, a4] = &block.a;
+    for i in 0..len {
+        let s = Secular::new([a0[i], a1[i], a2[i], a3[i], a4[i]]);
+        (ex[i], ey[i], g1[i], g2[i], delta[i], lo[i]) = (s.ex, s.ey, s.g1, s.g2, s.delta, s.lo);
+    }
+    let at = |i: usize| Secular { ex: ex[i], ey: ey[i], g1: g1[i], g2: g2[i], delta: delta[i], lo: lo[i] };
     let mut r = lo;
     for _ in 0..SECULAR_STEPS {
+        for (i, r) in r[..len].iter_mut().enumerate() {
+            *r = at(i).step(*r);
+        }
+    }
+    let mut u = [0.0f32; BLOCK];
+    let mut v = [0.0f32; BLOCK];
+    for i in 0..len {
+        (u[i], v[i]) = at(i).point(r[i]);
+    }
+    for _ in 0..POLISH_STEPS {
+        for i in 0..len {
+            (u[i], v[i]) = polish([a0[i], a1[i], a2[i], a3[i], a4[i]], u[i], v[i]);
+        }
+    }
+    let [nx, ny, nz] = &mut block.n;
+    for i in 0..len {
+        // On the circle lw is 0 (the reference's is 0 up to its rounding, 10⁻⁸): not √(1 − u² −
+        // v²) of single-precision u and v, whose 3 · 10⁻⁴ would tilt an RGB pixel whose three
+        // channel normals nearly cancel.
+        if block.on_circle[i] {
+            [nx[i], ny[i], nz[i]] = [u[i], v[i], 0.0];
+        }
+    }
+}
+
+/// One pixel's secular equation: A's eigenvector e1, γ, δ and the lower bound of r.
+struct Secular {
+    ex: f32,
+    ey: f32,
+    g1: f32,
+    g2: f32,
+    delta: f32,
+    lo: f32,
+}
+
+impl Secular {
+    #[inline(always)]
+    fn new([a0, a1, a2, a3, a4]: [f32; 5]) -> Self {
+        let dd = 0.5 * (a0 - a1);
+        let h = 0.5 * a2;
+        let s = (dd * dd + h * h).sqrt();
+        let delta = 2.0 * s;
+        // e1 from whichever row of A − λ1 I is the larger (λ1 = (a0 + a1)/2 + s), then
+        // normalised; A = λ I (s = 0) has every direction as eigenvector.
+        let (ex, ey) = if dd >= 0.0 { (s + dd, h) } else { (h, s - dd) };
+        let e2 = ex * ex + ey * ey;
+        let inv = 1.0 / e2.sqrt();
+        let (ex, ey) = if e2 > 1e-30 { (ex * inv, ey * inv) } else { (1.0, 0.0) };
+        let g1 = 0.5 * (a3 * ex + a4 * ey);
+        let g2 = 0.5 * (a4 * ex - a3 * ey);
+        // r ≥ |γ1| (x1² ≤ 1) and r + δ ≥ |γ| (x1² + x2² ≥ |γ|²/(r + δ)²); the floor keeps the
+        // reciprocals finite. Then γ1²/r² ≤ 1 and γ2²/(r + δ)² ≤ 1 at every iterate.
+        let lo = g1.abs().max((g1 * g1 + g2 * g2).sqrt() - delta).max(1e-18);
+        Self { ex, ey, g1, g2, delta, lo }
+    }
+
+    /// One Newton step on 1/|x(r)| − 1.
+    #[inline(always)]
+    fn step(&self, r: f32) -> f32 {
         // 1/r and 1/(r + δ) from one division.
-        let q = 1.0 / (r * (r + delta));
-        let (i1, i2) = ((r + delta) * q, r * q);
-        let (t1, t2) = (p1 * i1 * i1, p2 * i2 * i2);
+        let q = 1.0 / (r * (r + self.delta));
+        let (i1, i2) = ((r + self.delta) * q, r * q);
+        let (t1, t2) = (self.g1 * self.g1 * i1 * i1, self.g2 * self.g2 * i2 * i2);
         // S = |x|², S′ = −2T; the Newton step on S^(−1/2) − 1 is S (√S − 1) / T.
         let sum = t1 + t2;
         let t = t1 * i1 + t2 * i2;
         let next = r + sum * (sum.sqrt() - 1.0) / t;
         // T = 0 only for g = 0, where r stays at the floor.
-        r = if t > 0.0 { next.max(lo) } else { r };
+        if t > 0.0 { next.max(self.lo) } else { r }
     }
-    let q = 1.0 / (r * (r + delta));
-    let x2 = g2 * r * q;
-    let x1_secular = g1 * (r + delta) * q;
-    let c2 = (1.0 - x2 * x2).max(0.0);
-    let x1 = if c2 * delta > r { c2.sqrt().copysign(g1) } else { x1_secular };
-    let (u, v) = (x1 * ex - x2 * ey, x1 * ey + x2 * ex);
-    // Only A = λ I with g = 0 leaves (0, 0): f is constant on the circle and e1 will do.
-    let (mut u, mut v) = unit_or(u, v, (ex, ey));
-    let (b, c, d, e) = (dd, h, a3, a4);
-    for _ in 0..POLISH_STEPS {
-        // f(θ) = b cos2θ + c sin2θ + d cosθ + e sinθ + const,
-        // f′ = 2 (c cos2θ − b sin2θ) + e cosθ − d sinθ, f″ = −4 (b cos2θ + c sin2θ) − (d cosθ + e sinθ).
-        let (cos2, sin2) = (u * u - v * v, 2.0 * u * v);
-        let d1 = 2.0 * (c * cos2 - b * sin2) + e * u - d * v;
-        let d2 = -4.0 * (b * cos2 + c * sin2) - (d * u + e * v);
-        // No step where f is not concave (the point is not near a maximum's top there), and
-        // none long enough to leave the lobe where f″ is nearly 0.
-        let step = if d2 < 0.0 { (-d1 / d2).clamp(-0.25, 0.25) } else { 0.0 };
-        (u, v) = unit_or(u - step * v, v + step * u, (u, v));
+
+    /// The unit vector x(r) in the map's axes.
+    #[inline(always)]
+    fn point(&self, r: f32) -> (f32, f32) {
+        let q = 1.0 / (r * (r + self.delta));
+        let x2 = self.g2 * r * q;
+        let x1_secular = self.g1 * (r + self.delta) * q;
+        let c2 = (1.0 - x2 * x2).max(0.0);
+        let x1 = if c2 * self.delta > r { c2.sqrt().copysign(self.g1) } else { x1_secular };
+        let (ex, ey) = (self.ex, self.ey);
+        // Only A = λ I with g = 0 leaves (0, 0): f is constant on the circle and e1 will do.
+        unit_or(x1 * ex - x2 * ey, x1 * ey + x2 * ex, (ex, ey))
     }
-    (u, v)
+}
+
+/// One Newton step on f′(θ) = 0 from the unit vector (u, v), the rotation to first order and
+/// the vector normalised.
+#[inline(always)]
+fn polish([a0, a1, a2, a3, a4]: [f32; 5], u: f32, v: f32) -> (f32, f32) {
+    // f(θ) = b cos2θ + c sin2θ + d cosθ + e sinθ + const,
+    // f′ = 2 (c cos2θ − b sin2θ) + e cosθ − d sinθ, f″ = −4 (b cos2θ + c sin2θ) − (d cosθ + e sinθ).
+    let (b, c, d, e) = (0.5 * (a0 - a1), 0.5 * a2, a3, a4);
+    let (cos2, sin2) = (u * u - v * v, 2.0 * u * v);
+    let d1 = 2.0 * (c * cos2 - b * sin2) + e * u - d * v;
+    let d2 = -4.0 * (b * cos2 + c * sin2) - (d * u + e * v);
+    // No step where f is not concave (the point is not near a maximum's top there), and none
+    // long enough to leave the lobe where f″ is nearly 0.
+    let step = if d2 < 0.0 { (-d1 / d2).clamp(-0.25, 0.25) } else { 0.0 };
+    unit_or(u - step * v, v + step * u, (u, v))
 }
 
 /// (u, v) / |(u, v)|, or `fallback` where that is not finite.
