@@ -3,6 +3,8 @@
 # ./ptm-python into it with pip (maturin as the PEP 517 backend, the dev profile: see below),
 # builds the `ptm` CLI and the viewer with the `python` feature for `--python-effect`, and runs
 # pytest. Exits non-zero when anything fails; prints the time of each step and of the stage.
+# With --install-only it makes the venv and installs the Python packages (the network part) and
+# stops: scripts/test.sh runs that in the background during its build.
 #
 # Meant to run after scripts/test.sh's workspace build: the wheel is built with the dev profile
 # into the workspace's target (pyproject.toml's release profile is what `pip install
@@ -39,6 +41,7 @@ fi
 # maturin in the venv, so that pip builds without an isolated build environment of its own.
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check numpy pytest pillow matplotlib 'maturin>=1.9.4,<2'
 took "the venv"
+[ "${1:-}" = --install-only ] && exit 0
 
 # The same `pip install ./ptm-python` as the README's, with the dev profile instead of
 # pyproject.toml's release one (MATURIN_PEP517_ARGS is passed to maturin's build).

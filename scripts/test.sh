@@ -24,14 +24,17 @@ stage() {
 
 stage "setup" bash scripts/setup.sh
 
-# The browser stage's downloads (Chromium from apt, playwright-core from npm) wait on the network
-# and the disk, not the processors: fetch them while the build below compiles.
-web_install_pid=""
-if [ "${SKIP_WEB:-0}" != 1 ]; then
-    mkdir -p target
-    bash scripts/web-test.sh --install-only >target/web-install.log 2>&1 &
-    web_install_pid=$!
-fi
+# The downloads of the later stages (Chromium from apt and playwright-core from npm for the
+# browser test, the Python packages from PyPI into the venv) wait on the network and the disk,
+# not the processors: fetch them while the build below compiles. One after the other, since
+# both may call apt.
+mkdir -p target
+prefetch_pid=""
+(
+    if [ "${SKIP_WEB:-0}" != 1 ]; then bash scripts/web-test.sh --install-only; fi
+    if [ "${SKIP_PYTHON:-0}" != 1 ]; then bash scripts/python-test.sh --install-only; fi
+) >target/prefetch.log 2>&1 &
+prefetch_pid=$!
 
 # Software rendering for GUI tests: the same adapter on every machine, no GPU or display.
 export WGPU_BACKEND=gl
@@ -45,12 +48,34 @@ export PTM_TEST_SCALE=${PTM_TEST_SCALE:-1}
 stage "build (libraries, binaries)" cargo build --workspace --lib --bins --examples --timings
 target_dir=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')
 export PTM_TEST_BINARY="$target_dir/debug/ptm"
+
+# The web viewer's wasm build shares nothing with the native one (another target, another
+# profile), and the stages that follow leave processors idle (tests that run on one thread,
+# the real window's waits, pip): it compiles beside them, in a target directory of its own so
+# that neither cargo waits for the other's lock. It waits for the prefetch first, which may be
+# installing what it needs (the Rust target, wasm-bindgen). The browser test itself runs last,
+# alone, since it measures frame times.
+web_build_pid=""
+if [ "${SKIP_WEB:-0}" != 1 ]; then
+    # Its own process group (setsid), so that an early exit below can stop cargo with it.
+    PREFETCH_PID=$prefetch_pid setsid bash -c '
+        while kill -0 "$PREFETCH_PID" 2>/dev/null; do sleep 2; done
+        started=$(date +%s)
+        CARGO_TARGET_DIR=target/web-build WEB_PROFILE=web-test bash scripts/web-build.sh
+        status=$?
+        echo "test: the web viewer build took $(($(date +%s) - started)) s"
+        exit $status
+    ' >target/web-build.log 2>&1 &
+    web_build_pid=$!
+    trap 'if [ -n "$web_build_pid" ]; then kill -- -"$web_build_pid" 2>/dev/null || true; fi' EXIT
+fi
+
 stage "rust tests" cargo test --workspace --no-fail-fast
 
 # Before anything else can call apt (the Python stage may): the background downloads are done.
-if [ -n "$web_install_pid" ] && ! wait "$web_install_pid"; then
-    cat target/web-install.log >&2
-    echo "test: installing the browser test's tools (Chromium, playwright-core) failed" >&2
+if ! wait "$prefetch_pid"; then
+    cat target/prefetch.log >&2
+    echo "test: installing the later stages' tools (Chromium, playwright-core, the Python packages) failed" >&2
     exit 1
 fi
 
@@ -64,7 +89,15 @@ fi
 # The web viewer (docs/web.md): the wasm build, served on loopback and driven in headless
 # Chromium; screenshots go to target/web-screenshots/.
 if [ "${SKIP_WEB:-0}" != 1 ]; then
-    stage "web viewer" bash scripts/web-test.sh
+    web_build_done() {
+        local status=0
+        wait "$web_build_pid" || status=$?
+        web_build_pid=""
+        cat target/web-build.log
+        return $status
+    }
+    stage "web viewer build (the rest)" web_build_done
+    stage "web viewer" env SKIP_WEB_BUILD=1 bash scripts/web-test.sh
 fi
 
 echo "test: stages"

@@ -15,8 +15,8 @@ use std::io::Write;
 
 use ptm_core::{Layout, Light, NormalMap, ReflectanceMap};
 use rayon::prelude::*;
-use rustfft::FftPlanner;
 use rustfft::num_complex::Complex;
+use rustfft::{Fft, FftPlannerAvx, FftPlannerScalar};
 
 /// A steep normal's gradient is clamped at this slope (about 84°), so a pixel seen edge-on does
 /// not throw the height of the whole image.
@@ -125,7 +125,7 @@ impl HeightMap {
                 qrow[mx] = Complex::new(f64::from(gy) * flip_y, 0.0);
             }
         });
-        let mut planner = FftPlanner::<f64>::new();
+        let mut planner = Planner::new();
         fft_2d(&mut planner, &mut p, mw, mh, false);
         fft_2d(&mut planner, &mut q, mw, mh, false);
         // Z = −i (u P + v Q) / (u² + v²) with the angular frequencies u, v of rustfft's
@@ -245,11 +245,37 @@ fn triangles(columns: usize, rows: usize) -> impl Iterator<Item = [usize; 3]> {
     })
 }
 
+/// rustfft's AVX planner where the processor has AVX and FMA, its scalar one elsewhere.
+///
+/// Not rustfft's `FftPlanner`, which also carries an SSE planner: each planner's algorithms are
+/// compiled into this crate for `f64`, and the three together were over half of ptm-fit's
+/// compile time (twice over: the library and its tests), for a transform that runs once per
+/// height map. Every x86-64 processor of the last decade takes the AVX path.
+enum Planner {
+    Avx(FftPlannerAvx<f64>),
+    Scalar(FftPlannerScalar<f64>),
+}
+
+impl Planner {
+    fn new() -> Self {
+        FftPlannerAvx::new().map_or_else(|_| Self::Scalar(FftPlannerScalar::new()), Self::Avx)
+    }
+
+    fn plan(&mut self, len: usize, inverse: bool) -> std::sync::Arc<dyn Fft<f64>> {
+        match (self, inverse) {
+            (Self::Avx(p), false) => p.plan_fft_forward(len),
+            (Self::Avx(p), true) => p.plan_fft_inverse(len),
+            (Self::Scalar(p), false) => p.plan_fft_forward(len),
+            (Self::Scalar(p), true) => p.plan_fft_inverse(len),
+        }
+    }
+}
+
 /// In-place 2-D FFT of a row-major `w` × `h` grid (rows, then columns).
-fn fft_2d(planner: &mut FftPlanner<f64>, data: &mut [Complex<f64>], w: usize, h: usize, inverse: bool) {
-    let rows = if inverse { planner.plan_fft_inverse(w) } else { planner.plan_fft_forward(w) };
+fn fft_2d(planner: &mut Planner, data: &mut [Complex<f64>], w: usize, h: usize, inverse: bool) {
+    let rows = planner.plan(w, inverse);
     data.par_chunks_mut(w).for_each(|row| rows.process(row));
-    let columns = if inverse { planner.plan_fft_inverse(h) } else { planner.plan_fft_forward(h) };
+    let columns = planner.plan(h, inverse);
     let mut transposed = vec![Complex::new(0.0, 0.0); w * h];
     transposed.par_chunks_mut(h).enumerate().for_each(|(x, column)| {
         for (y, c) in column.iter_mut().enumerate() {
