@@ -22,6 +22,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use ptm_core::{Layout, MAX_TERMS};
 
+use crate::simd::{Loops, vectorised};
 use crate::{Design, Rejection};
 
 /// Pixels per block: a multiple of every vector width, small enough for L1.
@@ -103,9 +104,32 @@ impl<'a> Fitter<'a> {
     }
 }
 
+/// One block's fit, run in the best vector context.
+struct FitBlock<'f, 'a, 'b> {
+    fitter: &'f Fitter<'a>,
+    start: usize,
+    len: usize,
+    block: &'b mut Block,
+}
+
+impl Loops for FitBlock<'_, '_, '_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn run(self) {
+        self.fitter.fit_block_here(self.start, self.len, self.block);
+    }
+}
+
 impl Fitter<'_> {
     /// Fits `len` pixels starting at pixel index `start` (all in one row) into `block`.
     pub(crate) fn fit_block(&self, start: usize, len: usize, block: &mut Block) {
+        vectorised(FitBlock { fitter: self, start, len, block });
+    }
+
+    /// [`Fitter::fit_block`] in the caller's vector context.
+    #[inline(always)]
+    fn fit_block_here(&self, start: usize, len: usize, block: &mut Block) {
         debug_assert!(len <= BLOCK);
         let terms = self.design.terms();
         let lrgb = self.layout == Layout::Lrgb;
@@ -211,7 +235,7 @@ impl Fitter<'_> {
     }
 
     /// Adds photographs `first..first + G` (bytes in `photos`) into the block's accumulators.
-    #[inline]
+    #[inline(always)]
     // Indices keep the three nested loops (channel, term, photograph) readable and unrolled.
     #[allow(clippy::needless_range_loop)]
     fn sweep<const G: usize>(&self, photos: &[&[u8]], first: usize, start: usize, len: usize, block: &mut Block) {
@@ -328,7 +352,7 @@ fn cholesky_solve(l: &[f64; MAX_TERMS * MAX_TERMS], n: usize, b: &[f64; MAX_TERM
 }
 
 /// Widens interleaved RGB bytes into three planes of floats; the tail past the pixels is zero.
-#[inline]
+#[inline(always)]
 fn widen(rgb: &[u8], out: &mut [[f32; BLOCK]; 3]) {
     let len = rgb.len() / 3;
     for (x, px) in rgb.chunks_exact(3).enumerate() {
@@ -341,7 +365,7 @@ fn widen(rgb: &[u8], out: &mut [[f32; BLOCK]; 3]) {
     }
 }
 
-#[inline]
+#[inline(always)]
 fn track_brightest(values: &[[f32; BLOCK]; 3], brightest: &mut [f32; BLOCK]) {
     for (x, b) in brightest.iter_mut().enumerate() {
         let y = LUMA[0] * values[0][x] + LUMA[1] * values[1][x] + LUMA[2] * values[2][x];

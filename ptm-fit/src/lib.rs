@@ -48,6 +48,7 @@ mod kernel;
 pub mod lights;
 mod pca;
 mod quality;
+mod simd;
 mod store;
 pub mod surface;
 pub mod synthetic;

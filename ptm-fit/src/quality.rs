@@ -11,6 +11,7 @@ use rayon::prelude::*;
 
 use crate::fit::{Rows, band_fitter, band_rows, design_of, for_each_block};
 use crate::kernel::{BLOCK, Block};
+use crate::simd::{Loops, vectorised};
 use crate::{Capture, FitError, FitOptions};
 
 /// The error of one photograph.
@@ -145,6 +146,39 @@ pub(crate) fn band_squared_errors(
     photos: &[&[u8]],
     folds: &[[FoldedWeights; 3]],
 ) -> Vec<f64> {
+    vectorised(BandErrors { layout, terms, planes, colour, photos, folds })
+}
+
+/// The arguments of [`band_squared_errors`], run in the best vector context.
+struct BandErrors<'a> {
+    layout: Layout,
+    terms: usize,
+    planes: &'a [&'a [u8]],
+    colour: &'a [&'a [u8]],
+    photos: &'a [&'a [u8]],
+    folds: &'a [[FoldedWeights; 3]],
+}
+
+impl Loops for BandErrors<'_> {
+    type Output = Vec<f64>;
+
+    #[inline(always)]
+    fn run(self) -> Vec<f64> {
+        let Self { layout, terms, planes, colour, photos, folds } = self;
+        band_squared_errors_here(layout, terms, planes, colour, photos, folds)
+    }
+}
+
+/// [`band_squared_errors`] in the caller's vector context.
+#[inline(always)]
+fn band_squared_errors_here(
+    layout: Layout,
+    terms: usize,
+    planes: &[&[u8]],
+    colour: &[&[u8]],
+    photos: &[&[u8]],
+    folds: &[[FoldedWeights; 3]],
+) -> Vec<f64> {
     let count = planes.first().map_or(0, |p| p.len());
     let shared = planes.len() == terms;
     let sets = if layout == Layout::Rgb { 3 } else { 1 };
@@ -265,7 +299,7 @@ pub(crate) fn float_ceiling_rows(
     Ok(squared)
 }
 
-#[inline]
+#[inline(always)]
 fn squared_error(predicted: [f32; 3], observed: &[u8]) -> f32 {
     predicted.iter().zip(observed).map(|(p, &o)| (p.clamp(0.0, 255.0) - f32::from(o)).powi(2)).sum()
 }
