@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Times `ptm fit` end to end as a user runs it (decode + fit + write, with and without the
 # quality report), on a generated capture of JPEG photographs, and prints the command's own
-# stage figures, the wall time and the peak resident memory (/usr/bin/time -v) of every run.
+# stage figures, the wall time, the CPU time and the peak resident memory (/usr/bin/time -v) of every run.
 #
 #   scripts/fit-bench.sh                 # 50 photographs of 1024², 2 threads, 3 runs of each
 #   N=60 W=4000 H=3000 RUNS=1 MODES="--memory=600M ''" FORMATS=LRGB REPORTS=on scripts/fit-bench.sh
@@ -45,10 +45,12 @@ for run in $(seq 1 "$RUNS"); do
                 /usr/bin/time -v "$ptm" "${args[@]}" >/dev/null 2>"$log" || { cat "$log"; exit 1; }
                 wall=$(sed -n 's/.*Elapsed (wall clock) time (h:mm:ss or m:ss): //p' "$log")
                 rss=$(sed -n 's/.*Maximum resident set size (kbytes): //p' "$log")
+                # CPU seconds (user + system): steadier than the wall clock on a shared machine.
+                cpu=$(awk -F': ' '/User time|System time/ { t += $2 } END { printf "%.2f", t }' "$log")
                 stages=$(grep '^stages:' "$log" || true)
-                where=$(grep -o 'fitting in memory\|fitting band by band[^:]*' "$log" | head -1 || true)
-                printf 'run %d %-4s report %-3s %-14s wall %s, peak RSS %d MB; %s; %s\n' \
-                    "$run" "$format" "$report" "${mode:-default}" "$wall" $((rss / 1024)) "$where" "$stages"
+                where=$(grep -o 'fitting in memory[^:]*\|fitting band by band[^:]*' "$log" | head -1 || true)
+                printf 'run %d %-4s report %-3s %-14s wall %s, CPU %s s, peak RSS %d MB; %s; %s\n' \
+                    "$run" "$format" "$report" "${mode:-default}" "$wall" "$cpu" $((rss / 1024)) "$where" "$stages"
                 rm -f "$log"
             done
         done

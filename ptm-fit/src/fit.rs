@@ -171,12 +171,11 @@ pub(crate) fn bands_of<T>(planes: &mut [Vec<T>], range: Range<usize>, band: usiz
     (0..count).map(|_| chunks.iter_mut().filter_map(Iterator::next).collect()).collect()
 }
 
-/// Fits a capture; `progress` is told (rows done, rows to do).
+/// Fits a capture; `progress` is told (rows done, rows to do). The float coefficients are kept
+/// between the passes when they fit in a quarter of the decoded photographs' size.
 pub fn fit(capture: &Capture, options: &FitOptions, progress: Option<Progress<'_>>) -> Result<Fitted, FitError> {
     let keep = keep_floats_in_memory(capture, options);
-    let lights: Vec<Light> = capture.photos().iter().map(|p| p.light).collect();
-    let size = (capture.width(), capture.height());
-    Ok(fit_rows(capture, size, &lights, options, keep, false, progress)?.0)
+    Ok(fit_in_memory(capture, options, keep, false, progress)?.0)
 }
 
 /// [`fit`], and the quality report of [`crate::assess`] with its sums taken while the bytes are
@@ -188,11 +187,27 @@ pub fn fit_and_assess(
     progress: Option<Progress<'_>>,
 ) -> Result<(Fitted, QualityReport), FitError> {
     let keep = keep_floats_in_memory(capture, options);
+    let (fitted, report) = fit_in_memory(capture, options, keep, true, progress)?;
+    Ok((fitted, report.expect("asked for")))
+}
+
+/// [`fit`], and with `report` the report of [`fit_and_assess`], keeping the float coefficients
+/// between the passes when `keep_floats` (else the second pass fits again: the same bytes), as a
+/// [`crate::MemoryPlan`] with room for them says ([`crate::Residence::InMemory`]).
+pub fn fit_in_memory(
+    capture: &Capture,
+    options: &FitOptions,
+    keep_floats: bool,
+    report: bool,
+    progress: Option<Progress<'_>>,
+) -> Result<(Fitted, Option<QualityReport>), FitError> {
     let lights: Vec<Light> = capture.photos().iter().map(|p| p.light).collect();
     let size = (capture.width(), capture.height());
-    let (fitted, squared) = fit_rows(capture, size, &lights, options, keep, true, progress)?;
-    let names: Vec<&str> = capture.photos().iter().map(|p| p.name.as_str()).collect();
-    let report = QualityReport::from_errors(&names, capture.pixel_count(), &options.held_out, &squared);
+    let (fitted, squared) = fit_rows(capture, size, &lights, options, keep_floats, report, progress)?;
+    let report = report.then(|| {
+        let names: Vec<&str> = capture.photos().iter().map(|p| p.name.as_str()).collect();
+        QualityReport::from_errors(&names, capture.pixel_count(), &options.held_out, &squared)
+    });
     Ok((fitted, report))
 }
 

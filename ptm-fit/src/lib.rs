@@ -56,7 +56,7 @@ pub mod synthetic;
 pub use capture::{Capture, CaptureFiles, Photo};
 pub use design::{Design, MAX_CONDITION, MIN_LIGHTS, WARN_CONDITION};
 pub use error::FitError;
-pub use fit::{FitOptions, Fitted, Rejection, Rounding, choose_quantisation, fit, fit_and_assess};
+pub use fit::{FitOptions, Fitted, Rejection, Rounding, choose_quantisation, fit, fit_and_assess, fit_in_memory};
 pub use kernel::LUMA;
 pub use lights::{LightEntry, LightFile, UNIT_TOLERANCE};
 pub use pca::{PcaKind, PcaOptions, fit_pca, octahedral_grid};

@@ -33,8 +33,12 @@ const MAX_BAND_BYTES: u64 = 48 << 20;
 /// Where the decoded photographs are held during a fit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Residence {
-    /// All in memory ([`Capture`]).
-    InMemory,
+    /// All in memory ([`Capture`]); with `keep_floats`, the float coefficients stay in memory
+    /// between the two passes (else the second pass fits again).
+    InMemory {
+        /// Whether the float coefficients are kept between the passes.
+        keep_floats: bool,
+    },
     /// In a row-band store on disk ([`StoredCapture`]), `rows` rows of every photograph at a
     /// time; with `keep_floats`, the float coefficients stay in memory between the two passes
     /// (else the second pass fits again).
@@ -49,7 +53,9 @@ pub enum Residence {
 /// The memory a fit needs, in memory and band by band, and where it will hold the photographs.
 ///
 /// In memory: the decoded photographs, a quarter more for the floats and the map, and two
-/// photographs being decoded per thread ([`Capture::memory_needed`]). Band by band: the larger
+/// photographs being decoded per thread ([`Capture::memory_needed`]); when the float
+/// coefficients need more than that quarter (RGB: 72 bytes a pixel) and the budget has room for
+/// them, they are kept too, and the fit runs once instead of twice. Band by band: the larger
 /// of the decoding (two photographs' worth per thread: the decoded image and the decoder's own
 /// buffers) and the fit (the map's bytes, the float coefficients when kept, and two band
 /// buffers), plus 2% for the allocator's rounding. Neither counts the program itself (about
@@ -75,7 +81,10 @@ impl MemoryPlan {
         let model = Model::new(width, height, photos, options);
         let least = model.needed(1, false);
         if in_memory <= budget {
-            return Ok(Self { residence: Residence::InMemory, in_memory, banded: least, budget });
+            let keeping = in_memory.max(model.in_memory_keeping_floats());
+            let keep_floats = keeping <= budget;
+            let in_memory = if keep_floats { keeping } else { in_memory };
+            return Ok(Self { residence: Residence::InMemory { keep_floats }, in_memory, banded: least, budget });
         }
         let rows_for = |keep: bool| model.rows_within(budget, keep);
         let Some(without) = rows_for(false) else {
@@ -100,8 +109,9 @@ impl MemoryPlan {
     /// One line saying where the photographs are held and why, with the figures.
     pub fn describe(&self) -> String {
         match self.residence {
-            Residence::InMemory => format!(
-                "fitting in memory: the photographs and the fit need {} of the {} allowed",
+            Residence::InMemory { keep_floats } => format!(
+                "fitting in memory ({}): the photographs and the fit need {} of the {} allowed",
+                if keep_floats { "floats kept" } else { "fitted twice" },
                 gigabytes(self.in_memory),
                 gigabytes(self.budget)
             ),
@@ -146,6 +156,13 @@ impl Model {
 
     fn band(&self, rows: u32) -> u64 {
         self.photos * u64::from(rows) * self.row
+    }
+
+    /// The in-memory fit with its floats kept: the photographs, the floats, the map and the
+    /// decoding, plus 2% for the allocator's rounding.
+    fn in_memory_keeping_floats(&self) -> u64 {
+        let most = self.photo * self.photos + self.floats + self.output + self.threads * self.photo * 2;
+        most + most / 50
     }
 
     fn needed(&self, rows: u32, keep_floats: bool) -> u64 {
@@ -542,7 +559,15 @@ mod tests {
         let options = FitOptions::default();
         let in_memory = Capture::memory_needed(4000, 3000, 60);
         let plan = MemoryPlan::new(4000, 3000, 60, &options, in_memory).unwrap();
-        assert_eq!(plan.residence, Residence::InMemory);
+        assert_eq!(plan.residence, Residence::InMemory { keep_floats: true });
+        // RGB's floats (72 bytes a pixel) are more than the quarter: kept only with room for them.
+        let rgb = FitOptions { layout: Layout::Rgb, ..FitOptions::default() };
+        let plan = MemoryPlan::new(4000, 3000, 60, &rgb, in_memory).unwrap();
+        assert_eq!((plan.residence, plan.in_memory), (Residence::InMemory { keep_floats: false }, in_memory));
+        let keeping = Model::new(4000, 3000, 60, &rgb).in_memory_keeping_floats();
+        assert!(keeping > in_memory);
+        let plan = MemoryPlan::new(4000, 3000, 60, &rgb, keeping).unwrap();
+        assert_eq!((plan.residence, plan.in_memory), (Residence::InMemory { keep_floats: true }, keeping));
         let plan = MemoryPlan::new(4000, 3000, 60, &options, 600_000_000).unwrap();
         let Residence::Banded { rows, keep_floats } = plan.residence else { panic!("{plan:?}") };
         assert!(plan.banded <= 600_000_000 && rows >= 16 && keep_floats, "{plan:?}");

@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use ptm_core::{Basis, Layout};
 use ptm_fit::{
     Capture, CaptureFiles, FitOptions, Fitted, PcaKind, PcaOptions, QualityReport, Rejection, Residence, Rounding,
-    StoredCapture, assess, fit, fit_and_assess, fit_pca, float_ceiling,
+    StoredCapture, assess, fit_in_memory, fit_pca, float_ceiling,
 };
 use ptm_io::{Registry, WriteOptions};
 
@@ -185,7 +185,7 @@ fn fit_and_write(args: &Args) -> Result<()> {
         loading.set_position(done);
     };
     let photographs = match plan.residence {
-        Residence::InMemory => Photographs::Memory(files.decode(Some(&report_loading))?),
+        Residence::InMemory { keep_floats } => Photographs::Memory(files.decode(Some(&report_loading))?, keep_floats),
         Residence::Banded { rows, keep_floats } => {
             let dir = match &args.store_dir {
                 Some(dir) => dir.clone(),
@@ -252,14 +252,15 @@ fn fit_and_write(args: &Args) -> Result<()> {
 
 /// The decoded photographs, in memory or in the row-band store on disk.
 enum Photographs {
-    Memory(Capture),
+    /// With whether the plan keeps the float coefficients between the passes.
+    Memory(Capture, bool),
     Disk(StoredCapture),
 }
 
 impl Photographs {
     fn warnings(&self) -> &[String] {
         match self {
-            Self::Memory(c) => c.warnings(),
+            Self::Memory(c, _) => c.warnings(),
             Self::Disk(c) => c.warnings(),
         }
     }
@@ -272,8 +273,7 @@ impl Photographs {
         progress: Option<ptm_fit::Progress<'_>>,
     ) -> Result<(Fitted, Option<QualityReport>)> {
         Ok(match (self, report) {
-            (Self::Memory(c), true) => fit_and_assess(c, options, progress).map(|(f, r)| (f, Some(r)))?,
-            (Self::Memory(c), false) => (fit(c, options, progress)?, None),
+            (Self::Memory(c, keep_floats), _) => fit_in_memory(c, options, *keep_floats, report, progress)?,
             (Self::Disk(c), true) => c.fit_and_assess(options, progress).map(|(f, r)| (f, Some(r)))?,
             (Self::Disk(c), false) => (c.fit(options, progress)?, None),
         })
@@ -281,7 +281,7 @@ impl Photographs {
 
     fn float_ceiling(&self, options: &FitOptions) -> Result<QualityReport> {
         Ok(match self {
-            Self::Memory(c) => float_ceiling(c, options)?,
+            Self::Memory(c, _) => float_ceiling(c, options)?,
             Self::Disk(c) => c.float_ceiling(options)?,
         })
     }
