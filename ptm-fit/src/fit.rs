@@ -21,6 +21,7 @@ use rayon::prelude::*;
 
 use crate::kernel::{BLOCK, Block, Fitter};
 use crate::quality::band_squared_errors;
+use crate::simd::{Loops, vectorised};
 use crate::{Capture, Design, FitError, Progress, QualityReport};
 
 /// What to fit.
@@ -310,17 +311,11 @@ pub(crate) fn fit_rows(
     let mut coefficients = vec![vec![0u8; pixels]; sets * terms];
     let quantiser = Quantiser::new(&quantisation, design.gram(), terms, options.rounding);
     let quantise_floats = |first: usize, out: &mut [&mut [u8]]| {
-        let mut values = [0.0f32; MAX_TERMS];
-        for i in 0..out.first().map_or(0, |o| o.len()) {
-            for s in 0..sets {
-                for (j, v) in values[..terms].iter_mut().enumerate() {
-                    *v = floats[s * terms + j][first + i];
-                }
-                let bytes = quantiser.bytes(&values);
-                for (j, &byte) in bytes[..terms].iter().enumerate() {
-                    out[s * terms + j][i] = byte;
-                }
-            }
+        let count = out.first().map_or(0, |o| o.len());
+        for (s, out) in out.chunks_mut(terms).enumerate() {
+            let values: Vec<&[f32]> =
+                floats[s * terms..(s + 1) * terms].iter().map(|f| &f[first..first + count]).collect();
+            quantiser.quantise(&values, out);
         }
     };
     let mut squared = vec![0.0f64; if report { lights.len() } else { 0 }];
@@ -345,18 +340,13 @@ pub(crate) fn fit_rows(
                         None => quantise_floats(offset + first, &mut out),
                         Some(fitter) => {
                             let mut block = Block::new();
-                            let mut values = [0.0f32; MAX_TERMS];
                             for_each_block(fitter, w, first, count, &mut block, |at, block| {
-                                for x in 0..block.len {
-                                    for s in 0..sets {
-                                        for (j, v) in values[..terms].iter_mut().enumerate() {
-                                            *v = block.coef[s * terms + j][x];
-                                        }
-                                        let bytes = quantiser.bytes(&values);
-                                        for (j, &byte) in bytes[..terms].iter().enumerate() {
-                                            out[s * terms + j][at + x] = byte;
-                                        }
-                                    }
+                                for (s, out) in out.chunks_mut(terms).enumerate() {
+                                    let values: [&[f32]; MAX_TERMS] =
+                                        std::array::from_fn(|j| &block.coef[s * terms + j][..block.len]);
+                                    let mut out: Vec<&mut [u8]> =
+                                        out.iter_mut().map(|o| &mut o[at..at + block.len]).collect();
+                                    quantiser.quantise(&values[..terms], &mut out);
                                 }
                             });
                             report_rows(count / w);
@@ -450,34 +440,70 @@ impl Quantiser {
         Self { terms, mul, add, factor: factor.flatten() }
     }
 
-    /// The bytes of one pixel's values (`values[..terms]`), rounded as configured.
-    #[inline]
-    fn bytes(&self, values: &[f32; MAX_TERMS]) -> [u8; MAX_TERMS] {
+    /// The bytes of pixels' values: `values[j][x]` (term j of pixel x, every slice as long) into
+    /// `out[j][x]`, rounded as configured, in the best vector context.
+    fn quantise(&self, values: &[&[f32]], out: &mut [&mut [u8]]) {
+        vectorised(Quantise { quantiser: self, values, out });
+    }
+
+    /// [`Quantiser::quantise`] in the caller's vector context, [`BLOCK`] pixels at a time so that
+    /// the loops over the pixels vectorise.
+    #[inline(always)]
+    fn quantise_here(&self, values: &[&[f32]], out: &mut [&mut [u8]]) {
         let t = self.terms;
-        let mut ideal = [0.0f64; MAX_TERMS];
-        for j in 0..t {
-            ideal[j] = f64::from((values[j] - self.add[j]) / self.mul[j]);
-        }
-        let mut out = [0u8; MAX_TERMS];
-        match &self.factor {
-            None => {
-                for j in 0..t {
-                    out[j] = ideal[j].round().clamp(0.0, 255.0) as u8;
+        let count = values.first().map_or(0, |v| v.len());
+        let mut ideal = [[0.0f64; BLOCK]; MAX_TERMS];
+        let mut error = [[0.0f64; BLOCK]; MAX_TERMS];
+        for start in (0..count).step_by(BLOCK) {
+            let len = BLOCK.min(count - start);
+            for j in 0..t {
+                let (mul, add) = (self.mul[j], self.add[j]);
+                for (i, &v) in ideal[j][..len].iter_mut().zip(&values[j][start..start + len]) {
+                    *i = f64::from((v - add) / mul);
                 }
             }
-            Some(r) => {
-                // Nearest plane, last term first: each byte compensates the rounding already
-                // done in the terms after it.
-                let mut error = [0.0f64; MAX_TERMS];
-                for j in (0..t).rev() {
-                    let carried: f64 = (j + 1..t).map(|i| r[j * t + i] * error[i]).sum();
-                    let byte = (ideal[j] - carried / r[j * t + j]).round().clamp(0.0, 255.0);
-                    error[j] = byte - ideal[j];
-                    out[j] = byte as u8;
+            match &self.factor {
+                None => {
+                    for j in 0..t {
+                        for (o, &i) in out[j][start..start + len].iter_mut().zip(&ideal[j][..len]) {
+                            *o = i.round().clamp(0.0, 255.0) as u8;
+                        }
+                    }
+                }
+                Some(r) => {
+                    // Nearest plane, last term first: each byte compensates the rounding already
+                    // done in the terms after it.
+                    for j in (0..t).rev() {
+                        let diagonal = r[j * t + j];
+                        for x in 0..len {
+                            let mut carried = -0.0f64;
+                            for i in j + 1..t {
+                                carried += r[j * t + i] * error[i][x];
+                            }
+                            let byte = (ideal[j][x] - carried / diagonal).round().clamp(0.0, 255.0);
+                            error[j][x] = byte - ideal[j][x];
+                            out[j][start + x] = byte as u8;
+                        }
+                    }
                 }
             }
         }
-        out
+    }
+}
+
+/// The arguments of [`Quantiser::quantise`], run in the best vector context.
+struct Quantise<'q, 'v, 'o, 'p> {
+    quantiser: &'q Quantiser,
+    values: &'v [&'v [f32]],
+    out: &'o mut [&'p mut [u8]],
+}
+
+impl Loops for Quantise<'_, '_, '_, '_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn run(self) {
+        self.quantiser.quantise_here(self.values, self.out);
     }
 }
 
