@@ -18,6 +18,7 @@
 //! x_S = G_S⁻¹ (G x − Σ_{k∉S} a_k o_k) with G_S = G − Σ_{k∉S} a_k a_kᵀ, one small Cholesky
 //! solve per affected pixel. LRGB then splits with G_S in place of G.
 
+use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use ptm_core::{Layout, MAX_TERMS};
@@ -262,56 +263,104 @@ impl Fitter<'_> {
         }
     }
 
-    /// Turns the three channel fits into HP's normalised luminance and least-squares colour.
+    /// Turns the three channel fits into HP's normalised luminance and least-squares colour: the
+    /// runs of pixels fitted on every sample together with the design's G (their loops run over
+    /// the pixels and vectorise), each refitted pixel alone with its own G_S.
+    #[inline(always)]
     fn split_luminance(&self, block: &mut Block) {
         let terms = self.design.terms();
-        for x in 0..block.len {
-            let gram = if block.refitted[x] {
-                &block.subset_gram[x * MAX_TERMS * MAX_TERMS..x * MAX_TERMS * MAX_TERMS + terms * terms]
+        let mut x = 0;
+        while x < block.len {
+            if block.refitted[x] {
+                // A copy: the split writes into the block that holds G_S.
+                let (at, n) = (x * MAX_TERMS * MAX_TERMS, terms * terms);
+                let mut gram = [0.0f32; MAX_TERMS * MAX_TERMS];
+                gram[..n].copy_from_slice(&block.subset_gram[at..at + n]);
+                self.split_pixels(block, x..x + 1, &gram[..n]);
+                x += 1;
             } else {
-                self.design.gram()
-            };
-            let mut channel = [[0.0f32; MAX_TERMS]; 3];
-            for (c, ch) in channel.iter_mut().enumerate() {
-                for (j, v) in ch[..terms].iter_mut().enumerate() {
-                    *v = block.coef[c * terms + j][x];
-                }
+                let end = (x..block.len).find(|&e| block.refitted[e]).unwrap_or(block.len);
+                self.split_pixels(block, x..end, self.design.gram());
+                x = end;
             }
-            let mut lum = [0.0f32; MAX_TERMS];
-            for (j, l) in lum[..terms].iter_mut().enumerate() {
-                *l = (0..3).map(|c| LUMA[c] * channel[c][j]).sum();
-            }
-            let brightest = block.brightest[x];
-            let mut colour = [0.0f32; 3];
-            // Below half a grey level every photograph is black there: no colour to recover.
-            if brightest >= 0.5 {
-                lum[..terms].iter_mut().for_each(|l| *l *= 255.0 / brightest);
-                let mut gram_lum = [0.0f32; MAX_TERMS];
-                for (i, g) in gram_lum[..terms].iter_mut().enumerate() {
-                    *g = (0..terms).map(|j| gram[i * terms + j] * lum[j]).sum();
+        }
+    }
+
+    /// [`Fitter::split_luminance`] of pixels `pixels` of the block with the Gram matrix `gram`
+    /// (terms × terms, row-major).
+    #[inline(always)]
+    // Indices keep the per-pixel loops over terms and channels readable; they run across pixels.
+    #[allow(clippy::needless_range_loop)]
+    fn split_pixels(&self, block: &mut Block, pixels: Range<usize>, gram: &[f32]) {
+        let terms = self.design.terms();
+        let mut lum = [[0.0f32; BLOCK]; MAX_TERMS];
+        for (j, l) in lum[..terms].iter_mut().enumerate() {
+            for x in pixels.clone() {
+                let mut sum = -0.0f32;
+                for c in 0..3 {
+                    sum += LUMA[c] * block.coef[c * terms + j][x];
                 }
-                let energy: f32 = (0..terms).map(|j| lum[j] * gram_lum[j]).sum();
-                if energy > 1e-6 {
-                    for (c, out) in colour.iter_mut().enumerate() {
-                        let along: f32 = (0..terms).map(|j| channel[c][j] * gram_lum[j]).sum();
-                        *out = (255.0 * along / energy).max(0.0);
-                    }
-                }
-                // The colour must fit in a byte; moving the excess into the luminance keeps
-                // the product, which is all a render sees.
-                let peak = colour.iter().copied().fold(0.0, f32::max);
-                if peak > 255.0 {
-                    colour.iter_mut().for_each(|c| *c *= 255.0 / peak);
-                    lum[..terms].iter_mut().for_each(|l| *l *= peak / 255.0);
-                }
-            } else {
-                lum = [0.0; MAX_TERMS];
+                l[x] = sum;
             }
-            for (j, l) in lum[..terms].iter().enumerate() {
-                block.coef[j][x] = *l;
+        }
+        // Below half a grey level every photograph is black there: no colour to recover, and
+        // the luminance is zero (the other values of such a pixel are computed and dropped).
+        let dark = |x: usize| block.brightest[x] < 0.5;
+        for l in &mut lum[..terms] {
+            for x in pixels.clone() {
+                l[x] *= 255.0 / block.brightest[x];
             }
-            for (c, v) in colour.iter().enumerate() {
-                block.colour[c][x] = *v;
+        }
+        let mut gram_lum = [[0.0f32; BLOCK]; MAX_TERMS];
+        for (i, g) in gram_lum[..terms].iter_mut().enumerate() {
+            for x in pixels.clone() {
+                let mut sum = -0.0f32;
+                for j in 0..terms {
+                    sum += gram[i * terms + j] * lum[j][x];
+                }
+                g[x] = sum;
+            }
+        }
+        let mut energy = [0.0f32; BLOCK];
+        for x in pixels.clone() {
+            let mut sum = -0.0f32;
+            for j in 0..terms {
+                sum += lum[j][x] * gram_lum[j][x];
+            }
+            energy[x] = sum;
+        }
+        let mut colour = [[0.0f32; BLOCK]; 3];
+        for (c, out) in colour.iter_mut().enumerate() {
+            for x in pixels.clone() {
+                let mut along = -0.0f32;
+                for j in 0..terms {
+                    along += block.coef[c * terms + j][x] * gram_lum[j][x];
+                }
+                out[x] = if energy[x] > 1e-6 { (255.0 * along / energy[x]).max(0.0) } else { 0.0 };
+            }
+        }
+        // The colour must fit in a byte; moving the excess into the luminance keeps the
+        // product, which is all a render sees.
+        for x in pixels.clone() {
+            let peak = colour[0][x].max(colour[1][x]).max(colour[2][x]).max(0.0);
+            let dark = dark(x);
+            for (c, out) in colour.iter().enumerate() {
+                block.colour[c][x] = if dark {
+                    0.0
+                } else if peak > 255.0 {
+                    out[x] * (255.0 / peak)
+                } else {
+                    out[x]
+                };
+            }
+            for j in 0..terms {
+                block.coef[j][x] = if dark {
+                    0.0
+                } else if peak > 255.0 {
+                    lum[j][x] * (peak / 255.0)
+                } else {
+                    lum[j][x]
+                };
             }
         }
     }
