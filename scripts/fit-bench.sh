@@ -1,15 +1,18 @@
 #!/usr/bin/env bash
 # Times `ptm fit` end to end as a user runs it (decode + fit + write, with and without the
 # quality report), on a generated capture of JPEG photographs, and prints the command's own
-# stage figures, the wall time, the CPU time and the peak resident memory (/usr/bin/time -v) of every run.
+# stage figures, the wall time, the CPU time and the peak resident memory (/usr/bin/time -v) of
+# every run.
 #
 #   scripts/fit-bench.sh                 # 50 photographs of 1024², 2 threads, 3 runs of each
 #   N=60 W=4000 H=3000 RUNS=1 MODES="--memory=600M ''" FORMATS=LRGB REPORTS=on scripts/fit-bench.sh
 #
 # Environment: N, W, H (the capture), THREADS (default 2), RUNS (default 3, alternating the
 # variants), FORMATS (default "LRGB RGB"), REPORTS (default "on off"), MODES (extra arguments
-# per variant, space-separated, '' for none; default ''), DIR (default /tmp/ptm-fit-bench: the
-# capture is made once per size and reused; it is never written into the repository).
+# per variant, space-separated, '' for none; default ''), PTMS (the `ptm` binaries to alternate,
+# e.g. a build of the commit before a change and this one; default: this tree's release build),
+# DIR (default /tmp/ptm-fit-bench: the capture is made once per size and reused; it is never
+# written into the repository).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -27,7 +30,7 @@ capture="$DIR/${N}x${W}x${H}"
 nice -n 10 cargo build --release -q -p ptm-cli
 nice -n 10 cargo build --release -q -p ptm-fit --example make_capture
 target=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')
-ptm="$target/release/ptm"
+PTMS=${PTMS:-$target/release/ptm}
 if [ ! -f "$capture/lights.lp" ]; then
     "$target/release/examples/make_capture" "$capture" "$N" "$W" "$H"
 fi
@@ -38,6 +41,7 @@ for run in $(seq 1 "$RUNS"); do
     for format in $FORMATS; do
         for report in $REPORTS; do
             for mode in "${modes[@]}"; do
+              for ptm in $PTMS; do
                 args=(fit "$capture/lights.lp" -o "$capture/out-$format.ptm" --format "$format" --threads "$THREADS")
                 [ "$report" = off ] && args+=(--no-report)
                 [ -n "$mode" ] && args+=("$mode")
@@ -49,9 +53,10 @@ for run in $(seq 1 "$RUNS"); do
                 cpu=$(awk -F': ' '/User time|System time/ { t += $2 } END { printf "%.2f", t }' "$log")
                 stages=$(grep '^stages:' "$log" || true)
                 where=$(grep -o 'fitting in memory[^:]*\|fitting band by band[^:]*' "$log" | head -1 || true)
-                printf 'run %d %-4s report %-3s %-14s wall %s, CPU %s s, peak RSS %d MB; %s; %s\n' \
-                    "$run" "$format" "$report" "${mode:-default}" "$wall" "$cpu" $((rss / 1024)) "$where" "$stages"
+                printf 'run %d %-4s report %-3s %-14s %s: wall %s, CPU %s s, peak RSS %d MB; %s; %s\n' \
+                    "$run" "$format" "$report" "${mode:-default}" "$ptm" "$wall" "$cpu" $((rss / 1024)) "$where" "$stages"
                 rm -f "$log"
+              done
             done
         done
     done
