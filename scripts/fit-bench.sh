@@ -27,11 +27,14 @@ MODES=${MODES:-"''"}
 DIR=${DIR:-/tmp/ptm-fit-bench}
 capture="$DIR/${N}x${W}x${H}"
 
-nice -n 10 cargo build --release -q -p ptm-cli
-nice -n 10 cargo build --release -q -p ptm-fit --example make_capture
 target=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')
+# Builds only what is missing: given binaries are timed as they are.
+if [ -z "${PTMS:-}" ]; then
+    nice -n 10 cargo build --release -q -p ptm-cli
+fi
 PTMS=${PTMS:-$target/release/ptm}
 if [ ! -f "$capture/lights.lp" ]; then
+    nice -n 10 cargo build --release -q -p ptm-fit --example make_capture
     "$target/release/examples/make_capture" "$capture" "$N" "$W" "$H"
 fi
 
