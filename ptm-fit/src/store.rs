@@ -475,7 +475,7 @@ impl PositionalFile {
 mod tests {
     use super::*;
     use crate::synthetic::spread_lights;
-    use crate::{Photo, fit, fit_and_assess};
+    use crate::{Photo, fit, fit_and_assess, fit_in_memory};
 
     /// A capture of a varied surface, and the same photographs in a store of `rows` rows a band.
     fn captures(width: u32, height: u32, photos: usize, rows: u32) -> (Capture, StoredCapture, tempfile::TempDir) {
@@ -550,6 +550,13 @@ mod tests {
                     assert!((a.rmse - b.rmse).abs() <= 1e-9 * b.rmse.max(1.0), "{a:?} {b:?}");
                 }
                 assert_eq!(stored.fit(&options, None).unwrap().map.planes(), memory.planes());
+                // In memory, keeping the floats or fitting twice gives the same bytes too.
+                for keep_floats in [false, true] {
+                    let (kept, report) = fit_in_memory(&capture, &options, keep_floats, true, None).unwrap();
+                    assert_eq!((kept.kept_floats, kept.map.planes()), (keep_floats, memory.planes()));
+                    assert_eq!(kept.map.albedo(), memory.albedo());
+                    assert_eq!(report.unwrap(), in_memory_report);
+                }
             }
         }
     }
