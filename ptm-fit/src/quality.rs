@@ -165,76 +165,63 @@ impl Loops for BandErrors<'_> {
     #[inline(always)]
     fn run(self) -> Vec<f64> {
         let Self { layout, terms, planes, colour, photos, folds } = self;
-        band_squared_errors_here(layout, terms, planes, colour, photos, folds)
-    }
-}
-
-/// [`band_squared_errors`] in the caller's vector context.
-#[inline(always)]
-fn band_squared_errors_here(
-    layout: Layout,
-    terms: usize,
-    planes: &[&[u8]],
-    colour: &[&[u8]],
-    photos: &[&[u8]],
-    folds: &[[FoldedWeights; 3]],
-) -> Vec<f64> {
-    let count = planes.first().map_or(0, |p| p.len());
-    let shared = planes.len() == terms;
-    let sets = if layout == Layout::Rgb { 3 } else { 1 };
-    let mut squared = vec![0.0f64; photos.len()];
-    let mut bytes = vec![[0.0f32; BLOCK]; planes.len()];
-    let mut albedo = [[0.0f32; BLOCK]; 3];
-    let mut predicted = [[0.0f32; BLOCK]; 3];
-    let mut errors = [0.0f32; BLOCK];
-    for start in (0..count).step_by(BLOCK) {
-        let len = BLOCK.min(count - start);
-        for (out, plane) in bytes.iter_mut().zip(planes) {
-            for (o, &b) in out.iter_mut().zip(&plane[start..start + len]) {
-                *o = f32::from(b);
-            }
-        }
-        if layout == Layout::Lrgb {
-            for (out, plane) in albedo.iter_mut().zip(colour) {
+        let count = planes.first().map_or(0, |p| p.len());
+        let shared = planes.len() == terms;
+        let sets = if layout == Layout::Rgb { 3 } else { 1 };
+        let mut squared = vec![0.0f64; photos.len()];
+        let mut bytes = vec![[0.0f32; BLOCK]; planes.len()];
+        let mut albedo = [[0.0f32; BLOCK]; 3];
+        let mut predicted = [[0.0f32; BLOCK]; 3];
+        let mut errors = [0.0f32; BLOCK];
+        for start in (0..count).step_by(BLOCK) {
+            let len = BLOCK.min(count - start);
+            for (out, plane) in bytes.iter_mut().zip(planes) {
                 for (o, &b) in out.iter_mut().zip(&plane[start..start + len]) {
                     *o = f32::from(b);
                 }
             }
-        }
-        for ((photo, fold), total) in photos.iter().zip(folds).zip(&mut squared) {
-            for (s, (sum, fold)) in predicted.iter_mut().zip(fold).take(sets).enumerate() {
-                sum.fill(0.0);
-                let first = if shared { 0 } else { s * terms };
-                for (plane, &factor) in bytes[first..first + terms].iter().zip(fold.factors()) {
-                    for (v, &b) in sum.iter_mut().zip(plane) {
-                        *v += b * factor;
+            if layout == Layout::Lrgb {
+                for (out, plane) in albedo.iter_mut().zip(colour) {
+                    for (o, &b) in out.iter_mut().zip(&plane[start..start + len]) {
+                        *o = f32::from(b);
                     }
                 }
-                sum.iter_mut().for_each(|v| *v += fold.constant);
             }
-            let observed = &photo[start * 3..(start + len) * 3];
-            for (x, (e, o)) in errors.iter_mut().zip(observed.chunks_exact(3)).enumerate() {
-                let rgb = match layout {
-                    Layout::Lrgb => {
-                        let l = predicted[0][x] / 255.0;
-                        [albedo[0][x] * l, albedo[1][x] * l, albedo[2][x] * l]
+            for ((photo, fold), total) in photos.iter().zip(folds).zip(&mut squared) {
+                for (s, (sum, fold)) in predicted.iter_mut().zip(fold).take(sets).enumerate() {
+                    sum.fill(0.0);
+                    let first = if shared { 0 } else { s * terms };
+                    for (plane, &factor) in bytes[first..first + terms].iter().zip(fold.factors()) {
+                        for (v, &b) in sum.iter_mut().zip(plane) {
+                            *v += b * factor;
+                        }
                     }
-                    Layout::Rgb => [predicted[0][x], predicted[1][x], predicted[2][x]],
-                    Layout::Lum => [predicted[0][x]; 3],
-                };
-                *e = squared_error(rgb, o);
-            }
-            // Eight running sums: one sum would be a chain of dependent additions.
-            let mut lanes = [0.0f64; 8];
-            for chunk in errors[..len].chunks(8) {
-                for (lane, &e) in lanes.iter_mut().zip(chunk) {
-                    *lane += f64::from(e);
+                    sum.iter_mut().for_each(|v| *v += fold.constant);
                 }
+                let observed = &photo[start * 3..(start + len) * 3];
+                for (x, (e, o)) in errors.iter_mut().zip(observed.chunks_exact(3)).enumerate() {
+                    let rgb = match layout {
+                        Layout::Lrgb => {
+                            let l = predicted[0][x] / 255.0;
+                            [albedo[0][x] * l, albedo[1][x] * l, albedo[2][x] * l]
+                        }
+                        Layout::Rgb => [predicted[0][x], predicted[1][x], predicted[2][x]],
+                        Layout::Lum => [predicted[0][x]; 3],
+                    };
+                    *e = squared_error(rgb, o);
+                }
+                // Eight running sums: one sum would be a chain of dependent additions.
+                let mut lanes = [0.0f64; 8];
+                for chunk in errors[..len].chunks(8) {
+                    for (lane, &e) in lanes.iter_mut().zip(chunk) {
+                        *lane += f64::from(e);
+                    }
+                }
+                *total += lanes.iter().sum::<f64>();
             }
-            *total += lanes.iter().sum::<f64>();
         }
+        squared
     }
-    squared
 }
 
 /// Scores the unquantised least-squares fit of `options` (no bytes, no map; fitted band by band,
