@@ -29,7 +29,6 @@ stage "setup" bash scripts/setup.sh
 # not the processors: fetch them while the build below compiles. One after the other, since
 # both may call apt.
 mkdir -p target
-prefetch_pid=""
 (
     if [ "${SKIP_WEB:-0}" != 1 ]; then bash scripts/web-test.sh --install-only; fi
     if [ "${SKIP_PYTHON:-0}" != 1 ]; then bash scripts/python-test.sh --install-only; fi
