@@ -770,18 +770,21 @@ fn interpolating_rows_psnr(capture: &Capture, held: &[usize], sigma: f64, k: f64
             }
         }
     }
-    // rhs now maps photographs to rows: T_r = Σ_c rhs[r][c] · F_c.
+    // rhs now maps photographs to rows: T_r = Σ_c rhs[r][c] · F_c, formed once for every row
+    // (each held-out light blends many of them, and this test crate is not optimised).
+    let samples = capture.photos()[0].pixels.len();
+    let mut rows = vec![0.0f64; n * samples];
+    for (r, row) in rows.chunks_exact_mut(samples).enumerate() {
+        for (p, t) in row.iter_mut().enumerate() {
+            *t = (0..n).map(|c| rhs[r * n + c] * f64::from(capture.photos()[used[c]].pixels[p])).sum::<f64>();
+        }
+    }
     let (mut sse, mut count) = (0.0f64, 0usize);
     for &h in held {
         let l = capture.photos()[h].light.direction().map(f64::from);
         let blend = gaussian_blend(&lights, sigma, l);
         for p in 0..capture.photos()[h].pixels.len() {
-            let predicted: f64 = blend
-                .iter()
-                .map(|&(r, w)| {
-                    w * (0..n).map(|c| rhs[r * n + c] * f64::from(capture.photos()[used[c]].pixels[p])).sum::<f64>()
-                })
-                .sum();
+            let predicted: f64 = blend.iter().map(|&(r, w)| w * rows[r * samples + p]).sum();
             sse += (predicted.round().clamp(0.0, 255.0) - f64::from(capture.photos()[h].pixels[p])).powi(2);
             count += 1;
         }
@@ -815,13 +818,6 @@ fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
             let ceiling = gaussian_blend_psnr(&capture, &held, 0.3);
             let rbf = scores[3].1;
             eprintln!("  raw photographs blended with σ 0.3: {ceiling:.1} dB");
-            if planes == first {
-                let rows: Vec<String> = [0.2, 0.3, 0.5]
-                    .iter()
-                    .map(|&sg| format!("σ {sg}: {:.1}", interpolating_rows_psnr(&capture, &held, sg, 1e-3)))
-                    .collect();
-                eprintln!("  interpolating rows (experiment): {}", rows.join(", "));
-            }
             assert!(rbf > ceiling - 1.5, "{name}: rbf {rbf:.1} dB, its blend of photographs {ceiling:.1} dB");
             // ... and choosing σ from the capture does no worse than RelightLab's fixed widths.
             let auto = scores[4].1;
@@ -830,6 +826,30 @@ fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
             let (interpolating, written) = (scores[6].1, scores[7].1);
             assert!(interpolating > auto + 2.0 && written > auto + 2.0, "{name}: {scores:?}");
         }
+    }
+}
+
+/// The experiment behind `PcaKind::RbfInterpolating`, by hand at three fixed widths: it prints
+/// figures and checks nothing, and its solves are slow in this unoptimised crate, so it runs
+/// only when asked (`-- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn interpolating_rows_by_hand_at_three_widths() {
+    let real = Capture::load(&fixture("ptmfitter-8x5/reference_8x5.lp"), None).unwrap();
+    let captures = [
+        ("ptmfitter-8x5", real, 4),
+        ("generated", generated_capture(48), 6),
+        ("glossy", glossy_capture(80), 8),
+        ("generated, 150 lights", generated_capture(150), 10),
+        ("glossy, 150 lights", glossy_capture(150), 10),
+    ];
+    for (name, capture, step) in captures {
+        let held: Vec<usize> = (0..capture.photos().len()).step_by(step).collect();
+        let rows: Vec<String> = [0.2, 0.3, 0.5]
+            .iter()
+            .map(|&sg| format!("σ {sg}: {:.1}", interpolating_rows_psnr(&capture, &held, sg, 1e-3)))
+            .collect();
+        eprintln!("interpolating rows by hand on {name}: {}", rows.join(", "));
     }
 }
 
