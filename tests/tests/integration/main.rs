@@ -16,3 +16,4 @@ mod relight;
 mod robustness;
 mod rti;
 mod safety;
+mod surface;

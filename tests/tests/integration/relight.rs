@@ -792,20 +792,25 @@ fn interpolating_rows_psnr(capture: &Capture, held: &[usize], sigma: f64, k: f64
     10.0 * (255.0f64 * 255.0 / (sse / count as f64)).log10()
 }
 
-#[test]
-fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
-    // The real capture (12 photographs) and generated ones (48 and 150 diffuse, 80 and 150
-    // glossy); the figures are printed for docs/rti-formats.md (run with --nocapture).
+/// The captures the held-out comparisons run on: the real one (12 photographs) and generated
+/// ones (48 and 150 diffuse, 80 and 150 glossy), each with every how-many-th photograph held out
+/// and the fewest planes tried.
+fn held_out_captures() -> [(&'static str, Capture, usize, usize); 5] {
     let real = Capture::load(&fixture("ptmfitter-8x5/reference_8x5.lp"), None).unwrap();
-    let captures = [
+    [
         ("ptmfitter-8x5", real, 4, 6),
         ("generated", generated_capture(48), 6, 6),
         ("glossy", glossy_capture(80), 8, 6),
         // Denser light sets, as RelightLab's σ = 0.125 is meant for (about 100 lights).
         ("generated, 150 lights", generated_capture(150), 10, 9),
         ("glossy, 150 lights", glossy_capture(150), 10, 9),
-    ];
-    for (name, capture, step, first) in captures {
+    ]
+}
+
+#[test]
+fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
+    // The figures are printed for docs/rti-formats.md (run with --nocapture).
+    for (name, capture, step, first) in held_out_captures() {
         for planes in [first, 9].into_iter().filter(|&p| p >= first).collect::<std::collections::BTreeSet<_>>() {
             let scores = held_out_psnr(&capture, step, planes);
             eprintln!("held-out PSNR on {name}, {planes} planes: {scores:.1?}");
@@ -835,15 +840,7 @@ fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
 #[test]
 #[ignore]
 fn interpolating_rows_by_hand_at_three_widths() {
-    let real = Capture::load(&fixture("ptmfitter-8x5/reference_8x5.lp"), None).unwrap();
-    let captures = [
-        ("ptmfitter-8x5", real, 4),
-        ("generated", generated_capture(48), 6),
-        ("glossy", glossy_capture(80), 8),
-        ("generated, 150 lights", generated_capture(150), 10),
-        ("glossy, 150 lights", glossy_capture(150), 10),
-    ];
-    for (name, capture, step) in captures {
+    for (name, capture, step, _) in held_out_captures() {
         let held: Vec<usize> = (0..capture.photos().len()).step_by(step).collect();
         let rows: Vec<String> = [0.2, 0.3, 0.5]
             .iter()
