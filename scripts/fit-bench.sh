@@ -12,7 +12,9 @@
 # per variant, space-separated, '' for none; default ''), PTMS (the `ptm` binaries to alternate,
 # e.g. a build of the commit before a change and this one; default: this tree's release build),
 # DIR (default /tmp/ptm-fit-bench: the capture is made once per size and reused; it is never
-# written into the repository).
+# written into the repository), CFITTER (the C fitter to time beside ours, alternating with our
+# runs: rti-builder's `ptm-encoder`, built from its own sources outside this repository, see
+# docs/capture.md "End to end"; its OpenMP threads are THREADS).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -44,6 +46,17 @@ for run in $(seq 1 "$RUNS"); do
     for format in $FORMATS; do
         for report in $REPORTS; do
             for mode in "${modes[@]}"; do
+              if [ -n "${CFITTER:-}" ] && [ "$report" = "${REPORTS%% *}" ] && [ "$mode" = "${modes[0]}" ]; then
+                log=$(mktemp)
+                OMP_NUM_THREADS=$THREADS /usr/bin/time -v "$CFITTER" -f "PTM_FORMAT_$format" -o "$capture/c-$format.ptm" \
+                    "$capture/lights.lp" >/dev/null 2>"$log" || { cat "$log"; exit 1; }
+                wall=$(sed -n 's/.*Elapsed (wall clock) time (h:mm:ss or m:ss): //p' "$log")
+                rss=$(sed -n 's/.*Maximum resident set size (kbytes): //p' "$log")
+                cpu=$(awk -F': ' '/User time|System time/ { t += $2 } END { printf "%.2f", t }' "$log")
+                printf 'run %d %-4s C fitter %s: wall %s, CPU %s s, peak RSS %d MB\n' \
+                    "$run" "$format" "$CFITTER" "$wall" "$cpu" $((rss / 1024))
+                rm -f "$log"
+              fi
               for ptm in $PTMS; do
                 args=(fit "$capture/lights.lp" -o "$capture/out-$format.ptm" --format "$format" --threads "$THREADS")
                 [ "$report" = off ] && args+=(--no-report)

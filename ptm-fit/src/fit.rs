@@ -146,20 +146,24 @@ pub(crate) fn band_rows(width: u32) -> usize {
     (16_384 / width as usize).max(1)
 }
 
-/// Calls `each(pixel_index, block)` for every block of a band of pixels (whole rows).
+/// Calls `each(pixel_index, block)` for every block of a band of pixels (whole rows), in
+/// order; `blocks` ([`Block::span`]) are fitted a span at a time.
 pub(crate) fn for_each_block(
     fitter: &Fitter<'_>,
     width: usize,
     first_pixel: usize,
     pixels: usize,
-    block: &mut Block,
+    blocks: &mut [Box<Block>],
     mut each: impl FnMut(usize, &Block),
 ) {
+    let span = blocks.len() * BLOCK;
     for row_start in (first_pixel..first_pixel + pixels).step_by(width) {
-        for x in (0..width).step_by(BLOCK) {
-            let len = BLOCK.min(width - x);
-            fitter.fit_block(row_start + x, len, block);
-            each(row_start + x - first_pixel, block);
+        for x in (0..width).step_by(span) {
+            let len = span.min(width - x);
+            fitter.fit_blocks(row_start + x, len, blocks);
+            for (b, block) in blocks[..len.div_ceil(BLOCK)].iter().enumerate() {
+                each(row_start + x + b * BLOCK - first_pixel, block);
+            }
         }
     }
 }
@@ -276,8 +280,8 @@ pub(crate) fn fit_rows(
                 let first = b * band;
                 let count = band.min(count - first);
                 let mut ranges = [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS];
-                let mut block = Block::new();
-                for_each_block(&fitter, w, first, count, &mut block, |at, block| {
+                let mut blocks = Block::span();
+                for_each_block(&fitter, w, first, count, &mut blocks, |at, block| {
                     for s in 0..sets {
                         for (j, range) in ranges[..terms].iter_mut().enumerate() {
                             let values = &block.coef[s * terms + j][..block.len];
@@ -339,8 +343,8 @@ pub(crate) fn fit_rows(
                     match &fitter {
                         None => quantise_floats(offset + first, &mut out),
                         Some(fitter) => {
-                            let mut block = Block::new();
-                            for_each_block(fitter, w, first, count, &mut block, |at, block| {
+                            let mut blocks = Block::span();
+                            for_each_block(fitter, w, first, count, &mut blocks, |at, block| {
                                 for (s, out) in out.chunks_mut(terms).enumerate() {
                                     let values: [&[f32]; MAX_TERMS] =
                                         std::array::from_fn(|j| &block.coef[s * terms + j][..block.len]);
@@ -473,16 +477,22 @@ impl Quantiser {
                 Some(r) => {
                     // Nearest plane, last term first: each byte compensates the rounding already
                     // done in the terms after it.
+                    // The loops run across the pixels (each pixel's sum still in term order),
+                    // so they vectorise.
                     for j in (0..t).rev() {
                         let diagonal = r[j * t + j];
-                        for x in 0..len {
-                            let mut carried = -0.0f64;
-                            for i in j + 1..t {
-                                carried += r[j * t + i] * error[i][x];
+                        let mut carried = [-0.0f64; BLOCK];
+                        for i in j + 1..t {
+                            let factor = r[j * t + i];
+                            for (c, e) in carried.iter_mut().zip(&error[i]) {
+                                *c += factor * e;
                             }
-                            let byte = (ideal[j][x] - carried / diagonal).round().clamp(0.0, 255.0);
+                        }
+                        let bytes = &mut out[j][start..start + len];
+                        for (x, o) in bytes.iter_mut().enumerate() {
+                            let byte = (ideal[j][x] - carried[x] / diagonal).round().clamp(0.0, 255.0);
                             error[j][x] = byte - ideal[j][x];
-                            out[j][start + x] = byte as u8;
+                            *o = byte as u8;
                         }
                     }
                 }

@@ -29,6 +29,9 @@ use crate::{Design, Rejection};
 /// Pixels per block: a multiple of every vector width, small enough for L1.
 pub(crate) const BLOCK: usize = 64;
 
+/// Photographs added per sweep: four quarter the loads and stores of the accumulators.
+const SWEEP: usize = 4;
+
 /// Rec. 601 luma weights, the luminance that LRGB fits.
 pub const LUMA: [f32; 3] = [0.299, 0.587, 0.114];
 
@@ -47,6 +50,9 @@ pub(crate) struct Block {
     /// (terms × terms from x · MAX_TERMS²).
     refitted: [bool; BLOCK],
     subset_gram: Vec<f32>,
+    /// The widened bytes of the photographs of one sweep, kept here so that a sweep does not
+    /// zero them anew ([`widen`] writes every value).
+    values: [[[f32; BLOCK]; 3]; SWEEP],
 }
 
 impl Block {
@@ -57,7 +63,9 @@ impl Block {
             colour: [[0.0; BLOCK]; 3],
             brightest: [0.0; BLOCK],
             refitted: [false; BLOCK],
-            subset_gram: vec![0.0; BLOCK * MAX_TERMS * MAX_TERMS],
+            // Made on the first refit: 64 KB a block that a fit without rejection never touches.
+            subset_gram: Vec::new(),
+            values: [[[0.0; BLOCK]; 3]; SWEEP],
         })
     }
 }
@@ -105,57 +113,79 @@ impl<'a> Fitter<'a> {
     }
 }
 
-/// One block's fit, run in the best vector context.
-struct FitBlock<'f, 'a, 'b> {
+/// A run of blocks' fit, run in the best vector context.
+struct FitBlocks<'f, 'a, 'b> {
     fitter: &'f Fitter<'a>,
     start: usize,
     len: usize,
-    block: &'b mut Block,
+    blocks: &'b mut [Box<Block>],
 }
 
-impl Loops for FitBlock<'_, '_, '_> {
+impl Loops for FitBlocks<'_, '_, '_> {
     type Output = ();
 
     #[inline(always)]
     fn run(self) {
-        self.fitter.fit_block_here(self.start, self.len, self.block);
+        self.fitter.fit_blocks_here(self.start, self.len, self.blocks);
+    }
+}
+
+/// Blocks fitted together: each photograph's bytes of the span are read as one run of
+/// `SPAN · BLOCK` pixels, a few photographs at a time, rather than one block of every
+/// photograph at a time, which keeps the streams the processor's prefetcher has to follow
+/// few and long. The span's accumulators (about 16 KB a block) stay in L2.
+pub(crate) const SPAN: usize = 8;
+
+impl Block {
+    /// The blocks of one span ([`SPAN`]).
+    pub(crate) fn span() -> Vec<Box<Self>> {
+        (0..SPAN).map(|_| Self::new()).collect()
     }
 }
 
 impl Fitter<'_> {
-    /// Fits `len` pixels starting at pixel index `start` (all in one row) into `block`.
-    pub(crate) fn fit_block(&self, start: usize, len: usize, block: &mut Block) {
-        vectorised(FitBlock { fitter: self, start, len, block });
+    /// Fits `len` pixels starting at pixel index `start` (all in one row, at most
+    /// `blocks.len() · BLOCK`) into consecutive blocks.
+    pub(crate) fn fit_blocks(&self, start: usize, len: usize, blocks: &mut [Box<Block>]) {
+        vectorised(FitBlocks { fitter: self, start, len, blocks });
     }
 
-    /// [`Fitter::fit_block`] in the caller's vector context.
+    /// [`Fitter::fit_blocks`] in the caller's vector context.
     #[inline(always)]
-    fn fit_block_here(&self, start: usize, len: usize, block: &mut Block) {
-        debug_assert!(len <= BLOCK);
+    fn fit_blocks_here(&self, start: usize, len: usize, blocks: &mut [Box<Block>]) {
+        debug_assert!(len <= blocks.len() * BLOCK);
         let terms = self.design.terms();
         let lrgb = self.layout == Layout::Lrgb;
-        block.len = len;
-        for a in &mut block.coef[..3 * terms] {
-            a.fill(0.0);
+        let blocks = &mut blocks[..len.div_ceil(BLOCK)];
+        for (b, block) in blocks.iter_mut().enumerate() {
+            block.len = BLOCK.min(len - b * BLOCK);
+            for a in &mut block.coef[..3 * terms] {
+                a.fill(0.0);
+            }
+            block.brightest.fill(0.0);
         }
-        block.brightest.fill(0.0);
-        // Four photographs per sweep quarter the loads and stores of the accumulators.
-        let mut groups = self.photos.chunks_exact(4);
+        let mut groups = self.photos.chunks_exact(SWEEP);
         let mut k = 0;
         for group in &mut groups {
-            self.sweep::<4>(group, k, start, len, block);
-            k += 4;
+            for (b, block) in blocks.iter_mut().enumerate() {
+                self.sweep::<SWEEP>(group, k, start + b * BLOCK, block);
+            }
+            k += SWEEP;
         }
         for photo in groups.remainder() {
-            self.sweep::<1>(std::slice::from_ref(photo), k, start, len, block);
+            for (b, block) in blocks.iter_mut().enumerate() {
+                self.sweep::<1>(std::slice::from_ref(photo), k, start + b * BLOCK, block);
+            }
             k += 1;
         }
-        block.refitted = [false; BLOCK];
-        if let Some((rejection, rows)) = &self.rejection {
-            self.refit_without_rejected(rejection, rows, start, block);
-        }
-        if lrgb {
-            self.split_luminance(block);
+        for (b, block) in blocks.iter_mut().enumerate() {
+            block.refitted = [false; BLOCK];
+            if let Some((rejection, rows)) = &self.rejection {
+                self.refit_without_rejected(rejection, rows, start + b * BLOCK, block);
+            }
+            if lrgb {
+                self.split_luminance(block);
+            }
         }
     }
 
@@ -191,6 +221,9 @@ impl Fitter<'_> {
             if self.photos.len() - rejected.len() < needed {
                 too_few += 1;
                 continue;
+            }
+            if block.subset_gram.is_empty() {
+                block.subset_gram = vec![0.0; BLOCK * MAX_TERMS * MAX_TERMS];
             }
             let g = &mut block.subset_gram[x * MAX_TERMS * MAX_TERMS..(x + 1) * MAX_TERMS * MAX_TERMS];
             g[..terms * terms].copy_from_slice(&gram[..terms * terms]);
@@ -239,9 +272,10 @@ impl Fitter<'_> {
     #[inline(always)]
     // Indices keep the three nested loops (channel, term, photograph) readable and unrolled.
     #[allow(clippy::needless_range_loop)]
-    fn sweep<const G: usize>(&self, photos: &[&[u8]], first: usize, start: usize, len: usize, block: &mut Block) {
+    fn sweep<const G: usize>(&self, photos: &[&[u8]], first: usize, start: usize, block: &mut Block) {
         let terms = self.design.terms();
-        let mut values = [[[0.0f32; BLOCK]; 3]; G];
+        let len = block.len;
+        let values = &mut block.values;
         for (v, photo) in values.iter_mut().zip(photos) {
             widen(&photo[start * 3..(start + len) * 3], v);
             if self.layout == Layout::Lrgb {
@@ -288,78 +322,88 @@ impl Fitter<'_> {
 
     /// [`Fitter::split_luminance`] of pixels `pixels` of the block with the Gram matrix `gram`
     /// (terms × terms, row-major).
+    ///
+    /// Every loop runs across the block's pixels, with the sums over terms and channels outside
+    /// them (each pixel's sum still taken in term order), so that they vectorise.
     #[inline(always)]
-    // Indices keep the per-pixel loops over terms and channels readable; they run across pixels.
-    #[allow(clippy::needless_range_loop)]
     fn split_pixels(&self, block: &mut Block, pixels: Range<usize>, gram: &[f32]) {
         let terms = self.design.terms();
+        let p = pixels;
+        let brightest = &block.brightest[p.clone()];
         let mut lum = [[0.0f32; BLOCK]; MAX_TERMS];
         for (j, l) in lum[..terms].iter_mut().enumerate() {
-            for x in pixels.clone() {
-                let mut sum = -0.0f32;
-                for c in 0..3 {
-                    sum += LUMA[c] * block.coef[c * terms + j][x];
+            let l = &mut l[p.clone()];
+            l.fill(-0.0);
+            for (c, weight) in LUMA.iter().enumerate() {
+                for (l, a) in l.iter_mut().zip(&block.coef[c * terms + j][p.clone()]) {
+                    *l += weight * a;
                 }
-                l[x] = sum;
             }
-        }
-        // Below half a grey level every photograph is black there: no colour to recover, and
-        // the luminance is zero (the other values of such a pixel are computed and dropped).
-        let dark = |x: usize| block.brightest[x] < 0.5;
-        for l in &mut lum[..terms] {
-            for x in pixels.clone() {
-                l[x] *= 255.0 / block.brightest[x];
+            for (l, b) in l.iter_mut().zip(brightest) {
+                *l *= 255.0 / b;
             }
         }
         let mut gram_lum = [[0.0f32; BLOCK]; MAX_TERMS];
         for (i, g) in gram_lum[..terms].iter_mut().enumerate() {
-            for x in pixels.clone() {
-                let mut sum = -0.0f32;
-                for j in 0..terms {
-                    sum += gram[i * terms + j] * lum[j][x];
+            let g = &mut g[p.clone()];
+            g.fill(-0.0);
+            for (j, l) in lum[..terms].iter().enumerate() {
+                let factor = gram[i * terms + j];
+                for (g, l) in g.iter_mut().zip(&l[p.clone()]) {
+                    *g += factor * l;
                 }
-                g[x] = sum;
             }
         }
-        let mut energy = [0.0f32; BLOCK];
-        for x in pixels.clone() {
-            let mut sum = -0.0f32;
-            for j in 0..terms {
-                sum += lum[j][x] * gram_lum[j][x];
+        let mut energy = [-0.0f32; BLOCK];
+        let energy = &mut energy[p.clone()];
+        for (l, g) in lum[..terms].iter().zip(&gram_lum[..terms]) {
+            for ((e, l), g) in energy.iter_mut().zip(&l[p.clone()]).zip(&g[p.clone()]) {
+                *e += l * g;
             }
-            energy[x] = sum;
         }
-        let mut colour = [[0.0f32; BLOCK]; 3];
+        let mut colour = [[-0.0f32; BLOCK]; 3];
         for (c, out) in colour.iter_mut().enumerate() {
-            for x in pixels.clone() {
-                let mut along = -0.0f32;
-                for j in 0..terms {
-                    along += block.coef[c * terms + j][x] * gram_lum[j][x];
+            let along = &mut out[p.clone()];
+            for (j, g) in gram_lum[..terms].iter().enumerate() {
+                for ((a, v), g) in along.iter_mut().zip(&block.coef[c * terms + j][p.clone()]).zip(&g[p.clone()]) {
+                    *a += v * g;
                 }
-                out[x] = if energy[x] > 1e-6 { (255.0 * along / energy[x]).max(0.0) } else { 0.0 };
+            }
+            for (a, &e) in along.iter_mut().zip(energy.iter()) {
+                *a = if e > 1e-6 { (255.0 * *a / e).max(0.0) } else { 0.0 };
             }
         }
+        // Below half a grey level every photograph is black there: no colour to recover, and
+        // the luminance is zero (the other values of such a pixel are computed and dropped).
         // The colour must fit in a byte; moving the excess into the luminance keeps the
         // product, which is all a render sees.
-        for x in pixels.clone() {
-            let peak = colour[0][x].max(colour[1][x]).max(colour[2][x]).max(0.0);
-            let dark = dark(x);
-            for (c, out) in colour.iter().enumerate() {
-                block.colour[c][x] = if dark {
+        let mut peak = [0.0f32; BLOCK];
+        let peak = &mut peak[p.clone()];
+        for (x, m) in peak.iter_mut().enumerate() {
+            let x = p.start + x;
+            *m = colour[0][x].max(colour[1][x]).max(colour[2][x]).max(0.0);
+        }
+        for (c, out) in colour.iter().enumerate() {
+            let values = out[p.clone()].iter().zip(peak.iter()).zip(brightest);
+            for (o, ((&v, &m), &b)) in block.colour[c][p.clone()].iter_mut().zip(values) {
+                *o = if b < 0.5 {
                     0.0
-                } else if peak > 255.0 {
-                    out[x] * (255.0 / peak)
+                } else if m > 255.0 {
+                    v * (255.0 / m)
                 } else {
-                    out[x]
+                    v
                 };
             }
-            for j in 0..terms {
-                block.coef[j][x] = if dark {
+        }
+        for (j, l) in lum[..terms].iter().enumerate() {
+            let values = l[p.clone()].iter().zip(peak.iter()).zip(brightest);
+            for (o, ((&v, &m), &b)) in block.coef[j][p.clone()].iter_mut().zip(values) {
+                *o = if b < 0.5 {
                     0.0
-                } else if peak > 255.0 {
-                    lum[j][x] * (peak / 255.0)
+                } else if m > 255.0 {
+                    v * (m / 255.0)
                 } else {
-                    lum[j][x]
+                    v
                 };
             }
         }
@@ -400,14 +444,29 @@ fn cholesky_solve(l: &[f64; MAX_TERMS * MAX_TERMS], n: usize, b: &[f64; MAX_TERM
     x
 }
 
-/// Widens interleaved RGB bytes into three planes of floats; the tail past the pixels is zero.
+/// Widens interleaved RGB bytes (at most [`BLOCK`] pixels) into three planes of floats; the
+/// tail past the pixels is zero.
+///
+/// A whole block goes through a loop of constant length over an array of pixels, which LLVM
+/// turns into byte shuffles and 8-lane conversions; the general loop, whose length it cannot
+/// see, stays a byte at a time, so it only serves a row's last, partial block.
 #[inline(always)]
-fn widen(rgb: &[u8], out: &mut [[f32; BLOCK]; 3]) {
-    let len = rgb.len() / 3;
-    for (x, px) in rgb.chunks_exact(3).enumerate() {
-        out[0][x] = f32::from(px[0]);
-        out[1][x] = f32::from(px[1]);
-        out[2][x] = f32::from(px[2]);
+pub(crate) fn widen(rgb: &[u8], out: &mut [[f32; BLOCK]; 3]) {
+    let (pixels, _) = rgb.as_chunks::<3>();
+    let [r, g, b] = out;
+    if let Ok(block) = <&[[u8; 3]; BLOCK]>::try_from(pixels) {
+        for (x, p) in block.iter().enumerate() {
+            r[x] = f32::from(p[0]);
+            g[x] = f32::from(p[1]);
+            b[x] = f32::from(p[2]);
+        }
+        return;
+    }
+    let len = pixels.len().min(BLOCK);
+    for (x, p) in pixels[..len].iter().enumerate() {
+        r[x] = f32::from(p[0]);
+        g[x] = f32::from(p[1]);
+        b[x] = f32::from(p[2]);
     }
     for plane in out.iter_mut() {
         plane[len..].fill(0.0);
@@ -419,5 +478,29 @@ fn track_brightest(values: &[[f32; BLOCK]; 3], brightest: &mut [f32; BLOCK]) {
     for (x, b) in brightest.iter_mut().enumerate() {
         let y = LUMA[0] * values[0][x] + LUMA[1] * values[1][x] + LUMA[2] * values[2][x];
         *b = b.max(y);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The whole-block loop and the byte-at-a-time loop (a row's last block) give the same
+    /// planes, and the tail past the pixels is zero.
+    #[test]
+    fn widen_splits_every_block_length_alike() {
+        let mut rng = ptm_core::synthetic::SeededRng::new(7);
+        let mut rgb = vec![0u8; BLOCK * 3];
+        rng.fill(&mut rgb);
+        for len in [BLOCK, BLOCK - 1, 37, 1, 0] {
+            let mut out = [[f32::NAN; BLOCK]; 3];
+            widen(&rgb[..len * 3], &mut out);
+            for (c, plane) in out.iter().enumerate() {
+                for (x, &v) in plane.iter().enumerate() {
+                    let expected = if x < len { f32::from(rgb[x * 3 + c]) } else { 0.0 };
+                    assert_eq!(v.to_bits(), expected.to_bits(), "len {len}, channel {c}, pixel {x}");
+                }
+            }
+        }
     }
 }

@@ -10,7 +10,7 @@ use ptm_core::{Basis, FoldedWeights, Layout, Light, ReflectanceMap};
 use rayon::prelude::*;
 
 use crate::fit::{Rows, band_fitter, band_rows, design_of, for_each_block};
-use crate::kernel::{BLOCK, Block};
+use crate::kernel::{BLOCK, Block, SPAN, widen};
 use crate::simd::{Loops, vectorised};
 use crate::{Capture, FitError, FitOptions};
 
@@ -169,59 +169,120 @@ impl Loops for BandErrors<'_> {
         let shared = planes.len() == terms;
         let sets = if layout == Layout::Rgb { 3 } else { 1 };
         let mut squared = vec![0.0f64; photos.len()];
-        let mut bytes = vec![[0.0f32; BLOCK]; planes.len()];
-        let mut albedo = [[0.0f32; BLOCK]; 3];
+        // The map's bytes of a span of blocks are widened once; then each photograph's bytes of
+        // the span are compared as one run (see `SPAN`), block by block, so every photograph's
+        // sum still adds its blocks in order.
+        let np = planes.len();
+        let mut span_bytes = vec![[0.0f32; BLOCK]; np * SPAN];
+        let mut span_albedo = [[[0.0f32; BLOCK]; 3]; SPAN];
         let mut predicted = [[0.0f32; BLOCK]; 3];
         let mut errors = [0.0f32; BLOCK];
-        for start in (0..count).step_by(BLOCK) {
-            let len = BLOCK.min(count - start);
-            for (out, plane) in bytes.iter_mut().zip(planes) {
-                for (o, &b) in out.iter_mut().zip(&plane[start..start + len]) {
-                    *o = f32::from(b);
+        let mut observed = [[0.0f32; BLOCK]; 3];
+        for span_start in (0..count).step_by(SPAN * BLOCK) {
+            let blocks = (SPAN * BLOCK).min(count - span_start).div_ceil(BLOCK);
+            for b in 0..blocks {
+                let start = span_start + b * BLOCK;
+                let len = BLOCK.min(count - start);
+                for (out, plane) in span_bytes[b * np..(b + 1) * np].iter_mut().zip(planes) {
+                    for (o, &v) in out.iter_mut().zip(&plane[start..start + len]) {
+                        *o = f32::from(v);
+                    }
                 }
-            }
-            if layout == Layout::Lrgb {
-                for (out, plane) in albedo.iter_mut().zip(colour) {
-                    for (o, &b) in out.iter_mut().zip(&plane[start..start + len]) {
-                        *o = f32::from(b);
+                if layout == Layout::Lrgb {
+                    for (out, plane) in span_albedo[b].iter_mut().zip(colour) {
+                        for (o, &v) in out.iter_mut().zip(&plane[start..start + len]) {
+                            *o = f32::from(v);
+                        }
                     }
                 }
             }
             for ((photo, fold), total) in photos.iter().zip(folds).zip(&mut squared) {
-                for (s, (sum, fold)) in predicted.iter_mut().zip(fold).take(sets).enumerate() {
-                    sum.fill(0.0);
-                    let first = if shared { 0 } else { s * terms };
-                    for (plane, &factor) in bytes[first..first + terms].iter().zip(fold.factors()) {
-                        for (v, &b) in sum.iter_mut().zip(plane) {
-                            *v += b * factor;
-                        }
+                for b in 0..blocks {
+                    let start = span_start + b * BLOCK;
+                    let len = BLOCK.min(count - start);
+                    let bytes = &span_bytes[b * np..(b + 1) * np];
+                    let albedo = &span_albedo[b];
+                    for (s, (sum, fold)) in predicted.iter_mut().zip(fold).take(sets).enumerate() {
+                        let first = if shared { 0 } else { s * terms };
+                        predict(&bytes[first..first + terms], fold, sum);
                     }
-                    sum.iter_mut().for_each(|v| *v += fold.constant);
-                }
-                let observed = &photo[start * 3..(start + len) * 3];
-                for (x, (e, o)) in errors.iter_mut().zip(observed.chunks_exact(3)).enumerate() {
-                    let rgb = match layout {
+                    // The photograph's bytes as planes, so that the comparison runs across pixels.
+                    widen(&photo[start * 3..(start + len) * 3], &mut observed);
+                    match layout {
                         Layout::Lrgb => {
-                            let l = predicted[0][x] / 255.0;
-                            [albedo[0][x] * l, albedo[1][x] * l, albedo[2][x] * l]
+                            for x in 0..BLOCK {
+                                let l = predicted[0][x] / 255.0;
+                                let rgb = [albedo[0][x] * l, albedo[1][x] * l, albedo[2][x] * l];
+                                errors[x] = squared_error(rgb, [observed[0][x], observed[1][x], observed[2][x]]);
+                            }
                         }
-                        Layout::Rgb => [predicted[0][x], predicted[1][x], predicted[2][x]],
-                        Layout::Lum => [predicted[0][x]; 3],
-                    };
-                    *e = squared_error(rgb, o);
-                }
-                // Eight running sums: one sum would be a chain of dependent additions.
-                let mut lanes = [0.0f64; 8];
-                for chunk in errors[..len].chunks(8) {
-                    for (lane, &e) in lanes.iter_mut().zip(chunk) {
-                        *lane += f64::from(e);
+                        Layout::Rgb => {
+                            for x in 0..BLOCK {
+                                let rgb = [predicted[0][x], predicted[1][x], predicted[2][x]];
+                                errors[x] = squared_error(rgb, [observed[0][x], observed[1][x], observed[2][x]]);
+                            }
+                        }
+                        Layout::Lum => {
+                            for x in 0..BLOCK {
+                                let rgb = [predicted[0][x]; 3];
+                                errors[x] = squared_error(rgb, [observed[0][x], observed[1][x], observed[2][x]]);
+                            }
+                        }
                     }
+                    // Eight running sums: one sum would be a chain of dependent additions.
+                    let mut lanes = [0.0f64; 8];
+                    for chunk in errors[..len].chunks(8) {
+                        for (lane, &e) in lanes.iter_mut().zip(chunk) {
+                            *lane += f64::from(e);
+                        }
+                    }
+                    *total += lanes.iter().sum::<f64>();
                 }
-                *total += lanes.iter().sum::<f64>();
             }
         }
         squared
     }
+}
+
+/// The prediction of a block of pixels from their bytes (`planes`: one per term) under a folded
+/// light: the terms' bytes times their factors added in term order from zero, then the
+/// constant. The basis' term counts get a loop of their own, whose terms are all added within
+/// one pass over the pixels instead of one pass a term.
+#[inline(always)]
+fn predict(planes: &[[f32; BLOCK]], fold: &FoldedWeights, out: &mut [f32; BLOCK]) {
+    let done = match planes.len() {
+        4 => predict_terms::<4>(planes, fold, out),
+        6 => predict_terms::<6>(planes, fold, out),
+        9 => predict_terms::<9>(planes, fold, out),
+        16 => predict_terms::<16>(planes, fold, out),
+        _ => false,
+    };
+    if !done {
+        out.fill(0.0);
+        for (plane, &factor) in planes.iter().zip(fold.factors()) {
+            for (v, &b) in out.iter_mut().zip(plane) {
+                *v += b * factor;
+            }
+        }
+        out.iter_mut().for_each(|v| *v += fold.constant);
+    }
+}
+
+/// [`predict`] for `T` terms; false (nothing done) when there are not `T` planes and factors.
+#[inline(always)]
+fn predict_terms<const T: usize>(planes: &[[f32; BLOCK]], fold: &FoldedWeights, out: &mut [f32; BLOCK]) -> bool {
+    let factors = fold.factors().get(..T).and_then(|f| <[f32; T]>::try_from(f).ok());
+    let (Ok(planes), Some(factors)) = (<&[[f32; BLOCK]; T]>::try_from(planes), factors) else {
+        return false;
+    };
+    for (x, v) in out.iter_mut().enumerate() {
+        let mut sum = 0.0f32;
+        for (plane, factor) in planes.iter().zip(factors) {
+            sum += plane[x] * factor;
+        }
+        *v = sum + fold.constant;
+    }
+    true
 }
 
 /// Scores the unquantised least-squares fit of `options` (no bytes, no map; fitted band by band,
@@ -256,8 +317,8 @@ pub(crate) fn float_ceiling_rows(
             .map(|b| {
                 let first = b * band;
                 let mut sse = vec![0.0f64; photos.len()];
-                let mut block = Block::new();
-                for_each_block(&fitter, w, first, band.min(pixels - first), &mut block, |at, block| {
+                let mut blocks = Block::span();
+                for_each_block(&fitter, w, first, band.min(pixels - first), &mut blocks, |at, block| {
                     for ((photo, w), out) in photos.iter().zip(&weights).zip(&mut sse) {
                         let w = w.as_slice();
                         let mut sum = 0.0f64;
@@ -271,7 +332,9 @@ pub(crate) fn float_ceiling_rows(
                                 _ => [value(0), value(1), value(2)],
                             };
                             let i = first + at + x;
-                            sum += f64::from(squared_error(predicted, &photo[i * 3..i * 3 + 3]));
+                            let o = &photo[i * 3..i * 3 + 3];
+                            let observed = [f32::from(o[0]), f32::from(o[1]), f32::from(o[2])];
+                            sum += f64::from(squared_error(predicted, observed));
                         }
                         *out += sum;
                     }
@@ -286,7 +349,42 @@ pub(crate) fn float_ceiling_rows(
     Ok(squared)
 }
 
+/// The squared error of a prediction, clamped to 0..=255 as a display would, summed over the
+/// channels in order.
 #[inline(always)]
-fn squared_error(predicted: [f32; 3], observed: &[u8]) -> f32 {
-    predicted.iter().zip(observed).map(|(p, &o)| (p.clamp(0.0, 255.0) - f32::from(o)).powi(2)).sum()
+fn squared_error(predicted: [f32; 3], observed: [f32; 3]) -> f32 {
+    predicted.iter().zip(observed).map(|(p, o)| (p.clamp(0.0, 255.0) - o).powi(2)).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use ptm_core::{Basis, Quantisation};
+
+    use super::*;
+
+    /// The loops for the bases' term counts add the terms in the same order as the general
+    /// loop, so they give the same bits.
+    #[test]
+    fn predict_for_each_term_count_matches_the_general_loop() {
+        let mut rng = ptm_core::synthetic::SeededRng::new(11);
+        for basis in [Basis::Ptm, Basis::Hsh { order: 2 }, Basis::Hsh { order: 3 }, Basis::Hsh { order: 4 }] {
+            let terms = basis.term_count();
+            let planes: Vec<[f32; BLOCK]> =
+                (0..terms).map(|_| std::array::from_fn(|_| (rng.next_u64() % 256) as f32)).collect();
+            let scale: Vec<f32> = (0..terms).map(|_| rng.unit() * 3.0 + 0.01).collect();
+            let bias: Vec<f32> = (0..terms).map(|_| rng.unit() * 0.5).collect();
+            let fold = Quantisation::unit(scale, bias)
+                .fold(0, &basis.weights(ptm_core::Light::from_direction(0.3, -0.2, 0.93)));
+            let mut fast = [0.0f32; BLOCK];
+            predict(&planes, &fold, &mut fast);
+            let mut general = [0.0f32; BLOCK];
+            for (plane, &factor) in planes.iter().zip(fold.factors()) {
+                for (v, &b) in general.iter_mut().zip(plane) {
+                    *v += b * factor;
+                }
+            }
+            general.iter_mut().for_each(|v| *v += fold.constant);
+            assert_eq!(fast.map(f32::to_bits), general.map(f32::to_bits), "{terms} terms");
+        }
+    }
 }

@@ -15,10 +15,34 @@ use ptm_transforms::{EffectRegistry, Frame, LightPath, Params, Region, Renderer,
 use crate::outln;
 
 /// The heap of the `ptm` binary, counted: every allocation adds its size and every release
-/// takes it off, so the peak between two resets is what a step of the bench held at most.
-/// Two relaxed atomic operations per allocation; the pixel loops do not allocate.
+/// takes it off, so the peak between two resets is what a step of the bench held at most. A few
+/// atomic operations per allocation; the pixel loops do not allocate. Both layers hand
+/// `alloc_zeroed` and `realloc` to the system allocator as they are, so a zeroed buffer is the
+/// kernel's fresh pages and a growing vector may grow in place: every command of the binary runs
+/// under this allocator, and one that zeroed and copied itself cost `ptm fit` 5 % of its time.
 #[global_allocator]
-static HEAP: peak_alloc::PeakAlloc = peak_alloc::PeakAlloc;
+static HEAP: peakmem_alloc::PeakMemAlloc<&stats_alloc::StatsAlloc<std::alloc::System>> =
+    peakmem_alloc::PeakMemAlloc::new(&LIVE);
+
+/// The live bytes of the heap (the peak layer above only knows its peak since a reset).
+static LIVE: stats_alloc::StatsAlloc<std::alloc::System> = stats_alloc::StatsAlloc::system();
+
+/// The heap's live bytes when the peak was last reset.
+static BASE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Heap bytes held at most since the last [`reset_peak`] (or since the start).
+fn peak_usage() -> usize {
+    use peakmem_alloc::PeakMemAllocTrait;
+    BASE.load(std::sync::atomic::Ordering::Relaxed) + HEAP.get_peak_memory()
+}
+
+/// Starts a new peak from the bytes held now.
+fn reset_peak() {
+    use peakmem_alloc::PeakMemAllocTrait;
+    let stats = LIVE.stats();
+    BASE.store(stats.bytes_allocated - stats.bytes_deallocated, std::sync::atomic::Ordering::Relaxed);
+    HEAP.reset_peak_memory();
+}
 
 /// Bytes per MB in the table (decimal, as the map sizes in the docs).
 const MB: f64 = 1e6;
@@ -120,15 +144,15 @@ fn table(
     let mut run_peak = 0usize;
     // Starts the measurement of one row: the peak so far is kept for the run, then reset.
     let mut start_peak = || {
-        run_peak = run_peak.max(HEAP.peak_usage());
-        HEAP.reset_peak_usage();
+        run_peak = run_peak.max(peak_usage());
+        reset_peak();
     };
     start_peak();
     let base = time_frames(min_time, |_| {
         baseline::stream(map, &mut out);
         Ok(())
     })?;
-    let base_peak = HEAP.peak_usage();
+    let base_peak = peak_usage();
     let base_median = median(&base);
     outln!(
         "{:<22} {:>10} {:>10} {:>10} {:>13} {:>11} {:>9} {:>12}",
@@ -164,7 +188,7 @@ fn table(
             std::hint::black_box(NormalMap::compute(map));
             Ok(())
         })?;
-        row("normals (prepare)", &times, None, Some(median(&times)), HEAP.peak_usage());
+        row("normals (prepare)", &times, None, Some(median(&times)), peak_usage());
     }
     let path = LightPath::lissajous_seed();
     let region = Region::full(map);
@@ -193,7 +217,7 @@ fn table(
             renderer.render_into(&frame, &mut out)?;
             Ok(())
         })?;
-        let peak = HEAP.peak_usage();
+        let peak = peak_usage();
         drop(renderer);
         if info.name == "directional" {
             directional = Some(median(&times));
