@@ -282,23 +282,8 @@ pub(crate) fn fit_rows(
                 let mut ranges = [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS];
                 let mut blocks = Block::span();
                 for_each_block(&fitter, w, first, count, &mut blocks, |at, block| {
-                    for s in 0..sets {
-                        for (j, range) in ranges[..terms].iter_mut().enumerate() {
-                            let values = &block.coef[s * terms + j][..block.len];
-                            for &v in values {
-                                range.0 = range.0.min(v);
-                                range.1 = range.1.max(v);
-                            }
-                            if let Some(out) = float_out.get_mut(s * terms + j) {
-                                out[at..at + block.len].copy_from_slice(values);
-                            }
-                        }
-                    }
-                    for (c, out) in albedo_out.iter_mut().enumerate() {
-                        for (o, v) in out[at..at + block.len].iter_mut().zip(&block.colour[c]) {
-                            *o = v.round().clamp(0.0, 255.0) as u8;
-                        }
-                    }
+                    let (floats, albedo) = (&mut float_out[..], &mut albedo_out[..]);
+                    vectorised(KeepBlock { block, at, sets, terms, ranges: &mut ranges, floats, albedo });
                 });
                 report_rows(count / w);
                 ranges
@@ -403,6 +388,45 @@ pub(crate) fn fit_rows(
     })?;
     let fitted = Fitted { map, condition: design.condition(), kept_floats: keep_floats, warnings, rejected };
     Ok((fitted, squared))
+}
+
+/// What pass 1 keeps of a fitted block at pixel `at` of its band: every term's range, the
+/// floats when they are kept, the colour bytes; run in the best vector context (the colour's
+/// rounding is an instruction there, a library call in the baseline's).
+struct KeepBlock<'a, 'b, 'c> {
+    block: &'a Block,
+    at: usize,
+    sets: usize,
+    terms: usize,
+    ranges: &'b mut [(f32, f32); MAX_TERMS],
+    floats: &'b mut [&'c mut [f32]],
+    albedo: &'b mut [&'c mut [u8]],
+}
+
+impl Loops for KeepBlock<'_, '_, '_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn run(self) {
+        let Self { block, at, sets, terms, ranges, floats, albedo } = self;
+        for s in 0..sets {
+            for (j, range) in ranges[..terms].iter_mut().enumerate() {
+                let values = &block.coef[s * terms + j][..block.len];
+                for &v in values {
+                    range.0 = range.0.min(v);
+                    range.1 = range.1.max(v);
+                }
+                if let Some(out) = floats.get_mut(s * terms + j) {
+                    out[at..at + block.len].copy_from_slice(values);
+                }
+            }
+        }
+        for (c, out) in albedo.iter_mut().enumerate() {
+            for (o, v) in out[at..at + block.len].iter_mut().zip(&block.colour[c]) {
+                *o = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
 }
 
 fn merge_ranges(mut a: [(f32, f32); MAX_TERMS], b: [(f32, f32); MAX_TERMS]) -> [(f32, f32); MAX_TERMS] {
