@@ -3,6 +3,7 @@
 //! (with a per-pixel value mixed in, [`PerPixel`]) and on RGB. Keeping the sum in a register instead
 //! of a buffer between two loops is what brings directional relighting to the memory limit.
 
+use super::span::CHUNK;
 use super::sum::{pixels, rgba};
 
 /// How a high-pass value d enters an LRGB span: colour · (L + `into_luminance` · d) / 255 +
@@ -62,8 +63,9 @@ macro_rules! for_term_count {
 /// pixel's colour bytes. One type per [`PerPixel`] case, so that each compiled copy of the loop
 /// holds one rule: the plain one makes no additions of 0 (x + 0.0 is not free in floating point).
 trait LumMix: Copy {
-    /// The values of the first `n` pixels only, so that indexing them in the loop needs no checks.
-    fn first(self, n: usize) -> Self;
+    /// The values of pixels `start..start + n` only, so that indexing them in a block of `n`
+    /// pixels needs no checks.
+    fn window(self, start: usize, n: usize) -> Self;
     /// The pixel `i` of luminance `l` and colour `(r, g, b)`.
     fn pixel(self, i: usize, l: f32, r: f32, g: f32, b: f32) -> [u8; 4];
 }
@@ -73,7 +75,7 @@ struct Plain;
 
 impl LumMix for Plain {
     #[inline(always)]
-    fn first(self, _n: usize) -> Self {
+    fn window(self, _start: usize, _n: usize) -> Self {
         self
     }
 
@@ -93,8 +95,8 @@ struct Detail<'a> {
 
 impl LumMix for Detail<'_> {
     #[inline(always)]
-    fn first(self, n: usize) -> Self {
-        Self { values: &self.values[..n], ..self }
+    fn window(self, start: usize, n: usize) -> Self {
+        Self { values: &self.values[start..start + n], ..self }
     }
 
     #[inline(always)]
@@ -111,8 +113,8 @@ struct Shade<'a>(&'a [f32]);
 
 impl LumMix for Shade<'_> {
     #[inline(always)]
-    fn first(self, n: usize) -> Self {
-        Self(&self.0[..n])
+    fn window(self, start: usize, n: usize) -> Self {
+        Self(&self.0[start..start + n])
     }
 
     #[inline(always)]
@@ -169,17 +171,39 @@ fn lrgb_loop_with<const K: usize, M: LumMix, const FMA: bool>(
     out: &mut [u8],
 ) {
     let n = out.len() / 4;
-    let planes: [&[u8]; K] = std::array::from_fn(|k| &planes[k][..n]);
-    let factors: [f32; K] = std::array::from_fn(|k| factors[k] / 255.0);
-    let constant = constant / 255.0;
-    let mix = mix.first(n);
-    let [r, g, b] = colour.map(|c| &c[..n]);
-    for (i, px) in pixels(out)[..n].iter_mut().enumerate() {
-        let mut l = constant;
-        for k in 0..K {
-            l = madd::<FMA>(f32::from(planes[k][i]), factors[k], l);
+    let body = LrgbBody::<K, M, FMA> {
+        planes: std::array::from_fn(|k| &planes[k][..n]),
+        factors: std::array::from_fn(|k| factors[k] / 255.0),
+        constant: constant / 255.0,
+        mix,
+        colour: colour.map(|c| &c[..n]),
+    };
+    in_blocks(&body, out);
+}
+
+/// The LRGB loop's inputs for one span, with the factors and constant already divided by 255.
+struct LrgbBody<'a, const K: usize, M, const FMA: bool> {
+    planes: [&'a [u8]; K],
+    factors: [f32; K],
+    constant: f32,
+    mix: M,
+    colour: [&'a [u8]; 3],
+}
+
+impl<const K: usize, M: LumMix, const FMA: bool> Block for LrgbBody<'_, K, M, FMA> {
+    #[inline(always)]
+    fn block<const N: usize>(&self, start: usize, out: &mut [[u8; 4]; N]) {
+        // `from_fn` rather than `map`: `map` went through an outlined `try_map` per block.
+        let planes: [&[u8; N]; K] = std::array::from_fn(|k| window(self.planes[k], start));
+        let [r, g, b]: [&[u8; N]; 3] = std::array::from_fn(|c| window(self.colour[c], start));
+        let mix = self.mix.window(start, N);
+        for (i, px) in out.iter_mut().enumerate() {
+            let mut l = self.constant;
+            for (p, &f) in planes.iter().zip(&self.factors) {
+                l = madd::<FMA>(f32::from(p[i]), f, l);
+            }
+            *px = mix.pixel(i, l, f32::from(r[i]), f32::from(g[i]), f32::from(b[i]));
         }
-        *px = mix.pixel(i, l, f32::from(r[i]), f32::from(g[i]), f32::from(b[i]));
     }
 }
 
@@ -199,18 +223,89 @@ fn rgb_loop<const K: usize>(planes: &[&[u8]], folded: [(&[f32], f32); 3], fused:
 #[inline(always)]
 fn rgb_loop_with<const K: usize, const FMA: bool>(planes: &[&[u8]], folded: [(&[f32], f32); 3], out: &mut [u8]) {
     let n = out.len() / 4;
-    let planes: [[&[u8]; K]; 3] = std::array::from_fn(|c| std::array::from_fn(|k| &planes[c * K + k][..n]));
-    let factors: [[f32; K]; 3] = folded.map(|(f, _)| std::array::from_fn(|k| f[k]));
-    let constants = folded.map(|(_, c)| c);
-    for (i, px) in pixels(out)[..n].iter_mut().enumerate() {
-        let mut v = constants;
-        for c in 0..3 {
-            for k in 0..K {
-                v[c] = madd::<FMA>(f32::from(planes[c][k][i]), factors[c][k], v[c]);
+    let body = RgbBody::<K, FMA> {
+        planes: std::array::from_fn(|c| std::array::from_fn(|k| &planes[c * K + k][..n])),
+        factors: folded.map(|(f, _)| std::array::from_fn(|k| f[k])),
+        constants: folded.map(|(_, c)| c),
+    };
+    in_blocks(&body, out);
+}
+
+/// The RGB loop's inputs for one span: per channel, its planes, factors and constant.
+struct RgbBody<'a, const K: usize, const FMA: bool> {
+    planes: [[&'a [u8]; K]; 3],
+    factors: [[f32; K]; 3],
+    constants: [f32; 3],
+}
+
+impl<const K: usize, const FMA: bool> Block for RgbBody<'_, K, FMA> {
+    #[inline(always)]
+    fn block<const N: usize>(&self, start: usize, out: &mut [[u8; 4]; N]) {
+        // Term-major, so that the three channels' chains of dependent multiply-adds interleave
+        // in the instruction stream (each channel's order of terms is unchanged).
+        let planes: [[&[u8; N]; 3]; K] =
+            std::array::from_fn(|k| std::array::from_fn(|c| window(self.planes[c][k], start)));
+        let factors: [[f32; 3]; K] = std::array::from_fn(|k| std::array::from_fn(|c| self.factors[c][k]));
+        for (i, px) in out.iter_mut().enumerate() {
+            let mut v = self.constants;
+            for (p, f) in planes.iter().zip(&factors) {
+                for c in 0..3 {
+                    v[c] = madd::<FMA>(f32::from(p[c][i]), f[c], v[c]);
+                }
             }
+            *px = rgba(v[0], v[1], v[2]);
         }
-        *px = rgba(v[0], v[1], v[2]);
     }
+}
+
+/// A one-pass loop body over the pixels of a span, run a block of `N` pixels at a time.
+///
+/// The loops are written for blocks of a length known at compile time, because over a run-time
+/// length LLVM kept a bounds check of the array of plane slices in the loop and so always ran the
+/// last 1–8 pixels of a span in a scalar copy of it (for 16–18 terms that tail cost 13 % of the
+/// frame under `perf`); with `&[u8; N]` planes the vector loop covers the block and nothing is
+/// left over.
+trait Block {
+    /// Writes pixels `start..start + N` of the span into `out`.
+    fn block<const N: usize>(&self, start: usize, out: &mut [[u8; 4]; N]);
+}
+
+/// Pixels per block of a span shorter than [`CHUNK`] (the end of a row).
+const BLOCK: usize = 32;
+
+/// Runs `body` over the whole span `out`: one block when the span is a whole [`CHUNK`] (every span
+/// but a row's last), else blocks of [`BLOCK`] with the last one moved back to end at the span's
+/// end (it recomputes a few pixels, to the same values, rather than running a scalar tail), and
+/// pixel by pixel only in spans shorter than a block.
+#[inline(always)]
+fn in_blocks<B: Block>(body: &B, out: &mut [u8]) {
+    let out = pixels(out);
+    let n = out.len();
+    if let Ok(all) = <&mut [[u8; 4]; CHUNK]>::try_from(&mut *out) {
+        body.block(0, all);
+    } else if n < BLOCK {
+        for (i, px) in out.iter_mut().enumerate() {
+            body.block::<1>(i, std::array::from_mut(px));
+        }
+    } else {
+        let mut start = 0;
+        while start < n {
+            let at = start.min(n - BLOCK);
+            body.block::<BLOCK>(at, window_mut(out, at));
+            start += BLOCK;
+        }
+    }
+}
+
+/// `N` values of `values` from `start`, as an array reference.
+#[inline(always)]
+fn window<T, const N: usize>(values: &[T], start: usize) -> &[T; N] {
+    values[start..start + N].try_into().expect("a block lies inside its span")
+}
+
+#[inline(always)]
+fn window_mut<T, const N: usize>(values: &mut [T], start: usize) -> &mut [T; N] {
+    (&mut values[start..start + N]).try_into().expect("a block lies inside its span")
 }
 
 #[cfg(test)]
@@ -263,5 +358,71 @@ mod tests {
         let bytes = runs.len() * 2 * n * 4;
         assert!(changed * 100 < bytes, "{changed} of {bytes} bytes changed");
         println!("{changed} of {bytes} bytes changed by a level");
+    }
+
+    /// The LRGB and RGB loops of `K` terms (fused and not) at span length `n` against the sum
+    /// in double precision, rounded: within one level at every pixel, whichever of the block
+    /// paths the length takes (a whole [`CHUNK`], blocks of [`BLOCK`] with the last moved back,
+    /// or pixel by pixel).
+    fn against_the_float_sum<const K: usize>(rng: &mut ptm_core::synthetic::SeededRng, n: usize) {
+        let planes: Vec<Vec<u8>> = (0..3 * K)
+            .map(|_| {
+                let mut p = vec![0u8; n];
+                rng.fill(&mut p);
+                p
+            })
+            .collect();
+        let slices: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
+        let factors: Vec<f32> = (0..3 * K).map(|_| (rng.unit() * 2.4 - 0.4) / K as f32).collect();
+        let constants = [3.5f32, -20.0, 40.0];
+        let sum = |c: usize, i: usize| {
+            let terms = (0..K).map(|k| f64::from(planes[c * K + k][i]) * f64::from(factors[c * K + k]));
+            f64::from(constants[c]) + terms.sum::<f64>()
+        };
+        let level = |v: f64| v.clamp(0.0, 255.0).round();
+        let colour = [slices[0], slices[1], slices[2]];
+        let lum = (&slices[..K], &factors[..K], constants[0]);
+        let folded = [0, 1, 2].map(|c| (&factors[c * K..(c + 1) * K], constants[c]));
+        for fused in [false, true] {
+            let (mut lrgb, mut rgb) = (vec![0u8; n * 4], vec![0u8; n * 4]);
+            if fused {
+                lrgb_loop_with::<K, Plain, true>(lum, Plain, colour, &mut lrgb);
+                rgb_loop_with::<K, true>(&slices, folded, &mut rgb);
+            } else {
+                lrgb_loop_with::<K, Plain, false>(lum, Plain, colour, &mut lrgb);
+                rgb_loop_with::<K, false>(&slices, folded, &mut rgb);
+            }
+            for i in 0..n {
+                let l = sum(0, i) / 255.0;
+                let want_lrgb = [0, 1, 2].map(|c| level(f64::from(colour[c][i]) * l));
+                let want_rgb = [0, 1, 2].map(|c| level(sum(c, i)));
+                for c in 0..3 {
+                    let (got_lrgb, got_rgb) = (f64::from(lrgb[i * 4 + c]), f64::from(rgb[i * 4 + c]));
+                    assert!(
+                        (got_lrgb - want_lrgb[c]).abs() <= 1.0,
+                        "LRGB K {K} n {n} px {i}: {got_lrgb} vs {}",
+                        want_lrgb[c]
+                    );
+                    assert!(
+                        (got_rgb - want_rgb[c]).abs() <= 1.0,
+                        "RGB K {K} n {n} px {i}: {got_rgb} vs {}",
+                        want_rgb[c]
+                    );
+                }
+                assert_eq!((lrgb[i * 4 + 3], rgb[i * 4 + 3]), (255, 255));
+            }
+        }
+    }
+
+    #[test]
+    fn block_loops_are_within_one_level_of_the_float_sum_at_every_span_length() {
+        let mut rng = ptm_core::synthetic::SeededRng::new(5);
+        for n in [1, 7, BLOCK - 1, BLOCK, BLOCK + 1, 3 * BLOCK - 5, CHUNK - 1, CHUNK] {
+            against_the_float_sum::<1>(&mut rng, n);
+            against_the_float_sum::<4>(&mut rng, n);
+            against_the_float_sum::<6>(&mut rng, n);
+            against_the_float_sum::<9>(&mut rng, n);
+            against_the_float_sum::<16>(&mut rng, n);
+        }
     }
 }
