@@ -241,19 +241,24 @@ struct RgbBody<'a, const K: usize, const FMA: bool> {
 impl<const K: usize, const FMA: bool> Block for RgbBody<'_, K, FMA> {
     #[inline(always)]
     fn block<const N: usize>(&self, start: usize, out: &mut [[u8; 4]; N]) {
-        // Term-major, so that the three channels' chains of dependent multiply-adds interleave
-        // in the instruction stream (each channel's order of terms is unchanged).
-        let planes: [[&[u8; N]; 3]; K] =
-            std::array::from_fn(|k| std::array::from_fn(|c| window(self.planes[c][k], start)));
-        let factors: [[f32; 3]; K] = std::array::from_fn(|k| std::array::from_fn(|c| self.factors[c][k]));
-        for (i, px) in out.iter_mut().enumerate() {
-            let mut v = self.constants;
-            for (p, f) in planes.iter().zip(&factors) {
-                for c in 0..3 {
-                    v[c] = madd::<FMA>(f32::from(p[c][i]), f[c], v[c]);
+        // A channel at a time into a block of sums in L1, then one store loop: a channel's
+        // planes and factors fit in registers (all three channels' did not, so every
+        // multiply-add reloaded its factor and every few its plane's address).
+        let mut lit = [[0f32; N]; 3];
+        for (c, lit) in lit.iter_mut().enumerate() {
+            let planes: [&[u8; N]; K] = std::array::from_fn(|k| window(self.planes[c][k], start));
+            let factors = self.factors[c];
+            for (i, v) in lit.iter_mut().enumerate() {
+                let mut acc = self.constants[c];
+                for (p, &f) in planes.iter().zip(&factors) {
+                    acc = madd::<FMA>(f32::from(p[i]), f, acc);
                 }
+                *v = acc;
             }
-            *px = rgba(v[0], v[1], v[2]);
+        }
+        let [r, g, b] = &lit;
+        for (i, px) in out.iter_mut().enumerate() {
+            *px = rgba(r[i], g[i], b[i]);
         }
     }
 }
