@@ -317,15 +317,20 @@ fn window_mut<T, const N: usize>(values: &mut [T], start: usize) -> &mut [T; N] 
 mod tests {
     use super::*;
 
-    /// Both LRGB and RGB loops of `K` terms, fused and not, over `n` pixels of random bytes.
-    fn fused_and_unfused<const K: usize>(rng: &mut ptm_core::synthetic::SeededRng, n: usize) -> [[Vec<u8>; 2]; 2] {
-        let planes: Vec<Vec<u8>> = (0..3 * K)
+    /// `count` planes of `n` random bytes.
+    fn random_planes(rng: &mut ptm_core::synthetic::SeededRng, count: usize, n: usize) -> Vec<Vec<u8>> {
+        (0..count)
             .map(|_| {
                 let mut p = vec![0u8; n];
                 rng.fill(&mut p);
                 p
             })
-            .collect();
+            .collect()
+    }
+
+    /// Both LRGB and RGB loops of `K` terms, fused and not, over `n` pixels of random bytes.
+    fn fused_and_unfused<const K: usize>(rng: &mut ptm_core::synthetic::SeededRng, n: usize) -> [[Vec<u8>; 2]; 2] {
+        let planes = random_planes(rng, 3 * K, n);
         let slices: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
         // Sums that cover the byte range and beyond, of either sign.
         let factors: Vec<f32> = (0..3 * K).map(|_| (rng.unit() * 2.4 - 0.4) / K as f32).collect();
@@ -370,13 +375,7 @@ mod tests {
     /// paths the length takes (a whole [`CHUNK`], blocks of [`BLOCK`] with the last moved back,
     /// or pixel by pixel).
     fn against_the_float_sum<const K: usize>(rng: &mut ptm_core::synthetic::SeededRng, n: usize) {
-        let planes: Vec<Vec<u8>> = (0..3 * K)
-            .map(|_| {
-                let mut p = vec![0u8; n];
-                rng.fill(&mut p);
-                p
-            })
-            .collect();
+        let planes = random_planes(rng, 3 * K, n);
         let slices: Vec<&[u8]> = planes.iter().map(Vec::as_slice).collect();
         let factors: Vec<f32> = (0..3 * K).map(|_| (rng.unit() * 2.4 - 0.4) / K as f32).collect();
         let constants = [3.5f32, -20.0, 40.0];
