@@ -414,9 +414,16 @@ impl ReflectanceMap {
     /// The plane of term `term` of coefficient channel `channel`: width·height bytes, top-down.
     /// (The channels of a sampled map may share one set of planes.)
     pub fn plane(&self, channel: usize, term: usize) -> &[u8] {
+        &self.channel_planes(channel)[term]
+    }
+
+    /// The planes of coefficient channel `channel`, one per term: its own, or the one set the
+    /// channels of a sampled map share. Taking a channel's planes at once spares a per-plane
+    /// lookup in loops that read every plane of a span.
+    pub fn channel_planes(&self, channel: usize) -> &[Vec<u8>] {
         let terms = self.basis.term_count();
         let channel = if self.coefficients.len() == terms { 0 } else { channel };
-        &self.coefficients[channel * terms + term]
+        &self.coefficients[channel * terms..(channel + 1) * terms]
     }
 
     /// The light weights of a [`Basis::Sampled`] map.

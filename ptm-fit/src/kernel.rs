@@ -453,23 +453,26 @@ fn cholesky_solve(l: &[f64; MAX_TERMS * MAX_TERMS], n: usize, b: &[f64; MAX_TERM
 #[inline(always)]
 pub(crate) fn widen(rgb: &[u8], out: &mut [[f32; BLOCK]; 3]) {
     let (pixels, _) = rgb.as_chunks::<3>();
-    let [r, g, b] = out;
     if let Ok(block) = <&[[u8; 3]; BLOCK]>::try_from(pixels) {
-        for (x, p) in block.iter().enumerate() {
-            r[x] = f32::from(p[0]);
-            g[x] = f32::from(p[1]);
-            b[x] = f32::from(p[2]);
-        }
+        widen_pixels(block, 0, out);
         return;
     }
     let len = pixels.len().min(BLOCK);
     for (x, p) in pixels[..len].iter().enumerate() {
-        r[x] = f32::from(p[0]);
-        g[x] = f32::from(p[1]);
-        b[x] = f32::from(p[2]);
+        widen_pixels(std::array::from_ref(p), x, out);
     }
     for plane in out.iter_mut() {
         plane[len..].fill(0.0);
+    }
+}
+
+/// Pixels `at..at + N` of [`widen`]'s planes from `N` interleaved pixels.
+#[inline(always)]
+fn widen_pixels<const N: usize>(pixels: &[[u8; 3]; N], at: usize, out: &mut [[f32; BLOCK]; 3]) {
+    for (x, p) in pixels.iter().enumerate() {
+        for (plane, &v) in out.iter_mut().zip(p) {
+            plane[at + x] = f32::from(v);
+        }
     }
 }
 

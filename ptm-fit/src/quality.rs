@@ -208,26 +208,14 @@ impl Loops for BandErrors<'_> {
                     }
                     // The photograph's bytes as planes, so that the comparison runs across pixels.
                     widen(&photo[start * 3..(start + len) * 3], &mut observed);
+                    // One loop per layout, so that none decides the layout per pixel.
                     match layout {
-                        Layout::Lrgb => {
-                            for x in 0..BLOCK {
-                                let l = predicted[0][x] / 255.0;
-                                let rgb = [albedo[0][x] * l, albedo[1][x] * l, albedo[2][x] * l];
-                                errors[x] = squared_error(rgb, [observed[0][x], observed[1][x], observed[2][x]]);
-                            }
-                        }
-                        Layout::Rgb => {
-                            for x in 0..BLOCK {
-                                let rgb = [predicted[0][x], predicted[1][x], predicted[2][x]];
-                                errors[x] = squared_error(rgb, [observed[0][x], observed[1][x], observed[2][x]]);
-                            }
-                        }
-                        Layout::Lum => {
-                            for x in 0..BLOCK {
-                                let rgb = [predicted[0][x]; 3];
-                                errors[x] = squared_error(rgb, [observed[0][x], observed[1][x], observed[2][x]]);
-                            }
-                        }
+                        Layout::Lrgb => compare(&mut errors, &observed, |x| {
+                            let l = predicted[0][x] / 255.0;
+                            [albedo[0][x] * l, albedo[1][x] * l, albedo[2][x] * l]
+                        }),
+                        Layout::Rgb => compare(&mut errors, &observed, |x| [0, 1, 2].map(|c| predicted[c][x])),
+                        Layout::Lum => compare(&mut errors, &observed, |x| [predicted[0][x]; 3]),
                     }
                     // Eight running sums: one sum would be a chain of dependent additions.
                     let mut lanes = [0.0f64; 8];
@@ -241,6 +229,15 @@ impl Loops for BandErrors<'_> {
             }
         }
         squared
+    }
+}
+
+/// `errors[x]`: the squared error of pixel x's prediction `rgb(x)` against the photograph's
+/// `observed` planes, for every pixel of the block.
+#[inline(always)]
+fn compare(errors: &mut [f32; BLOCK], observed: &[[f32; BLOCK]; 3], rgb: impl Fn(usize) -> [f32; 3]) {
+    for (x, e) in errors.iter_mut().enumerate() {
+        *e = squared_error(rgb(x), [observed[0][x], observed[1][x], observed[2][x]]);
     }
 }
 

@@ -71,17 +71,12 @@ impl Scratch {
         if map.layout() != Layout::Rgb || !has_one_pass_loop(terms) {
             return false;
         }
-        // The planes are stored channel-major, as the loop takes them (a sampled map's channels
-        // may share one set): taken by channel and term rather than through `map.plane(c, k)`,
-        // whose division and checks per plane and span cost 15 % of a frame of a 512² RGB PTM
-        // under `perf`.
-        let stored = map.planes();
-        let shared = stored.len() == terms;
+        // A channel's planes at once rather than `map.plane(c, k)` per plane, whose division and
+        // checks per plane and span cost 15 % of a frame of a 512² RGB PTM under `perf`.
         let mut planes: [&[u8]; 3 * MAX_TERMS] = [&[]; 3 * MAX_TERMS];
         let mut gather = self.gather.iter_mut();
         for (c, channel) in planes.chunks_exact_mut(terms).take(3).enumerate() {
-            let own = &stored[if shared { 0 } else { c * terms }..][..terms];
-            for ((p, plane), buf) in channel.iter_mut().zip(own).zip(&mut gather) {
+            for ((p, plane), buf) in channel.iter_mut().zip(map.channel_planes(c)).zip(&mut gather) {
                 *p = span.read(plane, buf);
             }
         }
