@@ -665,23 +665,22 @@ fn glossy_capture(lights: usize) -> Capture {
 /// Held-out PSNR of every basis on `capture` with every `step`-th photograph left out: PTM,
 /// HSH3, rbf with RelightLab's σ = 0.125, with the σ of the previous default here (0.3) and
 /// with σ chosen from the capture, and bilinear.
-fn held_out_psnr(capture: &Capture, step: usize, planes: usize) -> Vec<(String, f64)> {
-    let held: Vec<usize> = (0..capture.photos().len()).step_by(step).collect();
-    let score = |map: &ReflectanceMap| assess(capture, map, &held).held_out.unwrap().psnr;
-    let ptm = fit(capture, &FitOptions { held_out: held.clone(), layout: Layout::Rgb, ..FitOptions::default() }, None)
+fn held_out_psnr(capture: &Capture, held: &[usize], planes: usize) -> Vec<(String, f64)> {
+    let score = |map: &ReflectanceMap| assess(capture, map, held).held_out.unwrap().psnr;
+    let ptm = fit(capture, &FitOptions { held_out: held.to_vec(), layout: Layout::Rgb, ..FitOptions::default() }, None)
         .unwrap();
     let hsh = fit(
         capture,
         &FitOptions {
             basis: Basis::Hsh { order: 3 },
             layout: Layout::Rgb,
-            held_out: held.clone(),
+            held_out: held.to_vec(),
             ..FitOptions::default()
         },
         None,
     )
     .unwrap();
-    let pca = |kind| fit_pca(capture, &PcaOptions { kind, planes, held_out: held.clone() }).unwrap().map;
+    let pca = |kind| fit_pca(capture, &PcaOptions { kind, planes, held_out: held.to_vec() }).unwrap().map;
     let mut out = vec![("PTM".to_owned(), score(&ptm.map)), ("HSH3".to_owned(), score(&hsh.map))];
     for (name, sigma) in [("RBF σ 0.125", Some(0.125)), ("RBF σ 0.3", Some(0.3)), ("RBF σ auto", None)] {
         out.push((name.to_owned(), score(&pca(PcaKind::Rbf { sigma }))));
@@ -793,9 +792,9 @@ fn interpolating_rows_psnr(capture: &Capture, held: &[usize], sigma: f64, k: f64
 }
 
 /// The captures the held-out comparisons run on: the real one (12 photographs) and generated
-/// ones (48 and 150 diffuse, 80 and 150 glossy), each with every how-many-th photograph held out
-/// and the fewest planes tried.
-fn held_out_captures() -> [(&'static str, Capture, usize, usize); 5] {
+/// ones (48 and 150 diffuse, 80 and 150 glossy), each with the photographs held out (every
+/// how-many-th) and the fewest planes tried.
+fn held_out_captures() -> Vec<(&'static str, Capture, Vec<usize>, usize)> {
     let real = Capture::load(&fixture("ptmfitter-8x5/reference_8x5.lp"), None).unwrap();
     [
         ("ptmfitter-8x5", real, 4, 6),
@@ -805,21 +804,26 @@ fn held_out_captures() -> [(&'static str, Capture, usize, usize); 5] {
         ("generated, 150 lights", generated_capture(150), 10, 9),
         ("glossy, 150 lights", glossy_capture(150), 10, 9),
     ]
+    .into_iter()
+    .map(|(name, capture, step, first)| {
+        let held = (0..capture.photos().len()).step_by(step).collect();
+        (name, capture, held, first)
+    })
+    .collect()
 }
 
 #[test]
 fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
     // The figures are printed for docs/rti-formats.md (run with --nocapture).
-    for (name, capture, step, first) in held_out_captures() {
+    for (name, capture, held, first) in held_out_captures() {
         for planes in [first, 9].into_iter().filter(|&p| p >= first).collect::<std::collections::BTreeSet<_>>() {
-            let scores = held_out_psnr(&capture, step, planes);
+            let scores = held_out_psnr(&capture, &held, planes);
             eprintln!("held-out PSNR on {name}, {planes} planes: {scores:.1?}");
             for (basis, psnr) in &scores {
                 assert!(psnr.is_finite() && *psnr > 15.0, "{name} {basis}: {psnr} dB");
             }
             // A PCA rbf map is the Gaussian blend of its photographs' projections: it stays
             // within 1.5 dB of blending the raw photographs (so PCA and bytes lose little) ...
-            let held: Vec<usize> = (0..capture.photos().len()).step_by(step).collect();
             let ceiling = gaussian_blend_psnr(&capture, &held, 0.3);
             let rbf = scores[3].1;
             eprintln!("  raw photographs blended with σ 0.3: {ceiling:.1} dB");
@@ -840,8 +844,7 @@ fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
 #[test]
 #[ignore]
 fn interpolating_rows_by_hand_at_three_widths() {
-    for (name, capture, step, _) in held_out_captures() {
-        let held: Vec<usize> = (0..capture.photos().len()).step_by(step).collect();
+    for (name, capture, held, _) in held_out_captures() {
         let rows: Vec<String> = [0.2, 0.3, 0.5]
             .iter()
             .map(|&sg| format!("σ {sg}: {:.1}", interpolating_rows_psnr(&capture, &held, sg, 1e-3)))
