@@ -9,6 +9,13 @@
 # the screen by ImageMagick's `import`: a click on the image moves the light, F1 shows the help
 # overlay, Escape closes it, `+` zooms, Ctrl+Q quits; each screenshot must differ from the one
 # before as the event demands.
+#
+# All four runs share one Xvfb server that this script starts, on a display number the server
+# picks itself (-displayfd), and stops (and waits for) at the end. Not `xvfb-run -a` per run:
+# that picks a number by looking for /tmp/.X<n>-lock files and does not wait for the server it
+# stops, so a run started right after another could get the number of a server still shutting
+# down, whose exit then removed the new server's socket; on one CI machine the driven run's
+# viewer found no X server that way ("Failed to open connection to X server").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export WGPU_BACKEND="${WGPU_BACKEND:-gl}"
@@ -20,22 +27,23 @@ good=tests/fixtures/ptmfitter-8x5/reference_8x5.ptm
 # The session and preferences of these runs stay here, not in the user's configuration.
 export XDG_CONFIG_HOME="$PWD/$out/config"
 
-# ----- Inside Xvfb: the run driven by xdotool -----
-if [ "${1:-}" = "--driven" ]; then
+# ----- The run driven by xdotool (on the server started below) -----
+driven() {
     shot() {
         import -window root "$out/driven-$1.png"
     }
     "$bin" "$good" --no-restore --size 1280x800 &
     viewer=$!
-    trap 'kill "$viewer" 2>/dev/null || true' EXIT
     # The window's title names the file once it is read.
     wid=""
     for _ in $(seq 1 120); do
         wid=$(xdotool search --onlyvisible --name "reference_8x5" 2>/dev/null | head -n 1 || true)
         [ -n "$wid" ] && break
+        # A viewer that has exited (its error is above) will not show a window: say so now.
+        kill -0 "$viewer" 2>/dev/null || { echo "viewer-smoke: the viewer exited before its window appeared" >&2; return 1; }
         sleep 0.25
     done
-    [ -n "$wid" ] || { echo "viewer-smoke: the viewer's window never appeared" >&2; exit 1; }
+    [ -n "$wid" ] || { echo "viewer-smoke: the viewer's window never appeared" >&2; return 1; }
     # The first render: poll until the map is on screen.
     for _ in $(seq 1 60); do
         shot 0-opened
@@ -70,10 +78,10 @@ if [ "${1:-}" = "--driven" ]; then
     read -r x y w h < <(xwininfo -id "$wid" | awk '/Absolute upper-left X/{x=$NF} /Absolute upper-left Y/{y=$NF}
         /Width:/{w=$NF} /Height:/{h=$NF} END{print x, y, w, h}')
     # A click right of and above the centre of the image area: a light from the upper right.
-    xdotool mousemove --sync $((x + w / 2 + 160)) $((y + h / 2 - 120)) click 1
+    timeout 10 xdotool mousemove --sync $((x + w / 2 + 160)) $((y + h / 2 - 120)) click 1
     expect_change 1-clicked 0-opened --centre-not-background
     # Off the image, so that the pointer's pixel readout does not change the next pictures.
-    xdotool mousemove --sync $((x + 5)) $((y + h - 5))
+    timeout 10 xdotool mousemove --sync $((x + 5)) $((y + h - 5))
     sleep 1
     shot 1-pointer-off
     # Keys go to the window that has the keyboard focus, which a window manager would give the
@@ -81,8 +89,8 @@ if [ "${1:-}" = "--driven" ]; then
     # the focus (an XInput2 FocusIn), so focus the root window first and then the viewer's: a
     # focus set while the window was still being mapped may have come before winit listened.
     root=$(xwininfo -root | awk '/Window id:/{print $4}')
-    xdotool windowfocus --sync "$root" 2>/dev/null || xdotool windowfocus "$root"
-    xdotool windowfocus --sync "$wid" 2>/dev/null || xdotool windowfocus "$wid"
+    timeout 10 xdotool windowfocus --sync "$root" 2>/dev/null || xdotool windowfocus "$root"
+    timeout 10 xdotool windowfocus --sync "$wid" 2>/dev/null || xdotool windowfocus "$wid"
     sleep 0.5
     press F1
     expect_change 2-help 1-pointer-off
@@ -97,13 +105,12 @@ if [ "${1:-}" = "--driven" ]; then
     done
     if kill -0 "$viewer" 2>/dev/null; then
         echo "viewer-smoke: Ctrl+Q did not close the viewer" >&2
-        exit 1
+        return 1
     fi
-    trap - EXIT
     wait "$viewer"
+    viewer=""
     echo "viewer-smoke: driven run ok (click, F1, Escape, −, Ctrl+Q)"
-    exit 0
-fi
+}
 
 mkdir -p "$out" "$XDG_CONFIG_HOME"
 bad="$out/not-a-map.txt"
@@ -111,14 +118,50 @@ printf 'these are notes, not a reflectance map\n' > "$bad"
 # The workspace build (scripts/test.sh) made both; building one package alone would resolve other
 # features and compile the dependencies again.
 cargo build -q --workspace --bins --examples
+
+# One X server for every run. No -auth: with no authorisation configured, Xvfb accepts the
+# local connections of this machine's users, and -nolisten tcp keeps it off the network.
+xvfb_pid=""
+viewer=""
+stop_all() {
+    if [ -n "$viewer" ]; then kill "$viewer" 2>/dev/null || true; fi
+    if [ -n "$xvfb_pid" ]; then
+        kill "$xvfb_pid" 2>/dev/null || true
+        wait "$xvfb_pid" 2>/dev/null || true
+    fi
+}
+trap stop_all EXIT
+displayfd="$out/xvfb-display"
+rm -f "$displayfd"
+Xvfb -displayfd 3 -screen 0 1280x800x24 -nolisten tcp 3>"$displayfd" 2>"$out/xvfb.log" &
+xvfb_pid=$!
+# Xvfb writes its display number once it accepts connections.
+display=""
+for _ in $(seq 1 100); do
+    display=$(tr -dc 0-9 <"$displayfd" 2>/dev/null || true)
+    [ -n "$display" ] && break
+    kill -0 "$xvfb_pid" 2>/dev/null || break
+    sleep 0.1
+done
+if [ -z "$display" ]; then
+    cat "$out/xvfb.log" >&2
+    echo "viewer-smoke: Xvfb did not start" >&2
+    exit 1
+fi
+export DISPLAY=":$display"
+unset WAYLAND_DISPLAY
+echo "viewer-smoke: Xvfb on $DISPLAY"
+
 run() {
     local name=$1
     shift
-    timeout 300 xvfb-run -a -s "-screen 0 1280x800x24" "$bin" "$@" --no-restore --screenshot "$out/$name.png"
+    timeout 300 "$bin" "$@" --no-restore --screenshot "$out/$name.png"
     "$stats" "$out/$name.png" --min-colours 64 --centre-not-background
 }
 run screenshot "$good"
 run bad-then-good "$bad" "$good"
 run good-then-bad "$good" "$bad"
-timeout 120 xvfb-run -a -s "-screen 0 1280x800x24" bash "$0" --driven
+# Every wait of the driven run is bounded (its loops, and `timeout` on each xdotool call that
+# waits for the server), so it ends within two minutes or so.
+driven
 echo "viewer-smoke: ok (screenshots in $out/)"
