@@ -41,6 +41,7 @@
 
 mod basis;
 mod error;
+mod lanes;
 mod light;
 mod map;
 mod normals;

@@ -9,16 +9,21 @@
 //! with three synthetic lights at 45° elevation, as RTIViewer, Relight and OpenLIME do
 //! (docs/formats.md §3.3).
 //!
-//! [`NormalMap::compute`] solves blocks of 64 pixels with every step a plain loop over the
-//! block, so that it runs as vector code (eight lanes with AVX2) with no branch per pixel: for
-//! PTM the interior maximum as selects in single precision (the reference's operations in its
-//! order), then, in blocks where any pixel needs it, the circle maximum of every pixel by the
-//! secular equation of the trust-region subproblem ([`circle`]: a fixed number of Newton
-//! steps that find the global maximum without sampling); for HSH the photometric stereo folded
-//! into three multiply-adds per coefficient byte. Bands of blocks run in parallel.
+//! [`NormalMap::compute`] solves blocks of 64 pixels. For PTM every operation is written once
+//! on [`Lanes`](crate::lanes) (eight pixels to a vector: AVX2 and FMA when the processor has
+//! them, plain arrays elsewhere) and done on two vectors side by side ([`Wide`]), so that two
+//! independent chains of square roots and reciprocals overlap; divisions are the processor's
+//! approximate reciprocals with one Newton step. The interior maximum is selects instead of
+//! branches; in the vectors where any pixel needs it, the circle maximum of every pixel comes
+//! from the secular equation of the trust-region subproblem ([`circle`]: a fixed number of
+//! Newton steps that find the global maximum without sampling). For HSH the photometric stereo
+//! is folded into three multiply-adds per coefficient byte. Bands of blocks run in parallel.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
+#[cfg(target_arch = "x86_64")]
+use crate::lanes::Avx2;
+use crate::lanes::{Lanes, Portable, Wide};
 use crate::{Basis, Light, MAX_TERMS, ReflectanceMap};
 
 /// One unit normal per pixel, stored as three planes of Q15 fixed point (value · 32767), rows
@@ -282,12 +287,9 @@ struct Photometric {
 struct Block {
     /// The five coefficients of one channel that shape its maximum (a5 only lifts it), / 255.
     a: [[f32; BLOCK]; 5],
-    /// One channel's normal.
-    n: [[f32; BLOCK]; 3],
-    /// The normal summed over the channels (PTM), or the photometric-stereo normal (HSH).
+    /// The normal summed over the channels and normalised (PTM), or the photometric-stereo
+    /// normal (HSH).
     sum: [[f32; BLOCK]; 3],
-    /// Pixels whose normal is the maximum on the unit circle.
-    on_circle: [bool; BLOCK],
 }
 
 impl<'a> BlockSolver<'a> {
@@ -329,10 +331,9 @@ impl<'a> BlockSolver<'a> {
 
     /// Solves map pixels `start..start + out[c].len()` into the three output planes.
     #[inline(always)]
-    fn band(&self, start: usize, out: [&mut [i16]; 3]) {
+    fn band<L: Lanes>(&self, l: L, start: usize, out: [&mut [i16]; 3]) {
         let [ox, oy, oz] = out;
-        let mut block =
-            Block { a: [[0.0; BLOCK]; 5], n: [[0.0; BLOCK]; 3], sum: [[0.0; BLOCK]; 3], on_circle: [false; BLOCK] };
+        let mut block = Block { a: [[0.0; BLOCK]; 5], sum: [[0.0; BLOCK]; 3] };
         let band_len = ox.len();
         // HSH: the band's part of every coefficient plane with its folded factors, in the
         // order of `Photometric::folded` (channel, then term), found once per band.
@@ -351,16 +352,15 @@ impl<'a> BlockSolver<'a> {
         for (b, ((bx, by), bz)) in blocks.enumerate() {
             let len = bx.len();
             match &self.photometric {
-                None => self.ptm_block(&mut block, start + b * BLOCK, len),
+                None => self.ptm_block(l, &mut block, start + b * BLOCK, len),
                 Some(p) => hsh_block(&terms, p.constant, &mut block.sum, b * BLOCK, len),
             }
-            let [sx, sy, sz] = &block.sum;
-            let (sx, sy, sz) = (&sx[..len], &sy[..len], &sz[..len]);
-            for i in 0..len {
-                let q = quantise_fast([sx[i], sy[i], sz[i]]);
-                bx[i] = q[0];
-                by[i] = q[1];
-                bz[i] = q[2];
+            // A plane at a time: a loop the compiler turns into vector code (three interleaved
+            // outputs were stored one i16 at a time).
+            for (out, sum) in [bx, by, bz].into_iter().zip(&block.sum) {
+                for (o, &s) in out.iter_mut().zip(&sum[..len]) {
+                    *o = quantise_one(s);
+                }
             }
         }
     }
@@ -368,7 +368,7 @@ impl<'a> BlockSolver<'a> {
     /// PTM: each channel's normal (interior maximum, else the circle maximum), summed over the
     /// channels and normalised, into `block.sum`.
     #[inline(always)]
-    fn ptm_block(&self, block: &mut Block, first: usize, len: usize) {
+    fn ptm_block<L: Lanes>(&self, l: L, block: &mut Block, first: usize, len: usize) {
         for (ch, affine) in self.affine.iter().enumerate() {
             for (k, (a, af)) in block.a.iter_mut().zip(affine).enumerate() {
                 let plane = &self.map.plane(ch, k)[first..first + len];
@@ -378,30 +378,9 @@ impl<'a> BlockSolver<'a> {
                     *o = f32::from(byte) * mul + add;
                 }
             }
-            interior(block, len);
-            circle(block, len);
-            let [nx, ny, nz] = &block.n;
-            let [sx, sy, sz] = &mut block.sum;
-            let (sx, sy, sz) = (&mut sx[..len], &mut sy[..len], &mut sz[..len]);
-            let (nx, ny, nz) = (&nx[..len], &ny[..len], &nz[..len]);
-            if ch == 0 {
-                for i in 0..len {
-                    (sx[i], sy[i], sz[i]) = (nx[i], ny[i], nz[i]);
-                }
-            } else {
-                for i in 0..len {
-                    sx[i] += nx[i];
-                    sy[i] += ny[i];
-                    sz[i] += nz[i];
-                }
-            }
-        }
-        // One channel's normal is a unit vector already; RGB's mean of three is normalised.
-        if self.affine.len() > 1 {
-            let [sx, sy, sz] = &mut block.sum;
-            for i in 0..len {
-                [sx[i], sy[i], sz[i]] = normalise_fast([sx[i], sy[i], sz[i]]);
-            }
+            let channels = self.affine.len();
+            // One channel's normal is a unit vector already; RGB's sum of three is normalised.
+            channel_normals(l, block, len, ch > 0, channels > 1 && ch + 1 == channels);
         }
     }
 }
@@ -461,35 +440,76 @@ fn photometric_chunk<const N: usize>(
     }
 }
 
-/// The interior maximum of every pixel of the block ([`ptm_normal`]'s first part, the same
-/// operations in the same order, as selects instead of branches, in single precision), into
-/// `block.n`; pixels without one are flagged in `block.on_circle`.
+/// One channel's normal of every pixel of the block (`block.a` holds its coefficients), into
+/// `block.sum` (added to it with `add`, then normalised with `normalise`): eight pixels at a
+/// time in registers, the interior maximum first and, in the eights where any pixel has none,
+/// the circle maximum of all eight, taken where needed.
 #[inline(always)]
-fn interior(block: &mut Block, len: usize) {
-    const EPS: f32 = EPSILON as f32;
-    let [a0, a1, a2, a3, a4] = &block.a;
-    let [nx, ny, nz] = &mut block.n;
-    for i in 0..len {
-        let (a0, a1, a2, a3, a4) = (a0[i], a1[i], a2[i], a3[i], a4[i]);
-        let flat = a0.abs() < EPS && a1.abs() < EPS && a2.abs() < EPS && a3.abs() < EPS && a4.abs() < EPS;
-        let det = 4.0 * a0 * a1 - a2 * a2;
-        let degenerate = det.abs() < EPS;
-        let uncoupled = a2.abs() < EPS;
-        // One division per coordinate: the numerator and denominator of the branch taken.
-        let (nu, du) = if uncoupled { (-a3, 2.0 * a0) } else { (a2 * a4 - 2.0 * a1 * a3, det) };
-        let (nv, dv) = if uncoupled { (-a4, 2.0 * a1) } else { (a2 * a3 - 2.0 * a0 * a4, det) };
-        let (qu, qv) = (nu / du, nv / dv);
-        // `safe_div`: a vanishing denominator of the uncoupled case gives 0.
-        let lu = if degenerate || (uncoupled && du.abs() < 1e-12) { 0.0 } else { qu };
-        let lv = if degenerate || (uncoupled && dv.abs() < 1e-12) { 0.0 } else { qv };
-        let is_maximum = det > EPS && a0 < -EPS;
-        let r2 = lu * lu + lv * lv;
-        // r2 ≤ 1 − ε is false for NaN, and for infinite lu or lv.
-        let inside = r2 <= 1.0 - EPS;
-        let lw = (1.0 - r2).max(0.0).sqrt();
-        [nx[i], ny[i], nz[i]] = if flat { [0.0, 0.0, 1.0] } else { [lu, lv, lw] };
-        block.on_circle[i] = !(flat || is_maximum && inside);
+fn channel_normals<L: Lanes>(l: L, block: &mut Block, len: usize, add: bool, normalise: bool) {
+    for at in (0..len).step_by(L::N) {
+        let [a0, a1, a2, a3, a4] = &block.a;
+        let a = [l.load(&a0[at..]), l.load(&a1[at..]), l.load(&a2[at..]), l.load(&a3[at..]), l.load(&a4[at..])];
+        let ([mut x, mut y, mut z], on_circle) = interior(l, a);
+        if l.any(on_circle) {
+            let (u, v) = circle(l, a);
+            x = l.select(on_circle, u, x);
+            y = l.select(on_circle, v, y);
+            // On the circle lw is 0 (the reference's is 0 up to its rounding, 10⁻⁸): not
+            // √(1 − u² − v²) of single-precision u and v, whose 3 · 10⁻⁴ would tilt an RGB
+            // pixel whose three channel normals nearly cancel.
+            z = l.select(on_circle, l.splat(0.0), z);
+        }
+        let [sx, sy, sz] = &mut block.sum;
+        if add {
+            (x, y, z) = (l.add(l.load(&sx[at..]), x), l.add(l.load(&sy[at..]), y), l.add(l.load(&sz[at..]), z));
+        }
+        if normalise {
+            // [`normalise`]'s: (0, 0, 1) where the length is below 10⁻¹² or not finite.
+            let l2 = l.mul_add(x, x, l.mul_add(y, y, l.mul(z, z)));
+            let inv = l.rsqrt(l2);
+            let ok = l.and(l.gt(l2, l.splat(1e-24)), l.finite(inv));
+            let zero = l.splat(0.0);
+            (x, y, z) = (
+                l.select(ok, l.mul(x, inv), zero),
+                l.select(ok, l.mul(y, inv), zero),
+                l.select(ok, l.mul(z, inv), l.splat(1.0)),
+            );
+        }
+        l.store(x, &mut sx[at..]);
+        l.store(y, &mut sy[at..]);
+        l.store(z, &mut sz[at..]);
     }
+}
+
+/// The interior maximum of eight pixels ([`ptm_normal`]'s first part, its operations as
+/// selects instead of branches, in single precision with the approximate reciprocal), and
+/// the pixels that have none and take the circle's maximum.
+#[inline(always)]
+fn interior<L: Lanes>(l: L, [a0, a1, a2, a3, a4]: [L::F; 5]) -> ([L::F; 3], L::M) {
+    let eps = l.splat(EPSILON as f32);
+    let small = |x: L::F| l.lt(l.abs(x), eps);
+    let flat = l.and(l.and(l.and(small(a0), small(a1)), l.and(small(a2), small(a3))), small(a4));
+    let det = l.sub(l.mul(l.mul(l.splat(4.0), a0), a1), l.mul(a2, a2));
+    let degenerate = small(det);
+    let uncoupled = small(a2);
+    let two = l.splat(2.0);
+    // The numerator and denominator of the branch taken, then one reciprocal each.
+    let nu = l.select(uncoupled, l.neg(a3), l.sub(l.mul(a2, a4), l.mul(l.mul(two, a1), a3)));
+    let du = l.select(uncoupled, l.mul(two, a0), det);
+    let nv = l.select(uncoupled, l.neg(a4), l.sub(l.mul(a2, a3), l.mul(l.mul(two, a0), a4)));
+    let dv = l.select(uncoupled, l.mul(two, a1), det);
+    // `safe_div`: a vanishing denominator of the uncoupled case gives 0.
+    let vanishing = |d: L::F| l.or(degenerate, l.and(uncoupled, l.lt(l.abs(d), l.splat(1e-12))));
+    let zero = l.splat(0.0);
+    let lu = l.select(vanishing(du), zero, l.mul(nu, l.recip(du)));
+    let lv = l.select(vanishing(dv), zero, l.mul(nv, l.recip(dv)));
+    let is_maximum = l.and(l.gt(det, eps), l.lt(a0, l.neg(eps)));
+    let r2 = l.mul_add(lu, lu, l.mul(lv, lv));
+    // r2 ≤ 1 − ε is false for NaN, and for infinite lu or lv.
+    let inside = l.le(r2, l.splat(1.0 - EPSILON as f32));
+    let lw = l.sqrt(l.max(l.sub(l.splat(1.0), r2), zero));
+    let n = [l.select(flat, zero, lu), l.select(flat, zero, lv), l.select(flat, l.splat(1.0), lw)];
+    (n, l.not(l.or(flat, l.and(is_maximum, inside))))
 }
 
 /// Newton steps on the secular equation (see [`circle`]): enough to put the point in the right
@@ -500,11 +520,8 @@ const SECULAR_STEPS: usize = 3;
 /// Newton steps on f′(θ) = 0 from the secular equation's point (quadratic convergence).
 const POLISH_STEPS: usize = 2;
 
-/// The circle maximum of the block's flagged pixels, into `block.n`: every pixel of the block
-/// is solved (the same operations for all, no branch per pixel) when any is flagged, and the
-/// flagged ones take the result. Each step is its own loop over the block, so that the
-/// divisions and square roots of many pixels are in flight together instead of one vector's
-/// chain of them waiting on each other.
+/// The maximum on the unit circle of eight pixels' biquadratics, as unit vectors (u, v): the
+/// same operations for every lane, no branch.
 ///
 /// The maths: on the circle f = xᵀAx + g·x with A = [[a0, a2/2], [a2/2, a1]] and g = (a3, a4). At a
 /// stationary point 2Ax + g = 2μx, and the global maximum is the one with μ ≥ λ1, the larger
@@ -518,155 +535,98 @@ const POLISH_STEPS: usize = 2;
 /// x1² δ > r. Then [`POLISH_STEPS`] Newton steps on f′(θ) with the rotation to first order and
 /// the vector normalised.
 #[inline(always)]
-fn circle(block: &mut Block, len: usize) {
-    if !block.on_circle[..len].iter().any(|&c| c) {
-        return;
-    }
-    // Structure of arrays, as the block's: a vector loads each field of eight pixels at once.
-    let mut ex = [0.0f32; BLOCK];
-    let mut ey = [0.0f32; BLOCK];
-    let mut g1 = [0.0f32; BLOCK];
-    let mut g2 = [0.0f32; BLOCK];
-    let mut delta = [0.0f32; BLOCK];
-    let mut lo = [0.0f32; BLOCK];
-    let [a0, a1, a2, a3, a4] = &block.a;
-    for i in 0..len {
-        let s = Secular::new([a0[i], a1[i], a2[i], a3[i], a4[i]]);
-        (ex[i], ey[i], g1[i], g2[i], delta[i], lo[i]) = (s.ex, s.ey, s.g1, s.g2, s.delta, s.lo);
-    }
-    let at = |i: usize| Secular { ex: ex[i], ey: ey[i], g1: g1[i], g2: g2[i], delta: delta[i], lo: lo[i] };
+fn circle<L: Lanes>(l: L, [a0, a1, a2, a3, a4]: [L::F; 5]) -> (L::F, L::F) {
+    let (zero, half, one) = (l.splat(0.0), l.splat(0.5), l.splat(1.0));
+    // A's eigenvector e1 from whichever row of A − λ1 I is the larger (λ1 = (a0 + a1)/2 + s),
+    // then normalised; A = λ I (s = 0) has every direction as eigenvector.
+    let dd = l.mul(half, l.sub(a0, a1));
+    let h = l.mul(half, a2);
+    let s = l.sqrt(l.mul_add(dd, dd, l.mul(h, h)));
+    let delta = l.add(s, s);
+    let upper = l.ge(dd, zero);
+    let (ex, ey) = (l.select(upper, l.add(s, dd), h), l.select(upper, h, l.sub(s, dd)));
+    let e2 = l.mul_add(ex, ex, l.mul(ey, ey));
+    let usable = l.gt(e2, l.splat(1e-30));
+    let inv = l.rsqrt(e2);
+    let (ex, ey) = (l.select(usable, l.mul(ex, inv), one), l.select(usable, l.mul(ey, inv), zero));
+    let g1 = l.mul(half, l.mul_add(a3, ex, l.mul(a4, ey)));
+    let g2 = l.mul(half, l.sub(l.mul(a4, ex), l.mul(a3, ey)));
+    // r ≥ |γ1| (x1² ≤ 1) and r + δ ≥ |γ| (x1² + x2² ≥ |γ|²/(r + δ)²); the floor keeps the
+    // reciprocals finite. Then γ1²/r² ≤ 1 and γ2²/(r + δ)² ≤ 1 at every iterate.
+    let (g1s, g2s) = (l.mul(g1, g1), l.mul(g2, g2));
+    let lo = l.max(l.max(l.sub(l.sqrt(l.add(g1s, g2s)), delta), l.abs(g1)), l.splat(1e-18));
+    // Newton on S^(−1/2) − 1 with S = |x(r)|² = γ1²/r² + γ2²/D² (D = r + δ): the step
+    // S (√S − 1) / T with T = γ1²/r³ + γ2²/D³, multiplied through by r³D³ so that it takes
+    // one square root and one reciprocal: (√N − rD) N / M with N = γ1²D² + γ2²r² and
+    // M = γ1²D³ + γ2²r³. M = 0 only for g = 0, where r stays at the floor.
     let mut r = lo;
     for _ in 0..SECULAR_STEPS {
-        for (i, r) in r[..len].iter_mut().enumerate() {
-            *r = at(i).step(*r);
-        }
+        let d = l.add(r, delta);
+        let (r2, d2) = (l.mul(r, r), l.mul(d, d));
+        let (p, q) = (l.mul(g1s, d2), l.mul(g2s, r2));
+        let n = l.add(p, q);
+        let m = l.mul_add(p, d, l.mul(q, r));
+        let next = l.mul_add(l.mul(l.sub(l.sqrt(n), l.mul(r, d)), n), l.recip(m), r);
+        r = l.select(l.gt(m, zero), l.max(next, lo), r);
     }
-    let mut u = [0.0f32; BLOCK];
-    let mut v = [0.0f32; BLOCK];
-    for i in 0..len {
-        (u[i], v[i]) = at(i).point(r[i]);
-    }
+    // The unit vector x(r) in the map's axes.
+    let d = l.add(r, delta);
+    let q = l.recip(l.mul(r, d));
+    let x2 = l.mul(l.mul(g2, r), q);
+    let x1_secular = l.mul(l.mul(g1, d), q);
+    let c2 = l.max(l.sub(one, l.mul(x2, x2)), zero);
+    let x1 = l.select(l.gt(l.mul(c2, delta), r), l.copysign(l.sqrt(c2), g1), x1_secular);
+    // Only A = λ I with g = 0 leaves (0, 0): f is constant on the circle and e1 will do.
+    let (mut u, mut v) = unit_or(l, l.sub(l.mul(x1, ex), l.mul(x2, ey)), l.mul_add(x1, ey, l.mul(x2, ex)), (ex, ey));
+    // Newton on f′(θ) = 0: f(θ) = b cos2θ + c sin2θ + d cosθ + e sinθ + const,
+    // f′ = 2 (c cos2θ − b sin2θ) + e cosθ − d sinθ, f″ = −4 (b cos2θ + c sin2θ) − (d cosθ + e sinθ),
+    // with b = dd, c = h, d = a3, e = a4.
+    let (limit, four) = (l.splat(0.25), l.splat(4.0));
     for _ in 0..POLISH_STEPS {
-        for i in 0..len {
-            (u[i], v[i]) = polish([a0[i], a1[i], a2[i], a3[i], a4[i]], u[i], v[i]);
-        }
+        let (cos2, sin2) = (l.sub(l.mul(u, u), l.mul(v, v)), l.mul(l.add(u, u), v));
+        let t = l.sub(l.mul(h, cos2), l.mul(dd, sin2));
+        let d1 = l.add(l.add(t, t), l.sub(l.mul(a4, u), l.mul(a3, v)));
+        let d2 = l.sub(l.neg(l.mul(four, l.mul_add(dd, cos2, l.mul(h, sin2)))), l.mul_add(a3, u, l.mul(a4, v)));
+        // No step where f is not concave (the point is not near a maximum's top there), none
+        // from a NaN, and none long enough to leave the lobe where f″ is nearly 0.
+        let x = l.mul(l.neg(d1), l.recip(d2));
+        let taken = l.and(l.lt(d2, zero), l.le(x, l.splat(f32::INFINITY)));
+        let step = l.select(taken, l.max(l.min(x, limit), l.neg(limit)), zero);
+        (u, v) = unit_or(l, l.sub(u, l.mul(step, v)), l.mul_add(step, u, v), (u, v));
     }
-    let [nx, ny, nz] = &mut block.n;
-    for i in 0..len {
-        // On the circle lw is 0 (the reference's is 0 up to its rounding, 10⁻⁸): not √(1 − u² −
-        // v²) of single-precision u and v, whose 3 · 10⁻⁴ would tilt an RGB pixel whose three
-        // channel normals nearly cancel.
-        if block.on_circle[i] {
-            [nx[i], ny[i], nz[i]] = [u[i], v[i], 0.0];
-        }
-    }
-}
-
-/// One pixel's secular equation: A's eigenvector e1, γ, δ and the lower bound of r.
-struct Secular {
-    ex: f32,
-    ey: f32,
-    g1: f32,
-    g2: f32,
-    delta: f32,
-    lo: f32,
-}
-
-impl Secular {
-    #[inline(always)]
-    fn new([a0, a1, a2, a3, a4]: [f32; 5]) -> Self {
-        let dd = 0.5 * (a0 - a1);
-        let h = 0.5 * a2;
-        let s = (dd * dd + h * h).sqrt();
-        let delta = 2.0 * s;
-        // e1 from whichever row of A − λ1 I is the larger (λ1 = (a0 + a1)/2 + s), then
-        // normalised; A = λ I (s = 0) has every direction as eigenvector.
-        let (ex, ey) = if dd >= 0.0 { (s + dd, h) } else { (h, s - dd) };
-        let e2 = ex * ex + ey * ey;
-        let inv = 1.0 / e2.sqrt();
-        let (ex, ey) = if e2 > 1e-30 { (ex * inv, ey * inv) } else { (1.0, 0.0) };
-        let g1 = 0.5 * (a3 * ex + a4 * ey);
-        let g2 = 0.5 * (a4 * ex - a3 * ey);
-        // r ≥ |γ1| (x1² ≤ 1) and r + δ ≥ |γ| (x1² + x2² ≥ |γ|²/(r + δ)²); the floor keeps the
-        // reciprocals finite. Then γ1²/r² ≤ 1 and γ2²/(r + δ)² ≤ 1 at every iterate.
-        let lo = g1.abs().max((g1 * g1 + g2 * g2).sqrt() - delta).max(1e-18);
-        Self { ex, ey, g1, g2, delta, lo }
-    }
-
-    /// One Newton step on 1/|x(r)| − 1.
-    #[inline(always)]
-    fn step(&self, r: f32) -> f32 {
-        // 1/r and 1/(r + δ) from one division.
-        let q = 1.0 / (r * (r + self.delta));
-        let (i1, i2) = ((r + self.delta) * q, r * q);
-        let (t1, t2) = (self.g1 * self.g1 * i1 * i1, self.g2 * self.g2 * i2 * i2);
-        // S = |x|², S′ = −2T; the Newton step on S^(−1/2) − 1 is S (√S − 1) / T.
-        let sum = t1 + t2;
-        let t = t1 * i1 + t2 * i2;
-        let next = r + sum * (sum.sqrt() - 1.0) / t;
-        // T = 0 only for g = 0, where r stays at the floor.
-        if t > 0.0 { next.max(self.lo) } else { r }
-    }
-
-    /// The unit vector x(r) in the map's axes.
-    #[inline(always)]
-    fn point(&self, r: f32) -> (f32, f32) {
-        let q = 1.0 / (r * (r + self.delta));
-        let x2 = self.g2 * r * q;
-        let x1_secular = self.g1 * (r + self.delta) * q;
-        let c2 = (1.0 - x2 * x2).max(0.0);
-        let x1 = if c2 * self.delta > r { c2.sqrt().copysign(self.g1) } else { x1_secular };
-        let (ex, ey) = (self.ex, self.ey);
-        // Only A = λ I with g = 0 leaves (0, 0): f is constant on the circle and e1 will do.
-        unit_or(x1 * ex - x2 * ey, x1 * ey + x2 * ex, (ex, ey))
-    }
-}
-
-/// One Newton step on f′(θ) = 0 from the unit vector (u, v), the rotation to first order and
-/// the vector normalised.
-#[inline(always)]
-fn polish([a0, a1, a2, a3, a4]: [f32; 5], u: f32, v: f32) -> (f32, f32) {
-    // f(θ) = b cos2θ + c sin2θ + d cosθ + e sinθ + const,
-    // f′ = 2 (c cos2θ − b sin2θ) + e cosθ − d sinθ, f″ = −4 (b cos2θ + c sin2θ) − (d cosθ + e sinθ).
-    let (b, c, d, e) = (0.5 * (a0 - a1), 0.5 * a2, a3, a4);
-    let (cos2, sin2) = (u * u - v * v, 2.0 * u * v);
-    let d1 = 2.0 * (c * cos2 - b * sin2) + e * u - d * v;
-    let d2 = -4.0 * (b * cos2 + c * sin2) - (d * u + e * v);
-    // No step where f is not concave (the point is not near a maximum's top there), and none
-    // long enough to leave the lobe where f″ is nearly 0.
-    let step = if d2 < 0.0 { (-d1 / d2).clamp(-0.25, 0.25) } else { 0.0 };
-    unit_or(u - step * v, v + step * u, (u, v))
+    (u, v)
 }
 
 /// (u, v) / |(u, v)|, or `fallback` where that is not finite.
 #[inline(always)]
-fn unit_or(u: f32, v: f32, fallback: (f32, f32)) -> (f32, f32) {
-    let l2 = u * u + v * v;
-    let inv = 1.0 / l2.sqrt();
-    if l2 > 1e-30 && inv.is_finite() { (u * inv, v * inv) } else { fallback }
+fn unit_or<L: Lanes>(l: L, u: L::F, v: L::F, (fu, fv): (L::F, L::F)) -> (L::F, L::F) {
+    let l2 = l.mul_add(u, u, l.mul(v, v));
+    let inv = l.rsqrt(l2);
+    let ok = l.and(l.gt(l2, l.splat(1e-30)), l.finite(inv));
+    (l.select(ok, l.mul(u, inv), fu), l.select(ok, l.mul(v, inv), fv))
 }
 
-/// [`normalise`] in single precision with one division.
-#[inline(always)]
-fn normalise_fast([x, y, z]: [f32; 3]) -> [f32; 3] {
-    let len = (x * x + y * y + z * z).sqrt();
-    let inv = 1.0 / len;
-    if len > 1e-12 && len.is_finite() { [x * inv, y * inv, z * inv] } else { [0.0, 0.0, 1.0] }
-}
-
-/// [`quantise`] in single precision, rounding to nearest (ties to even; the reference rounds
+/// [`quantise`] of one coordinate in single precision, rounding to nearest (ties to even; the reference rounds
 /// them away from zero, a unit of the last place at exact halves) by [`crate::round_to_i32`],
 /// which stays vector code.
 #[inline(always)]
-fn quantise_fast(v: [f32; 3]) -> [i16; 3] {
-    v.map(|c| {
-        // NaN (from a file's non-finite scale) goes to 0, as the reference's conversion does.
-        let x = if c.is_nan() { 0.0 } else { c.clamp(-1.0, 1.0) * NORMAL_ONE };
-        crate::round_to_i32(x) as i16
-    })
+fn quantise_one(c: f32) -> i16 {
+    // NaN (from a file's non-finite scale) goes to 0, as the reference's conversion does.
+    let x = if c.is_nan() { 0.0 } else { c.clamp(-1.0, 1.0) * NORMAL_ONE };
+    crate::round_to_i32(x) as i16
 }
 
-/// Runs one band in a context compiled for AVX2 when the processor has it.
+/// [`quantise_one`] of each coordinate.
+#[cfg(test)]
+fn quantise_fast(v: [f32; 3]) -> [i16; 3] {
+    v.map(quantise_one)
+}
+
+/// Vectors of eight pixels solved side by side (see [`Wide`]); a divisor of [`BLOCK`] / 8.
+const CHAINS: usize = 2;
+
+/// Runs one band: with [`Avx2`] lanes in a context compiled for AVX2 and FMA when the
+/// processor has them, else with [`Portable`] ones.
 struct BandRun<'s, 'a, 'o> {
     solver: &'s BlockSolver<'a>,
     start: usize,
@@ -675,25 +635,32 @@ struct BandRun<'s, 'a, 'o> {
 
 impl BandRun<'_, '_, '_> {
     #[inline(always)]
-    fn go(self) {
-        self.solver.band(self.start, self.out);
+    fn go<L: Lanes>(self, l: L) {
+        self.solver.band(l, self.start, self.out);
     }
 
     fn run(self) {
         #[cfg(target_arch = "x86_64")]
-        pulp::Arch::new().dispatch(self);
-        #[cfg(not(target_arch = "x86_64"))]
-        self.go();
+        if let Some(lanes) = Avx2::get() {
+            return pulp::Simd::vectorize(lanes.0, WithAvx2 { run: self, lanes });
+        }
+        self.go(Wide::<_, CHAINS>(Portable));
     }
 }
 
 #[cfg(target_arch = "x86_64")]
-impl pulp::WithSimd for BandRun<'_, '_, '_> {
+struct WithAvx2<'s, 'a, 'o> {
+    run: BandRun<'s, 'a, 'o>,
+    lanes: Avx2,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::WithSimd for WithAvx2<'_, '_, '_> {
     type Output = ();
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        self.go();
+        self.run.go(Wide::<_, CHAINS>(self.lanes));
     }
 }
 
@@ -964,6 +931,20 @@ mod tests {
         (worst, sum / others.max(1) as f64)
     }
 
+    /// The agreement on 5 · 10⁶ pixels of random bytes, where the rarer worst cases show: the
+    /// worst angles here are 0.08° and 0.31° (one channel) and 0.48° (RGB), the same as the
+    /// solver before the vector rewrite (run with `--release --ignored`; 40 s).
+    #[test]
+    #[ignore]
+    fn fast_solver_agrees_with_reference_on_large_random_maps() {
+        for seed in [11, 12] {
+            let map = crate::synthetic::noise(2048, 1024, Basis::Ptm, crate::Layout::Lum, seed).unwrap();
+            assert_agrees_with_reference(&map);
+        }
+        let map = crate::synthetic::noise(1024, 1024, Basis::Ptm, crate::Layout::Rgb, 13).unwrap();
+        assert_agrees_with_reference(&map);
+    }
+
     #[test]
     fn fast_solver_agrees_with_reference_on_random_bytes() {
         for (basis, layout, seed) in [
@@ -1056,6 +1037,42 @@ mod tests {
         assert!(!map.has_normals());
         assert!(map.normals_with(&|_| {}, &AtomicBool::new(true)).is_none() && !map.has_normals());
         assert!(map.normals_with(&|_| {}, &AtomicBool::new(false)).is_some() && map.has_normals());
+    }
+
+    /// The portable lanes (every processor without AVX2, and the web build) run the same
+    /// solver with exact divisions and square roots: the same normals within a unit of Q15 on
+    /// nearly every pixel, and within 0.5° of each other wherever the reference is not at a tie.
+    #[test]
+    fn portable_lanes_agree_with_the_vectors() {
+        for (layout, seed) in [(crate::Layout::Lrgb, 21), (crate::Layout::Rgb, 22)] {
+            let map = crate::synthetic::noise(256, 256, Basis::Ptm, layout, seed).unwrap();
+            let solver = BlockSolver::new(&map);
+            let n = map.pixel_count();
+            let solve = |portable: bool| {
+                let mut planes = [vec![0i16; n], vec![0i16; n], vec![0i16; n]];
+                let [x, y, z] = &mut planes;
+                let out = [&mut x[..], &mut y[..], &mut z[..]];
+                #[cfg(target_arch = "x86_64")]
+                if let (false, Some(v)) = (portable, Avx2::get()) {
+                    pulp::Simd::vectorize(v.0, || solver.band(Wide::<_, CHAINS>(v), 0, out));
+                    return planes;
+                }
+                let _ = portable;
+                solver.band(Wide::<_, CHAINS>(Portable), 0, out);
+                planes
+            };
+            let (vector, portable) = (solve(false), solve(true));
+            let mut off = 0;
+            for i in 0..n {
+                let (a, b) = ([0, 1, 2].map(|c| vector[c][i]), [0, 1, 2].map(|c| portable[c][i]));
+                if a.iter().zip(&b).any(|(a, b)| (i32::from(*a) - i32::from(*b)).abs() > 1) {
+                    off += 1;
+                    let angle = angle_deg(a.map(f64::from), b.map(f64::from));
+                    assert!(angle < 0.5, "{layout:?} pixel {i}: {a:?} against {b:?}, {angle}°");
+                }
+            }
+            assert!(off * 1000 <= n, "{layout:?}: {off} pixels differ by more than a unit");
+        }
     }
 
     #[test]
