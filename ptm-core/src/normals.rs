@@ -441,9 +441,9 @@ fn photometric_chunk<const N: usize>(
 }
 
 /// One channel's normal of every pixel of the block (`block.a` holds its coefficients), into
-/// `block.sum` (added to it with `add`, then normalised with `normalise`): eight pixels at a
-/// time in registers, the interior maximum first and, in the eights where any pixel has none,
-/// the circle maximum of all eight, taken where needed.
+/// `block.sum` (added to it with `add`, then normalised with `normalise`): `L::N` pixels at a
+/// time in registers, the interior maximum first and, in the sets of lanes where any pixel has
+/// none, the circle maximum of all of them, taken where needed.
 #[inline(always)]
 fn channel_normals<L: Lanes>(l: L, block: &mut Block, len: usize, add: bool, normalise: bool) {
     for at in (0..len).step_by(L::N) {
@@ -481,7 +481,7 @@ fn channel_normals<L: Lanes>(l: L, block: &mut Block, len: usize, add: bool, nor
     }
 }
 
-/// The interior maximum of eight pixels ([`ptm_normal`]'s first part, its operations as
+/// The interior maximum of a set of lanes' pixels ([`ptm_normal`]'s first part, its operations as
 /// selects instead of branches, in single precision with the approximate reciprocal), and
 /// the pixels that have none and take the circle's maximum.
 #[inline(always)]
@@ -520,7 +520,7 @@ const SECULAR_STEPS: usize = 3;
 /// Newton steps on f′(θ) = 0 from the secular equation's point (quadratic convergence).
 const POLISH_STEPS: usize = 2;
 
-/// The maximum on the unit circle of eight pixels' biquadratics, as unit vectors (u, v): the
+/// The maximum on the unit circle of a set of lanes' biquadratics, as unit vectors (u, v): the
 /// same operations for every lane, no branch.
 ///
 /// The maths: on the circle f = xᵀAx + g·x with A = [[a0, a2/2], [a2/2, a1]] and g = (a3, a4). At a
@@ -1002,8 +1002,9 @@ mod tests {
         };
         let map = crate::synthetic::from_normals(121, 121, truth, |_, _| [200, 180, 160]).unwrap();
         let (worst, _) = assert_agrees_with_reference(&map);
-        // Interior maxima take the reference's operations (the same bits); the rim pixels take
-        // the circle, solved in single precision: 0.012° measured.
+        // Interior maxima take the reference's operations (to the reciprocal's 2⁻²²); the rim
+        // pixels take the circle, solved in single precision: 0.0017° measured (0.012° before
+        // the vector rewrite).
         assert!(worst < 0.05, "{worst}°");
     }
 
