@@ -77,18 +77,24 @@ impl SphereMap {
     }
 
     /// The colour at sphere-map coordinates (s, t) in 0..1 (t up), bilinear, edges clamped.
+    #[inline]
     pub fn sample(&self, s: f32, t: f32) -> [f32; 3] {
         let x = (s * self.width as f32 - 0.5).clamp(0.0, (self.width - 1) as f32);
         let y = ((1.0 - t) * self.height as f32 - 0.5).clamp(0.0, (self.height - 1) as f32);
         let (x0, y0) = (x as usize, y as usize);
         let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
         let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-        self.planes.each_ref().map(|p| {
-            let at = |x: usize, y: usize| p[y * self.width + x];
-            let top = at(x0, y0) + (at(x1, y0) - at(x0, y0)) * fx;
-            let bottom = at(x0, y1) + (at(x1, y1) - at(x0, y1)) * fx;
-            top + (bottom - top) * fy
-        })
+        let (top, bottom) = (y0 * self.width, y1 * self.width);
+        // A plain loop over the three planes, not `array::map` with a closure: the environment's
+        // preparation calls this for every pixel, and the mapped form was not inlined (a call
+        // per plane, a quarter of the preparation under perf).
+        let mut out = [0.0; 3];
+        for (o, p) in out.iter_mut().zip(&self.planes) {
+            let upper = p[top + x0] + (p[top + x1] - p[top + x0]) * fx;
+            let lower = p[bottom + x0] + (p[bottom + x1] - p[bottom + x0]) * fx;
+            *o = upper + (lower - upper) * fy;
+        }
+        out
     }
 
     /// Blurred (three box passes of radius 1) and halved: the next pyramid level.
@@ -136,8 +142,9 @@ fn studio([x, y, z]: [f32; 3]) -> [f32; 3] {
     [floor + light, floor + light, floor + 1.02 * light]
 }
 
+#[inline]
 fn lerp(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
-    [0, 1, 2].map(|c| a[c] + (b[c] - a[c]) * t)
+    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
 }
 
 fn normalise([x, y, z]: [f32; 3]) -> [f32; 3] {
@@ -174,6 +181,7 @@ impl Pyramid {
 
     /// The colour at (s, t) for roughness 0 (the sharp map) to 1 (the most blurred level),
     /// blending the two nearest levels.
+    #[inline]
     pub fn sample(&self, roughness: f32, s: f32, t: f32) -> [f32; 3] {
         let level = roughness.clamp(0.0, 1.0) * (self.levels.len() - 1) as f32;
         let lo = level as usize;

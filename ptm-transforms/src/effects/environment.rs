@@ -161,14 +161,16 @@ fn environment_planes(
         }
         type Row<'r> = ((&'r mut [u8], &'r mut [u8]), &'r mut [u8]);
         let fill_row = |(y, ((r, g), b)): (usize, Row<'_>)| {
+            // Written out per coordinate, not with `array::map`: the mapped closures were not
+            // inlined in this per-pixel loop.
+            let [nx, ny, nz] = [&normals[0][y * width..], &normals[1][y * width..], &normals[2][y * width..]];
+            let byte = |v: f32| crate::kernels::to_byte(255.0 * (1.0 - strength + strength * v));
             for x in 0..r.len() {
-                let i = y * width + x;
-                let normal = [0, 1, 2].map(|c| f32::from(normals[c][i]) / NORMAL_ONE);
+                let normal =
+                    [f32::from(nx[x]) / NORMAL_ONE, f32::from(ny[x]) / NORMAL_ONE, f32::from(nz[x]) / NORMAL_ONE];
                 let (s, t) = sphere_coordinates_turned(normal, turn);
-                let e = pyramid
-                    .sample(roughness, s, t)
-                    .map(|v| crate::kernels::to_byte(255.0 * (1.0 - strength + strength * v)));
-                (r[x], g[x], b[x]) = (e[0], e[1], e[2]);
+                let e = pyramid.sample(roughness, s, t);
+                (r[x], g[x], b[x]) = (byte(e[0]), byte(e[1]), byte(e[2]));
             }
         };
         let [r, g, b] = planes.each_mut().map(|p| &mut p[span.clone()]);
