@@ -1042,7 +1042,8 @@ mod tests {
 
     /// The portable lanes (every processor without AVX2, and the web build) run the same
     /// solver with exact divisions and square roots: the same normals within a unit of Q15 on
-    /// nearly every pixel, and within 0.5° of each other wherever the reference is not at a tie.
+    /// nearly every pixel, and within 0.5° of each other wherever a channel's two circle maxima
+    /// do not tie.
     #[test]
     fn portable_lanes_agree_with_the_vectors() {
         for (layout, seed) in [(crate::Layout::Lrgb, 21), (crate::Layout::Rgb, 22)] {
@@ -1069,7 +1070,14 @@ mod tests {
                 if a.iter().zip(&b).any(|(a, b)| (i32::from(*a) - i32::from(*b)).abs() > 1) {
                     off += 1;
                     let angle = angle_deg(a.map(f64::from), b.map(f64::from));
-                    assert!(angle < 0.5, "{layout:?} pixel {i}: {a:?} against {b:?}, {angle}°");
+                    // Where two circle maxima tie, the last bits decide between them (the
+                    // reciprocal estimate's bits differ between processor makers, too).
+                    let tie = (0..map.layout().coefficient_channels()).any(|ch| {
+                        circle_tie(&std::array::from_fn(|k| {
+                            f64::from(map.quantisation().affine(ch, k).apply(map.plane(ch, k)[i]))
+                        }))
+                    });
+                    assert!(angle < 0.5 || tie, "{layout:?} pixel {i}: {a:?} against {b:?}, {angle}°");
                 }
             }
             assert!(off * 1000 <= n, "{layout:?}: {off} pixels differ by more than a unit");
