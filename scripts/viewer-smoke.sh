@@ -14,8 +14,9 @@
 # picks itself (-displayfd), and stops (and waits for) at the end. Not `xvfb-run -a` per run:
 # that picks a number by looking for /tmp/.X<n>-lock files and does not wait for the server it
 # stops, so a run started right after another could get the number of a server still shutting
-# down, whose exit then removed the new server's socket; on one CI machine the driven run's
-# viewer found no X server that way ("Failed to open connection to X server").
+# down, whose exit would then remove the new server's socket. On one CI machine the driven
+# run's viewer found no X server ("Failed to open connection to X server"), presumably so (not
+# reproduced here).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export WGPU_BACKEND="${WGPU_BACKEND:-gl}"

@@ -73,10 +73,6 @@ pub(crate) struct Portable;
 
 impl Portable {
     #[inline(always)]
-    fn map(a: [f32; 8], f: impl Fn(f32) -> f32) -> [f32; 8] {
-        a.map(f)
-    }
-    #[inline(always)]
     fn zip(a: [f32; 8], b: [f32; 8], f: impl Fn(f32, f32) -> f32) -> [f32; 8] {
         std::array::from_fn(|i| f(a[i], b[i]))
     }
@@ -129,7 +125,7 @@ impl Lanes for Portable {
     }
     #[inline(always)]
     fn abs(self, a: [f32; 8]) -> [f32; 8] {
-        Self::map(a, f32::abs)
+        a.map(f32::abs)
     }
     #[inline(always)]
     fn copysign(self, mag: [f32; 8], sign: [f32; 8]) -> [f32; 8] {
@@ -137,15 +133,15 @@ impl Lanes for Portable {
     }
     #[inline(always)]
     fn sqrt(self, a: [f32; 8]) -> [f32; 8] {
-        Self::map(a, f32::sqrt)
+        a.map(f32::sqrt)
     }
     #[inline(always)]
     fn recip(self, a: [f32; 8]) -> [f32; 8] {
-        Self::map(a, |a| 1.0 / a)
+        a.map(|a| 1.0 / a)
     }
     #[inline(always)]
     fn rsqrt(self, a: [f32; 8]) -> [f32; 8] {
-        Self::map(a, |a| 1.0 / a.sqrt())
+        a.map(|a| 1.0 / a.sqrt())
     }
     #[inline(always)]
     fn lt(self, a: [f32; 8], b: [f32; 8]) -> [bool; 8] {

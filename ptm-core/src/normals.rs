@@ -857,6 +857,16 @@ mod tests {
         maxima.len() >= 2 && maxima[0] - maxima[1] <= 1e-5 * range
     }
 
+    /// The six PTM coefficient values of channel `ch` at pixel `i` (the 0..255 scale).
+    fn pixel_coefficients(map: &ReflectanceMap, ch: usize, i: usize) -> [f64; 6] {
+        std::array::from_fn(|k| f64::from(map.quantisation().affine(ch, k).apply(map.plane(ch, k)[i])))
+    }
+
+    /// Whether any coefficient channel of pixel `i` has two circle maxima that tie.
+    fn any_channel_ties(map: &ReflectanceMap, i: usize) -> bool {
+        (0..map.layout().coefficient_channels()).any(|ch| circle_tie(&pixel_coefficients(map, ch, i)))
+    }
+
     /// The value of the circle function of `a` (on the reference's scale) at (u, v) less the
     /// highest of the scan, in units of the function's range: 0 at the circle's maximum.
     fn below_circle_maximum(a: &[f64; 6], u: f64, v: f64) -> f64 {
@@ -893,12 +903,10 @@ mod tests {
                 sum += angle;
                 continue;
             }
-            let coefficients = |ch: usize| -> [f64; 6] {
-                std::array::from_fn(|k| f64::from(map.quantisation().affine(ch, k).apply(map.plane(ch, k)[i])))
-            };
+            let coefficients = |ch: usize| pixel_coefficients(map, ch, i);
             let channels = 0..map.layout().coefficient_channels();
             let ptm = map.basis() == Basis::Ptm;
-            if ptm && channels.clone().any(|ch| circle_tie(&coefficients(ch))) {
+            if ptm && any_channel_ties(map, i) {
                 ties += 1;
             } else if ptm && channels.clone().any(|ch| reference_misses(&coefficients(ch))) {
                 // With one channel the fast normal is that channel's: it must be the maximum.
@@ -1072,11 +1080,7 @@ mod tests {
                     let angle = angle_deg(a.map(f64::from), b.map(f64::from));
                     // Where two circle maxima tie, the last bits decide between them (the
                     // reciprocal estimate's bits differ between processor makers, too).
-                    let tie = (0..map.layout().coefficient_channels()).any(|ch| {
-                        circle_tie(&std::array::from_fn(|k| {
-                            f64::from(map.quantisation().affine(ch, k).apply(map.plane(ch, k)[i]))
-                        }))
-                    });
+                    let tie = any_channel_ties(&map, i);
                     assert!(angle < 0.5 || tie, "{layout:?} pixel {i}: {a:?} against {b:?}, {angle}°");
                 }
             }
