@@ -98,19 +98,60 @@ pub fn run(args: Args) -> Result<()> {
     args.threads.install(|| table(&registry, &mut map, min_time, args.only.as_deref(), rayon::current_num_threads()))
 }
 
-/// Frame times of one effect (or the baseline): run at least `min_time` and 3 frames.
-fn time_frames(min_time: Duration, mut frame: impl FnMut(usize) -> Result<()>) -> Result<Vec<f64>> {
-    frame(0)?; // warm caches and lazy data
-    let start = Instant::now();
-    let mut times = Vec::new();
-    while times.len() < 3 || (start.elapsed() < min_time && times.len() < 1000) {
-        let t = Instant::now();
-        frame(times.len() + 1)?;
-        times.push(t.elapsed().as_secs_f64());
-    }
-    times.sort_by(f64::total_cmp);
+/// Frame times of one effect (or the baseline), each frame rendered into `out`: run at least
+/// `min_time` and 3 frames.
+fn time_frames(
+    min_time: Duration,
+    out: &mut [u8],
+    frame: impl FnMut(usize, &mut [u8]) -> Result<()>,
+) -> Result<Vec<f64>> {
+    let (times, _) = time_frames_beside(min_time, out, frame, None::<fn(usize, &mut [u8]) -> Result<()>>)?;
     Ok(times)
 }
+
+/// [`time_frames`], with frames of `beside` (when given) between the frames, timed apart: both
+/// sorted lists of times. The ratio of their medians then compares the two under the same load,
+/// which on a shared machine drifts by more than the effects differ. They alternate in batches
+/// of at least [`BATCH`] rather than frame by frame: alternating frames of half a millisecond
+/// (a map in cache) measured the baseline at up to 2.7 times its time alone, presumably the
+/// processor's clock settling after each switch between integer and floating-point vector code.
+fn time_frames_beside(
+    min_time: Duration,
+    out: &mut [u8],
+    mut frame: impl FnMut(usize, &mut [u8]) -> Result<()>,
+    mut beside: Option<impl FnMut(usize, &mut [u8]) -> Result<()>>,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    frame(0, out)?; // warm caches and lazy data
+    if let Some(b) = &mut beside {
+        b(0, out)?;
+    }
+    let start = Instant::now();
+    let (mut times, mut beside_times) = (Vec::new(), Vec::new());
+    while times.len() < 3 || (start.elapsed() < min_time && times.len() < 1000) {
+        let (batch, first) = (Instant::now(), times.len());
+        while times.len() == first || (batch.elapsed() < BATCH && times.len() < first + 100) {
+            let t = Instant::now();
+            frame(times.len() + 1, out)?;
+            times.push(t.elapsed().as_secs_f64());
+        }
+        if let Some(b) = &mut beside {
+            for i in first..times.len() {
+                let t = Instant::now();
+                b(i + 1, out)?;
+                beside_times.push(t.elapsed().as_secs_f64());
+            }
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    beside_times.sort_by(f64::total_cmp);
+    Ok((times, beside_times))
+}
+
+/// One kind of frame timed beside another ([`time_frames_beside`]): frame index, output.
+type FrameFn<'a> = Box<dyn FnMut(usize, &mut [u8]) -> Result<()> + 'a>;
+
+/// The least time of a batch of one kind of frame in [`time_frames_beside`].
+const BATCH: Duration = Duration::from_millis(50);
 
 fn table(
     registry: &EffectRegistry,
@@ -124,7 +165,8 @@ fn table(
     // The map's own pixel data (coefficients and colour), before any normals are cached.
     let coefficient_bytes: usize = map.planes().iter().chain(map.albedo()).map(Vec::len).sum();
     outln!(
-        "{} × {} {} {} map, {} thread(s); median frame of ≥ {:.1} s each",
+        "{} × {} {} {} map, {} thread(s); median frame of ≥ {:.1} s each; × directional: over the median of \
+         directional frames run between the effect's, and directional's × baseline over baseline frames run between its own",
         map.width(),
         map.height(),
         map.basis().label(),
@@ -148,8 +190,8 @@ fn table(
         reset_peak();
     };
     start_peak();
-    let base = time_frames(min_time, |_| {
-        baseline::stream(map, &mut out);
+    let base = time_frames(min_time, &mut out, |_, out| {
+        baseline::stream(map, out);
         Ok(())
     })?;
     let base_peak = peak_usage();
@@ -165,37 +207,39 @@ fn table(
         "peak MB",
         "× (map + out)"
     );
-    let row = |name: &str, times: &[f64], directional: Option<f64>, prepare: Option<f64>, peak: usize| {
+    // `base`: the baseline's median frame to compare with (`base_median`, or that of baseline
+    // frames run between the row's own).
+    let row = |name: &str, times: &[f64], base: f64, directional: Option<f64>, prepare: Option<f64>, peak: usize| {
         let m = median(times);
         outln!(
             "{:<22} {:>10.1} {:>10.2} {:>10.2} {:>13} {:>11} {:>9.1} {:>12.2}",
             name,
             pixels / m / 1e6,
             m * 1e3,
-            base_median / m,
+            base / m,
             directional.map_or("".to_owned(), |d| format!("{:.2}", m / d)),
             prepare.map_or("".to_owned(), |p| format!("{:.0}", p * 1e3)),
             peak as f64 / MB,
             peak as f64 / own,
         );
     };
-    row(&format!("baseline ({bytes} B/px)"), &base, None, None, base_peak);
+    row(&format!("baseline ({bytes} B/px)"), &base, base_median, None, None, base_peak);
     // The normals are computed once per map and cached on it: this is the preparation that
     // specular, environment, diffuse gain, normal-usm and the normals view share.
     if only.is_none_or(|o| "normals (prepare)".contains(o)) {
         start_peak();
-        let times = time_frames(min_time, |_| {
+        let times = time_frames(min_time, &mut out, |_, _| {
             std::hint::black_box(NormalMap::compute(map));
             Ok(())
         })?;
-        row("normals (prepare)", &times, None, Some(median(&times)), peak_usage());
+        row("normals (prepare)", &times, base_median, None, Some(median(&times)), peak_usage());
     }
     let path = LightPath::lissajous_seed();
     let region = Region::full(map);
-    let mut directional = None;
+    let directional = registry.get("directional");
     for effect in registry.iter() {
         let info = effect.info();
-        if only.is_some_and(|o| !info.name.contains(o)) && info.name != "directional" {
+        if only.is_some_and(|o| !info.name.contains(o)) {
             continue;
         }
         if let Err(why) = effect.supports(map.basis(), map.layout()) {
@@ -212,19 +256,36 @@ fn table(
         let t = Instant::now();
         let renderer = Renderer::new(Arc::clone(effect), Arc::clone(map), &Params::default())?;
         let prepare = t.elapsed().as_secs_f64();
-        let times = time_frames(min_time, |i| {
+        // Directional frames between the effect's, and baseline frames between directional's
+        // (directional prepares nothing and allocates nothing of its own, so the peak stays the
+        // effect's).
+        let is_directional = info.name == "directional";
+        let plain = match &directional {
+            Some(d) if !is_directional => Some(Renderer::new(Arc::clone(d), Arc::clone(map), &Params::default())?),
+            _ => None,
+        };
+        let render = |renderer: &Renderer, i: usize, out: &mut [u8]| -> Result<()> {
             let frame = Frame { light: path.light_at(i as f32 * 10.0), region };
-            renderer.render_into(&frame, &mut out)?;
+            renderer.render_into(&frame, out)?;
             Ok(())
-        })?;
+        };
+        let beside: Option<FrameFn<'_>> = match &plain {
+            Some(p) => Some(Box::new(move |i, out| render(p, i, out))),
+            None if is_directional => Some(Box::new(|_, out| {
+                baseline::stream(map, out);
+                Ok(())
+            })),
+            None => None,
+        };
+        let (times, beside) = time_frames_beside(min_time, &mut out, |i, out| render(&renderer, i, out), beside)?;
         let peak = peak_usage();
-        drop(renderer);
-        if info.name == "directional" {
-            directional = Some(median(&times));
-        }
-        if only.is_none_or(|o| info.name.contains(o)) {
-            row(&info.name, &times, directional, Some(prepare), peak);
-        }
+        drop((renderer, plain));
+        let (base, directional) = if is_directional {
+            (median(&beside), Some(median(&times)))
+        } else {
+            (base_median, (!beside.is_empty()).then(|| median(&beside)))
+        };
+        row(&info.name, &times, base, directional, Some(prepare), peak);
     }
     start_peak();
     outln!(
