@@ -184,10 +184,9 @@ pub(crate) struct Avx2(pub(crate) pulp::x86::V3);
 
 #[cfg(target_arch = "x86_64")]
 impl Avx2 {
-    /// The vectors, when this processor has AVX2 and FMA (checked once).
+    /// The vectors, when this processor has AVX2 and FMA ([`crate::simd::avx2`]).
     pub(crate) fn get() -> Option<Self> {
-        static V3: std::sync::OnceLock<Option<pulp::x86::V3>> = std::sync::OnceLock::new();
-        V3.get_or_init(pulp::x86::V3::try_new).map(Avx2)
+        crate::simd::avx2().map(Avx2)
     }
 }
 

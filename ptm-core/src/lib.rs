@@ -46,6 +46,7 @@ mod light;
 mod map;
 mod normals;
 mod sampled;
+pub mod simd;
 pub mod synthetic;
 mod vector_math;
 

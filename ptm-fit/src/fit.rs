@@ -21,8 +21,8 @@ use rayon::prelude::*;
 
 use crate::kernel::{BLOCK, Block, Fitter};
 use crate::quality::band_squared_errors;
-use crate::simd::{Loops, vectorised};
 use crate::{Capture, Design, FitError, Progress, QualityReport};
+use ptm_core::simd::{Loops, vectorised};
 
 /// What to fit.
 #[derive(Clone, Debug, PartialEq)]

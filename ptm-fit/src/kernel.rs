@@ -23,8 +23,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use ptm_core::{Layout, MAX_TERMS};
 
-use crate::simd::{Loops, vectorised};
 use crate::{Design, Rejection};
+use ptm_core::simd::{Loops, vectorised};
 
 /// Pixels per block: a multiple of every vector width, small enough for L1.
 pub(crate) const BLOCK: usize = 64;

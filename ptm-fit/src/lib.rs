@@ -48,7 +48,6 @@ mod kernel;
 pub mod lights;
 mod pca;
 mod quality;
-mod simd;
 mod store;
 pub mod surface;
 pub mod synthetic;

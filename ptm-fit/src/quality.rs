@@ -6,13 +6,13 @@
 //! [`float_ceiling`] scores the unquantised least-squares fit the same way: the best any
 //! quantisation of that model can do, so the gap to it is what the bytes cost.
 
-use ptm_core::{Basis, FoldedWeights, Layout, Light, ReflectanceMap};
+use ptm_core::{Basis, FoldedWeights, Layout, Light, ReflectanceMap, for_term_count};
 use rayon::prelude::*;
 
 use crate::fit::{Rows, band_fitter, band_rows, design_of, for_each_block};
 use crate::kernel::{BLOCK, Block, SPAN, widen};
-use crate::simd::{Loops, vectorised};
 use crate::{Capture, FitError, FitOptions};
+use ptm_core::simd::{Loops, vectorised};
 
 /// The error of one photograph.
 #[derive(Clone, Debug, PartialEq)]
@@ -247,13 +247,8 @@ fn compare(errors: &mut [f32; BLOCK], observed: &[[f32; BLOCK]; 3], rgb: impl Fn
 /// one pass over the pixels instead of one pass a term.
 #[inline(always)]
 fn predict(planes: &[[f32; BLOCK]], fold: &FoldedWeights, out: &mut [f32; BLOCK]) {
-    let done = match planes.len() {
-        4 => predict_terms::<4>(planes, fold, out),
-        6 => predict_terms::<6>(planes, fold, out),
-        9 => predict_terms::<9>(planes, fold, out),
-        16 => predict_terms::<16>(planes, fold, out),
-        _ => false,
-    };
+    // Other counts reach the 16-term loop, which refuses them.
+    let done = for_term_count!(planes.len(), predict_terms::<K>(planes, fold, out));
     if !done {
         out.fill(0.0);
         for (plane, &factor) in planes.iter().zip(fold.factors()) {

@@ -147,16 +147,20 @@ impl Phong {
     }
 }
 
-/// clamp(d, 0, 1)^n for n ≥ 1, as 2^(n · log2 d) with both functions by short series, so that
-/// it is vector code (a table of powers needs a gather per pixel, and `powf` is a library call
-/// per lane). The relative error is below 2·10⁻⁵ for n ≤ 150 (tested against `powf`): under
-/// 0.01 of a level on a 255 highlight. Powers below 2⁻⁶⁴ come out as 2⁻⁶⁴.
+/// clamp(d, 0, 1)^n for n ≥ 1, as 2^(n · log2 d) with both functions by short polynomials, so
+/// that it is vector code (a table of powers needs a gather per pixel, and `powf` is a library
+/// call per lane). The relative error is below 2·10⁻⁴ for n ≤ 150 (tested against `powf`;
+/// 1.4·10⁻⁴ at worst): under 0.05 of a level on a 255 highlight. The polynomials are no longer
+/// than that needs, because this one chain of dependent operations per pixel is what bounds
+/// the highlight loops.
+/// Powers below 2⁻⁶⁴ come out as 2⁻⁶⁴.
 #[inline(always)]
 pub fn unit_power(d: f32, n: f32) -> f32 {
-    use std::f32::consts::{LN_2, LOG2_E, SQRT_2};
+    use std::f32::consts::{LOG2_E, SQRT_2};
     let positive = d > 0.0;
-    // d = m · 2^e with m in [√½, √2): log2 m = 2 log2(e) · atanh((m − 1) / (m + 1)), and
-    // |t| ≤ 0.172 makes the series' fifth term below 10⁻⁸.
+    // d = m · 2^e with m in [√½, √2): log2 m = 2 log2(e) · atanh(t), t = (m − 1) / (m + 1),
+    // |t| ≤ 0.172, by the series to t⁵: its first left-out term is below 1.9·10⁻⁶, which n =
+    // 150 makes a relative error of 2·10⁻⁴ in the power.
     let d = d.clamp(1e-30, 1.0);
     let bits = d.to_bits();
     let mut e = ((bits >> 23) as i32 - 127) as f32;
@@ -167,18 +171,20 @@ pub fn unit_power(d: f32, n: f32) -> f32 {
     }
     let t = (m - 1.0) / (m + 1.0);
     let t2 = t * t;
-    let series = 1.0 + t2 * (1.0 / 3.0 + t2 * (1.0 / 5.0 + t2 * (1.0 / 7.0 + t2 * (1.0 / 9.0))));
-    let log2 = e + 2.0 * LOG2_E * t * series;
+    // Summed as two independent halves (Estrin's scheme) rather than nested (Horner's): the
+    // loops are bound by the length of this chain, not by the number of operations.
+    let series = (1.0 + t2 * (1.0 / 3.0)) + (t2 * t2) * (1.0 / 5.0);
+    let log2 = e + (2.0 * LOG2_E) * t * series;
     // 2^x for x in [−64, 0]. Not lower: 2⁻⁶⁴ is nothing a byte sees, while the products of a
     // power near 2⁻¹²⁶ are subnormal, and each subnormal lane costs a microcode assist (those
-    // made specular 13 directional frames). x = k + f with k = round(x) by
-    // `round_to_i32` (vector code, where a float-to-integer conversion is scalar per lane), and
-    // f in [−½, ½], where seven terms of the exponential series of
-    // f · ln 2 are within 1.2·10⁻⁷.
+    // made specular 13 directional frames). x = k + f with k = round(x) by `round_to_i32`
+    // (vector code, where a float-to-integer conversion is scalar per lane) and f in [−½, ½],
+    // where the cubic below (a least-maximum-relative-error fit through 2⁰ = 1, so that a
+    // highlight's peak is whole) is within 1.1·10⁻⁴ of 2^f.
     let x = (n * log2).max(-64.0);
     let k = ptm_core::round_to_i32(x);
-    let y = (x - k as f32) * LN_2;
-    let p = 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0))))));
+    let f = x - k as f32;
+    let p = (1.0 + 0.693_283 * f) + (f * f) * (0.242_211 + 0.055_008_9 * f);
     let scale = f32::from_bits(((k + 127) as u32) << 23);
     if positive { p * scale } else { 0.0 }
 }
@@ -189,6 +195,7 @@ mod tests {
 
     #[test]
     fn unit_power_matches_powf() {
+        let mut worst_relative = 0f32;
         for n in [1.0f32, 2.0, 7.5, 30.0, 75.0, 149.0, 150.0] {
             let mut worst = 0f32;
             for k in 0..=200_000 {
@@ -196,12 +203,16 @@ mod tests {
                 let want = f64::from(d).powf(f64::from(n)) as f32;
                 let got = unit_power(d, n);
                 let err = (got - want).abs();
-                assert!(err <= 2e-5 * want + 1e-12, "{d}^{n}: {got} vs {want}");
+                assert!(err <= 2e-4 * want + 1e-12, "{d}^{n}: {got} vs {want}");
                 worst = worst.max(err);
+                if want > 1e-6 {
+                    worst_relative = worst_relative.max(err / want);
+                }
             }
             // Half a level of a 255 highlight is 2·10⁻³.
-            assert!(worst * 255.0 < 0.01, "n {n}: worst {worst}");
+            assert!(worst * 255.0 < 0.05, "n {n}: worst {worst}");
         }
+        println!("unit_power: worst relative error {worst_relative:e} where the power exceeds 10⁻⁶");
         assert_eq!(unit_power(-0.3, 5.0), 0.0);
         assert_eq!(unit_power(f32::NAN, 5.0), 0.0);
         assert!((unit_power(1.7, 5.0) - 1.0).abs() < 1e-6);

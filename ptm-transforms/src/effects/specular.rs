@@ -4,7 +4,7 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use ptm_core::{FoldedWeights, ReflectanceMap};
+use ptm_core::{FoldedWeights, ReflectanceMap, for_term_count};
 
 use super::shared::{Phong, ambient_param, lit_weights, phong_params, unit_power};
 use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, normals_as_f32, pixels, render_spans, rgba, to_byte};
@@ -159,7 +159,7 @@ impl PhongKernel<'_> {
     fn span_lrgb(&mut self, span: Span, px: &mut [u8]) -> bool {
         let map = self.map;
         let terms = map.basis().term_count();
-        if map.layout() != ptm_core::Layout::Lrgb || !matches!(terms, 1 | 4 | 6 | 9 | 16) {
+        if map.layout() != ptm_core::Layout::Lrgb || !ptm_core::simd::compiled_term_count(terms) {
             return false;
         }
         let mut planes: [&[u8]; ptm_core::MAX_TERMS] = [&[]; ptm_core::MAX_TERMS];
@@ -170,22 +170,14 @@ impl PhongKernel<'_> {
         let colour = Scratch::colour(&mut self.colour, map, span);
         let lum = (&planes[..terms], self.weights[0].factors(), self.weights[0].constant);
         let (phong, h) = (self.phong, self.h);
-        match (terms, self.env) {
-            (1, None) => phong_lrgb::<1, false>(lum, normals, h, phong, colour, [&[]; 3], px),
-            (4, None) => phong_lrgb::<4, false>(lum, normals, h, phong, colour, [&[]; 3], px),
-            (6, None) => phong_lrgb::<6, false>(lum, normals, h, phong, colour, [&[]; 3], px),
-            (9, None) => phong_lrgb::<9, false>(lum, normals, h, phong, colour, [&[]; 3], px),
-            (_, None) => phong_lrgb::<16, false>(lum, normals, h, phong, colour, [&[]; 3], px),
-            (_, Some(planes)) => {
+        match self.env {
+            None => {
+                for_term_count!(terms, phong_lrgb::<K, false>(lum, normals, h, phong, colour, [&[]; 3], px))
+            }
+            Some(planes) => {
                 let [r, g, b] = &mut self.env_buf;
                 let env = [span.read(&planes[0], r), span.read(&planes[1], g), span.read(&planes[2], b)];
-                match terms {
-                    1 => phong_lrgb::<1, true>(lum, normals, h, phong, colour, env, px),
-                    4 => phong_lrgb::<4, true>(lum, normals, h, phong, colour, env, px),
-                    6 => phong_lrgb::<6, true>(lum, normals, h, phong, colour, env, px),
-                    9 => phong_lrgb::<9, true>(lum, normals, h, phong, colour, env, px),
-                    _ => phong_lrgb::<16, true>(lum, normals, h, phong, colour, env, px),
-                }
+                for_term_count!(terms, phong_lrgb::<K, true>(lum, normals, h, phong, colour, env, px))
             }
         }
         true
@@ -250,13 +242,27 @@ fn phong_lrgb<const K: usize, const ENV: bool>(
     let h = h.map(|c| c * (1.0 / ptm_core::NORMAL_ONE));
     let (kd, ks, exponent) = (phong.kd * (1.0 / 255.0), phong.ks, phong.exponent);
     let out = &mut pixels(out)[..n];
+    // Three passes over the span (at most CHUNK pixels, so the two buffers stay in L1): the
+    // power is one long chain of dependent operations per pixel, and in a loop of its own the
+    // processor overlaps several pixels' chains, where inside the whole per-pixel loop it
+    // could hold barely one and a half (the split made an in-cache frame 1.5× faster).
+    let mut lit = [0f32; CHUNK];
+    let mut power = [0f32; CHUNK];
+    let (lit, power) = (&mut lit[..n], &mut power[..n]);
     for i in 0..n {
         let mut l = constant;
         for k in 0..K {
             l += f32::from(planes[k][i]) * factors[k];
         }
-        let d = f32::from(nx[i]) * h[0] + f32::from(ny[i]) * h[1] + f32::from(nz[i]) * h[2];
-        let highlight = ks * unit_power(d, exponent) * l;
+        lit[i] = l;
+        power[i] = f32::from(nx[i]) * h[0] + f32::from(ny[i]) * h[1] + f32::from(nz[i]) * h[2];
+    }
+    for p in power.iter_mut() {
+        *p = ks * unit_power(*p, exponent);
+    }
+    for i in 0..n {
+        let l = lit[i];
+        let highlight = power[i] * l;
         let diffuse = kd * l;
         let c = [r[i], g[i], b[i]].map(|c| diffuse * f32::from(c) + highlight);
         out[i] = if ENV {

@@ -3,6 +3,8 @@
 //! (with a per-pixel value mixed in, [`PerPixel`]) and on RGB. Keeping the sum in a register instead
 //! of a buffer between two loops is what brings directional relighting to the memory limit.
 
+use ptm_core::for_term_count;
+
 use super::span::CHUNK;
 use super::sum::{pixels, rgba};
 
@@ -38,25 +40,6 @@ pub enum PerPixel<'a> {
 #[inline(always)]
 fn madd<const FMA: bool>(x: f32, w: f32, acc: f32) -> f32 {
     if FMA { x.mul_add(w, acc) } else { acc + x * w }
-}
-
-/// The term counts that have a one-pass loop: every PTM (1, 6 terms) and HSH (4, 9, 16) map.
-pub fn has_one_pass_loop(terms: usize) -> bool {
-    matches!(terms, 1 | 4 | 6 | 9 | 16)
-}
-
-/// Calls `$call::<K>` for the const term count `K` equal to `$terms`, one of
-/// [`has_one_pass_loop`]'s (16 for anything else: callers check first).
-macro_rules! for_term_count {
-    ($terms:expr, $call:ident :: <K $(, $extra:ty)?> ($($arg:expr),* $(,)?)) => {
-        match $terms {
-            1 => $call::<1 $(, $extra)?>($($arg),*),
-            4 => $call::<4 $(, $extra)?>($($arg),*),
-            6 => $call::<6 $(, $extra)?>($($arg),*),
-            9 => $call::<9 $(, $extra)?>($($arg),*),
-            _ => $call::<16 $(, $extra)?>($($arg),*),
-        }
-    };
 }
 
 /// What the LRGB loop does with the luminance L of pixel `i` (already divided by 255) and the
@@ -126,7 +109,7 @@ impl LumMix for Shade<'_> {
 
 /// Relights an LRGB span in one pass: `colour_c · L / 255` with L = constant + Σ_k byte_k ·
 /// factor_k over `planes` (one per term), with `per_pixel` mixed in, fused multiply-adds when
-/// `fused`. `planes` has 1, 4, 6, 9 or 16 entries ([`has_one_pass_loop`]).
+/// `fused`. `planes` has 1, 4, 6, 9 or 16 entries ([`compiled_term_count`](ptm_core::simd::compiled_term_count)).
 #[inline(always)]
 pub fn relight_lrgb(
     (planes, factors, constant): (&[&[u8]], &[f32], f32),
@@ -137,7 +120,9 @@ pub fn relight_lrgb(
 ) {
     let lum = (planes, factors, constant);
     match per_pixel {
-        PerPixel::Nothing => for_term_count!(planes.len(), lrgb_loop::<K, Plain>(lum, Plain, colour, fused, out)),
+        PerPixel::Nothing => {
+            for_term_count!(planes.len(), lrgb_loop::<K, Plain>(lum, Plain, colour, fused, out))
+        }
         PerPixel::Detail(values, mix) => {
             let mix = Detail { values, into_luminance: mix.into_luminance / 255.0, added: mix.added };
             for_term_count!(planes.len(), lrgb_loop::<K, Detail>(lum, mix, colour, fused, out))
@@ -208,7 +193,7 @@ impl<const K: usize, M: LumMix, const FMA: bool> Block for LrgbBody<'_, K, M, FM
 }
 
 /// Relights an RGB span in one pass: channel c is constant_c + Σ_k byte_{c,k} · factor_{c,k},
-/// with `planes` channel-major (c · K + k, K = `planes.len() / 3` one of [`has_one_pass_loop`]'s),
+/// with `planes` channel-major (c · K + k, K = `planes.len() / 3` one of [`compiled_term_count`](ptm_core::simd::compiled_term_count)'s),
 /// and the three sums go straight to the pixel store, fused multiply-adds when `fused`.
 #[inline(always)]
 pub fn relight_rgb(planes: &[&[u8]], folded: [(&[f32], f32); 3], fused: bool, out: &mut [u8]) {

@@ -4,9 +4,10 @@
 
 use ptm_core::{FoldedWeights, Layout, MAX_TERMS, ReflectanceMap};
 
-use super::relight::{PerPixel, has_one_pass_loop, relight_lrgb, relight_rgb};
+use super::relight::{PerPixel, relight_lrgb, relight_rgb};
 use super::span::{CHUNK, Span};
 use super::sum::{store_modulated, store_rgb, weighted_sum};
+use ptm_core::simd::compiled_term_count;
 
 /// Per-span working memory: gather buffers and channel values, on the stack of the caller.
 pub struct Scratch {
@@ -68,7 +69,7 @@ impl Scratch {
         out: &mut [u8],
     ) -> bool {
         let terms = map.basis().term_count();
-        if map.layout() != Layout::Rgb || !has_one_pass_loop(terms) {
+        if map.layout() != Layout::Rgb || !compiled_term_count(terms) {
             return false;
         }
         // A channel's planes at once rather than `map.plane(c, k)` per plane, whose division and
@@ -97,7 +98,7 @@ impl Scratch {
         out: &mut [u8],
     ) -> bool {
         let terms = map.basis().term_count();
-        if map.layout() != Layout::Lrgb || !has_one_pass_loop(terms) {
+        if map.layout() != Layout::Lrgb || !compiled_term_count(terms) {
             return false;
         }
         let Self { gather, colour, .. } = self;

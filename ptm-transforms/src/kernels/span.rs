@@ -57,19 +57,11 @@ pub trait SpanKernel {
 /// dispatch; SSE2 otherwise).
 pub fn render_spans<K: SpanKernel>(map_width: u32, region: &Region, rows: Range<u32>, out: &mut [u8], kernel: K) {
     #[cfg(target_arch = "x86_64")]
-    if let Some(simd) = v3() {
+    if let Some(simd) = ptm_core::simd::avx2() {
         // The one detection decides both the context and whether the loops fuse.
         return pulp::Simd::vectorize(simd, Run { map_width, region, rows, out, kernel, fused: true });
     }
     Run { map_width, region, rows, out, kernel, fused: false }.go();
-}
-
-/// AVX2 with FMA, if the processor has them, detected once (detection tests a dozen features,
-/// which would cost more than a span's work).
-#[cfg(target_arch = "x86_64")]
-pub(crate) fn v3() -> Option<pulp::x86::V3> {
-    static V3: std::sync::OnceLock<Option<pulp::x86::V3>> = std::sync::OnceLock::new();
-    *V3.get_or_init(pulp::x86::V3::try_new)
 }
 
 struct Run<'a, K> {

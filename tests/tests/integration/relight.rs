@@ -838,17 +838,24 @@ fn held_out_psnr_of_pca_fits_against_ptm_and_hsh() {
     }
 }
 
-/// The experiment behind `PcaKind::RbfInterpolating`, by hand at three fixed widths: it prints
-/// figures and checks nothing, and its solves are slow in this unoptimised crate, so it runs
-/// only when asked (`-- --ignored --nocapture`).
+/// The experiment behind `PcaKind::RbfInterpolating`, by hand at three fixed widths: rows that
+/// make the Gaussian blend pass through the photographs must predict the held-out ones better
+/// than blending the raw photographs at the same width. Its solves are slow in this unoptimised
+/// crate, so it runs only when asked (`-- --ignored --nocapture` also prints the figures).
 #[test]
 #[ignore]
 fn interpolating_rows_by_hand_at_three_widths() {
     for (name, capture, held, _) in held_out_captures() {
-        let rows: Vec<String> = [0.2, 0.3, 0.5]
-            .iter()
-            .map(|&sg| format!("σ {sg}: {:.1}", interpolating_rows_psnr(&capture, &held, sg, 1e-3)))
-            .collect();
+        let mut rows = Vec::new();
+        for sigma in [0.2, 0.3, 0.5] {
+            let (interpolating, blended) =
+                (interpolating_rows_psnr(&capture, &held, sigma, 1e-3), gaussian_blend_psnr(&capture, &held, sigma));
+            rows.push(format!("σ {sigma}: {interpolating:.1} (raw blend {blended:.1})"));
+            assert!(
+                interpolating > blended,
+                "{name}, σ {sigma}: interpolating rows {interpolating:.1} dB, raw blend {blended:.1} dB"
+            );
+        }
         eprintln!("interpolating rows by hand on {name}: {}", rows.join(", "));
     }
 }

@@ -4,9 +4,9 @@
 
 use ptm_core::MAX_TERMS;
 
-#[cfg(target_arch = "x86_64")]
-use crate::kernels::span::v3;
 use crate::kernels::{CHUNK, Span};
+#[cfg(target_arch = "x86_64")]
+use ptm_core::simd::avx2;
 
 /// Most pairs of terms a basis has (sixteen terms).
 pub const MAX_PAIRS: usize = MAX_TERMS / 2;
@@ -139,7 +139,7 @@ fn paired_sum<const P: usize>(planes: &[&[[i8; 2]]], weights: &PairWeights, out:
     let w: [[i16; 2]; P] = std::array::from_fn(|p| weights.pairs[p]);
     let unit = weights.unit;
     #[cfg(target_arch = "x86_64")]
-    let done = match v3() {
+    let done = match avx2() {
         Some(simd) => paired_sum_avx2(simd, &planes, &w, unit, out),
         None => 0,
     };

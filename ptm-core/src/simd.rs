@@ -1,0 +1,103 @@
+//! The run-time choice of vector unit that the hot loops of every crate share: AVX2 with FMA on
+//! x86-64 processors that have them, found once per process ([`avx2`]), through `pulp`'s safe
+//! wrappers (no `unsafe` here). Plain loops run in that context through [`vectorised`], which
+//! compiles them once for AVX2 and once for the baseline (SSE2 on x86-64, the target's own
+//! vectors elsewhere, such as the web build's).
+//!
+//! Rust never fuses a multiply with an add on its own, so a plain loop gives the same bits in
+//! both compilations; loops that want FMA call pulp's vector operations on the [`avx2`] token.
+//!
+//! Loops over a pixel's terms are compiled once per term count of the built-in bases, so that
+//! the terms' factors stay in registers: [`for_term_count!`](crate::for_term_count) picks the
+//! instance.
+
+/// AVX2 and FMA, when this processor has them. Detected once: the test covers a dozen features
+/// and costs more than a span of pixels' work, and every crate asks per span or per block.
+#[cfg(target_arch = "x86_64")]
+pub fn avx2() -> Option<pulp::x86::V3> {
+    static V3: std::sync::OnceLock<Option<pulp::x86::V3>> = std::sync::OnceLock::new();
+    *V3.get_or_init(pulp::x86::V3::try_new)
+}
+
+/// Work to run in the best vector context.
+///
+/// The work is a value whose [`Loops::run`] is `#[inline(always)]` rather than a closure: a
+/// closure called from both compilations is inlined into neither and would run as baseline
+/// code.
+pub trait Loops {
+    /// What the work returns.
+    type Output;
+    /// Does the work; implementations are `#[inline(always)]`, as is everything hot they call.
+    fn run(self) -> Self::Output;
+}
+
+/// Runs `loops` compiled for AVX2 and FMA when the processor has them ([`avx2`]), else as
+/// compiled for the baseline.
+#[inline]
+pub fn vectorised<L: Loops>(loops: L) -> L::Output {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(v3) = avx2() {
+        return pulp::Simd::vectorize(v3, Context(loops));
+    }
+    loops.run()
+}
+
+#[cfg(target_arch = "x86_64")]
+struct Context<L>(L);
+
+#[cfg(target_arch = "x86_64")]
+impl<L: Loops> pulp::WithSimd for Context<L> {
+    type Output = L::Output;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> L::Output {
+        self.0.run()
+    }
+}
+
+/// The term counts that per-pixel loops are compiled for, with the count as a constant: every
+/// PTM (1 and 6 terms) and HSH (4, 9, 16) map.
+pub fn compiled_term_count(terms: usize) -> bool {
+    matches!(terms, 1 | 4 | 6 | 9 | 16)
+}
+
+/// Calls `$call::<K, …>(…)` with the constant `K` equal to `$terms` when that is one of
+/// [`compiled_term_count`](crate::simd::compiled_term_count)'s, and `K = 16` for any other
+/// count: callers that may meet other counts check first, or have the 16-term instance refuse
+/// them. Extra generic arguments (types or constants) follow `K`.
+#[macro_export]
+macro_rules! for_term_count {
+    ($terms:expr, $call:ident :: <K $(, $extra:tt)*> ($($arg:expr),* $(,)?)) => {
+        match $terms {
+            1 => $call::<1 $(, $extra)*>($($arg),*),
+            4 => $call::<4 $(, $extra)*>($($arg),*),
+            6 => $call::<6 $(, $extra)*>($($arg),*),
+            9 => $call::<9 $(, $extra)*>($($arg),*),
+            _ => $call::<16 $(, $extra)*>($($arg),*),
+        }
+    };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Sum<'a>(&'a [f32]);
+
+    impl Loops for Sum<'_> {
+        type Output = f32;
+        #[inline(always)]
+        fn run(self) -> f32 {
+            self.0.iter().sum()
+        }
+    }
+
+    /// Both compilations add in the same order, so the context does not change the bits.
+    #[test]
+    fn vectorised_loops_give_the_plain_loops_bits() {
+        let values: Vec<f32> = (0..1000).map(|i| (i as f32 * 0.37).sin() * 1e3).collect();
+        assert_eq!(vectorised(Sum(&values)).to_bits(), Sum(&values).run().to_bits());
+        #[cfg(target_arch = "x86_64")]
+        assert_eq!(avx2().is_some(), pulp::x86::V3::try_new().is_some());
+    }
+}
