@@ -275,10 +275,11 @@ struct BlockSolver<'a> {
 struct Photometric {
     /// `folded[channel][term]`: the normal's (x, y, z) per unit of the term's byte, the lights'
     /// weights (a sampled basis may weigh each channel differently), the inverse of the matrix
-    /// of their directions and the byte → value map multiplied together.
-    folded: Vec<Vec<[f64; 3]>>,
+    /// of their directions and the byte → value map multiplied together (in double precision,
+    /// then rounded once: see [`PHOTOMETRIC_CHUNK`]).
+    folded: Vec<Vec<[f32; 3]>>,
     /// The normal's part that no byte changes (the byte → value maps' offsets).
-    constant: [f64; 3],
+    constant: [f32; 3],
 }
 
 /// One block's working set. Structure of arrays: `a[k][i]` is coefficient k of pixel i. PTM
@@ -318,12 +319,12 @@ impl<'a> BlockSolver<'a> {
                                 for (c, n) in constant.iter_mut().zip(n) {
                                     *c += n * f64::from(af.add);
                                 }
-                                n.map(|n| n * f64::from(af.mul))
+                                n.map(|n| (n * f64::from(af.mul)) as f32)
                             })
                             .collect()
                     })
                     .collect();
-                Some(Photometric { folded, constant })
+                Some(Photometric { folded, constant: constant.map(|c| c as f32) })
             }
         };
         Self { map, affine, photometric }
@@ -337,7 +338,7 @@ impl<'a> BlockSolver<'a> {
         let band_len = ox.len();
         // HSH: the band's part of every coefficient plane with its folded factors, in the
         // order of `Photometric::folded` (channel, then term), found once per band.
-        let terms: Vec<(&[u8], [f64; 3])> = match &self.photometric {
+        let terms: Vec<(&[u8], [f32; 3])> = match &self.photometric {
             None => Vec::new(),
             Some(p) => p
                 .folded
@@ -391,11 +392,11 @@ impl<'a> BlockSolver<'a> {
 ///
 /// n_c = Σ_j inverse_cj · f_j with f_j = Σ over channels and terms of weight_jk · value_k and
 /// value_k = byte_k · mul_k + add_k: folded into n_c = constant_c + Σ g_ck · byte_k
-/// ([`Photometric::folded`]), three multiply-adds per byte. [`PHOTOMETRIC_CHUNK`] pixels at a
+/// ([`Photometric::folded`]), three multiply-adds per byte, in single precision. [`PHOTOMETRIC_CHUNK`] pixels at a
 /// time with every term added in, so that the sums stay in registers instead of going through
 /// memory once per term.
 #[inline(always)]
-fn hsh_block(terms: &[(&[u8], [f64; 3])], constant: [f64; 3], sum: &mut [[f32; BLOCK]; 3], at: usize, len: usize) {
+fn hsh_block(terms: &[(&[u8], [f32; 3])], constant: [f32; 3], sum: &mut [[f32; BLOCK]; 3], at: usize, len: usize) {
     let full = len - len % PHOTOMETRIC_CHUNK;
     for i in (0..full).step_by(PHOTOMETRIC_CHUNK) {
         photometric_chunk::<PHOTOMETRIC_CHUNK>(terms, constant, sum, at, i);
@@ -405,15 +406,18 @@ fn hsh_block(terms: &[(&[u8], [f64; 3])], constant: [f64; 3], sum: &mut [[f32; B
     }
 }
 
-/// Pixels whose photometric-stereo sums are kept in registers together: 3 × 8 doubles, six
-/// AVX2 registers.
-const PHOTOMETRIC_CHUNK: usize = 8;
+/// Pixels whose photometric-stereo sums are kept in registers together: 3 × 16 floats, six
+/// AVX2 registers. Single precision: the folded factors are found in double precision and each
+/// pixel's sum of at most 48 products of a byte and a factor loses about 10⁻⁵ of a degree
+/// (the tests' worst angle to the double-precision reference is the Q15 rounding's, 0.002°),
+/// while eight lanes to a vector instead of four made HSH normals 1.6–2.6 times faster.
+const PHOTOMETRIC_CHUNK: usize = 16;
 
 /// [`hsh_block`] for the `N` pixels from the block's pixel `i` (the band's `at + i`).
 #[inline(always)]
 fn photometric_chunk<const N: usize>(
-    terms: &[(&[u8], [f64; 3])],
-    constant: [f64; 3],
+    terms: &[(&[u8], [f32; 3])],
+    constant: [f32; 3],
     sum: &mut [[f32; BLOCK]; 3],
     at: usize,
     i: usize,
@@ -424,7 +428,7 @@ fn photometric_chunk<const N: usize>(
     for (plane, g) in terms {
         let bytes = &plane[at + i..][..N];
         for l in 0..N {
-            let b = f64::from(bytes[l]);
+            let b = f32::from(bytes[l]);
             x[l] += g[0] * b;
             y[l] += g[1] * b;
             z[l] += g[2] * b;
@@ -436,7 +440,7 @@ fn photometric_chunk<const N: usize>(
         let len = (x * x + y * y + z * z).sqrt();
         let inv = 1.0 / len;
         let n = if z > 0.0 && len.is_finite() { [x * inv, y * inv, z * inv] } else { [0.0, 0.0, 1.0] };
-        [sx[i + l], sy[i + l], sz[i + l]] = n.map(|c| c as f32);
+        [sx[i + l], sy[i + l], sz[i + l]] = n;
     }
 }
 

@@ -22,6 +22,7 @@ fn normals(c: &mut Criterion) {
         ("ptm-lrgb", Basis::Ptm, Layout::Lrgb),
         ("ptm-rgb", Basis::Ptm, Layout::Rgb),
         ("hsh3-lrgb", Basis::Hsh { order: 3 }, Layout::Lrgb),
+        ("hsh3-rgb", Basis::Hsh { order: 3 }, Layout::Rgb),
     ] {
         let map = ptm_core::synthetic::noise(size, size, basis, layout, 7).expect("map");
         group.bench_function(name, |b| b.iter(|| NormalMap::compute(&map)));
