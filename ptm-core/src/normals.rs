@@ -392,9 +392,9 @@ impl<'a> BlockSolver<'a> {
 ///
 /// n_c = Σ_j inverse_cj · f_j with f_j = Σ over channels and terms of weight_jk · value_k and
 /// value_k = byte_k · mul_k + add_k: folded into n_c = constant_c + Σ g_ck · byte_k
-/// ([`Photometric::folded`]), three multiply-adds per byte, in single precision. [`PHOTOMETRIC_CHUNK`] pixels at a
-/// time with every term added in, so that the sums stay in registers instead of going through
-/// memory once per term.
+/// ([`Photometric::folded`]), three multiply-adds per byte, in single precision.
+/// [`PHOTOMETRIC_CHUNK`] pixels at a time with every term added in, so that the sums stay in
+/// registers instead of going through memory once per term.
 #[inline(always)]
 fn hsh_block(terms: &[(&[u8], [f32; 3])], constant: [f32; 3], sum: &mut [[f32; BLOCK]; 3], at: usize, len: usize) {
     let full = len - len % PHOTOMETRIC_CHUNK;
@@ -407,10 +407,10 @@ fn hsh_block(terms: &[(&[u8], [f32; 3])], constant: [f32; 3], sum: &mut [[f32; B
 }
 
 /// Pixels whose photometric-stereo sums are kept in registers together: 3 × 16 floats, six
-/// AVX2 registers. Single precision: the folded factors are found in double precision and each
-/// pixel's sum of at most 48 products of a byte and a factor loses about 10⁻⁵ of a degree
-/// (the tests' worst angle to the double-precision reference is the Q15 rounding's, 0.002°),
-/// while eight lanes to a vector instead of four made HSH normals 1.6–2.6 times faster.
+/// AVX2 registers. Single precision (the folded factors found in double precision, then
+/// rounded): on random bytes of orders 2–4 the worst angle to the double-precision reference
+/// stays the Q15 rounding's, 0.002°, while eight lanes to a vector instead of four made HSH
+/// normals 1.4–2.8 times faster (docs/effects.md).
 const PHOTOMETRIC_CHUNK: usize = 16;
 
 /// [`hsh_block`] for the `N` pixels from the block's pixel `i` (the band's `at + i`).

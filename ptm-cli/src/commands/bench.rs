@@ -166,7 +166,8 @@ fn table(
     let coefficient_bytes: usize = map.planes().iter().chain(map.albedo()).map(Vec::len).sum();
     outln!(
         "{} × {} {} {} map, {} thread(s); median frame of ≥ {:.1} s each; × directional: over the median of \
-         directional frames run between the effect's, and directional's × baseline over baseline frames run between its own",
+         directional frames run between the effect's, and directional's × baseline over baseline frames run \
+         between its own",
         map.width(),
         map.height(),
         map.basis().label(),

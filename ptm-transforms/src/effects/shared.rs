@@ -152,8 +152,7 @@ impl Phong {
 /// call per lane). The relative error is below 2·10⁻⁴ for n ≤ 150 (tested against `powf`;
 /// 1.4·10⁻⁴ at worst): under 0.05 of a level on a 255 highlight. The polynomials are no longer
 /// than that needs, because this one chain of dependent operations per pixel is what bounds
-/// the highlight loops.
-/// Powers below 2⁻⁶⁴ come out as 2⁻⁶⁴.
+/// the highlight loops. Powers below 2⁻⁶⁴ come out as 2⁻⁶⁴.
 #[inline(always)]
 pub fn unit_power(d: f32, n: f32) -> f32 {
     use std::f32::consts::{LOG2_E, SQRT_2};

@@ -151,10 +151,9 @@ impl SpanKernel for PhongKernel<'_> {
 }
 
 impl PhongKernel<'_> {
-    /// The one-pass loop for LRGB maps of 1, 4, 6, 9 or 16 terms (every PTM and HSH map):
-    /// lighting sum, normal, highlight,
-    /// environment and store per pixel with nothing written in between. False (nothing done)
-    /// for other maps.
+    /// The loop for LRGB maps of 1, 4, 6, 9 or 16 terms (every PTM and HSH map): lighting sum,
+    /// normal, highlight, environment and store in three passes over the span ([`phong_lrgb`]).
+    /// False (nothing done) for other maps.
     #[inline(always)]
     fn span_lrgb(&mut self, span: Span, px: &mut [u8]) -> bool {
         let map = self.map;
@@ -245,7 +244,8 @@ fn phong_lrgb<const K: usize, const ENV: bool>(
     // Three passes over the span (at most CHUNK pixels, so the two buffers stay in L1): the
     // power is one long chain of dependent operations per pixel, and in a loop of its own the
     // processor overlaps several pixels' chains, where inside the whole per-pixel loop it
-    // could hold barely one and a half (the split made an in-cache frame 1.5× faster).
+    // could hold barely one and a half (the split and the shorter power together: 222–225 →
+    // 318–343 Mpixel/s on a 4096² map, one thread).
     let mut lit = [0f32; CHUNK];
     let mut power = [0f32; CHUNK];
     let (lit, power) = (&mut lit[..n], &mut power[..n]);

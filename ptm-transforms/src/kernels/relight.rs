@@ -109,7 +109,8 @@ impl LumMix for Shade<'_> {
 
 /// Relights an LRGB span in one pass: `colour_c · L / 255` with L = constant + Σ_k byte_k ·
 /// factor_k over `planes` (one per term), with `per_pixel` mixed in, fused multiply-adds when
-/// `fused`. `planes` has 1, 4, 6, 9 or 16 entries ([`compiled_term_count`](ptm_core::simd::compiled_term_count)).
+/// `fused`. `planes` has 1, 4, 6, 9 or 16 entries
+/// ([`compiled_term_count`](ptm_core::simd::compiled_term_count)).
 #[inline(always)]
 pub fn relight_lrgb(
     (planes, factors, constant): (&[&[u8]], &[f32], f32),
@@ -193,8 +194,9 @@ impl<const K: usize, M: LumMix, const FMA: bool> Block for LrgbBody<'_, K, M, FM
 }
 
 /// Relights an RGB span in one pass: channel c is constant_c + Σ_k byte_{c,k} · factor_{c,k},
-/// with `planes` channel-major (c · K + k, K = `planes.len() / 3` one of [`compiled_term_count`](ptm_core::simd::compiled_term_count)'s),
-/// and the three sums go straight to the pixel store, fused multiply-adds when `fused`.
+/// with `planes` channel-major (c · K + k, K = `planes.len() / 3` one of
+/// [`compiled_term_count`](ptm_core::simd::compiled_term_count)'s), and the three sums go
+/// straight to the pixel store, fused multiply-adds when `fused`.
 #[inline(always)]
 pub fn relight_rgb(planes: &[&[u8]], folded: [(&[f32], f32); 3], fused: bool, out: &mut [u8]) {
     for_term_count!(planes.len() / 3, rgb_loop::<K>(planes, folded, fused, out))
