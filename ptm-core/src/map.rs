@@ -413,6 +413,9 @@ impl ReflectanceMap {
 
     /// The plane of term `term` of coefficient channel `channel`: width·height bytes, top-down.
     /// (The channels of a sampled map may share one set of planes.)
+    // `#[inline]`: the render loops ask for planes once per span, from another crate, and the
+    // call (not inlined without it) measured 3 % of a frame of a 512² LRGB map under `perf`.
+    #[inline]
     pub fn plane(&self, channel: usize, term: usize) -> &[u8] {
         &self.channel_planes(channel)[term]
     }
@@ -420,6 +423,7 @@ impl ReflectanceMap {
     /// The planes of coefficient channel `channel`, one per term: its own, or the one set the
     /// channels of a sampled map share. Taking a channel's planes at once spares a per-plane
     /// lookup in loops that read every plane of a span.
+    #[inline]
     pub fn channel_planes(&self, channel: usize) -> &[Vec<u8>] {
         let terms = self.basis.term_count();
         let channel = if self.coefficients.len() == terms { 0 } else { channel };

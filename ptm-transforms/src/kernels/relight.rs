@@ -157,14 +157,14 @@ fn lrgb_loop_with<const K: usize, M: LumMix, const FMA: bool>(
     out: &mut [u8],
 ) {
     let n = out.len() / 4;
-    let body = LrgbBody::<K, M, FMA> {
+    let mut body = LrgbBody::<K, M, FMA> {
         planes: std::array::from_fn(|k| &planes[k][..n]),
         factors: std::array::from_fn(|k| factors[k] / 255.0),
         constant: constant / 255.0,
         mix,
         colour: colour.map(|c| &c[..n]),
     };
-    in_blocks(&body, out);
+    in_blocks(&mut body, out);
 }
 
 /// The LRGB loop's inputs for one span, with the factors and constant already divided by 255.
@@ -178,7 +178,7 @@ struct LrgbBody<'a, const K: usize, M, const FMA: bool> {
 
 impl<const K: usize, M: LumMix, const FMA: bool> Block for LrgbBody<'_, K, M, FMA> {
     #[inline(always)]
-    fn block<const N: usize>(&self, start: usize, out: &mut [[u8; 4]; N]) {
+    fn block<const N: usize>(&mut self, start: usize, out: &mut [[u8; 4]; N]) {
         // `from_fn` rather than `map`: `map` went through an outlined `try_map` per block.
         let planes: [&[u8; N]; K] = std::array::from_fn(|k| window(self.planes[k], start));
         let [r, g, b]: [&[u8; N]; 3] = std::array::from_fn(|c| window(self.colour[c], start));
@@ -197,42 +197,72 @@ impl<const K: usize, M: LumMix, const FMA: bool> Block for LrgbBody<'_, K, M, FM
 /// with `planes` channel-major (c · K + k, K = `planes.len() / 3` one of
 /// [`compiled_term_count`](ptm_core::simd::compiled_term_count)'s), and the three sums go
 /// straight to the pixel store, fused multiply-adds when `fused`.
+///
+/// `lit` holds the three channels' sums between the two loops of a block: the caller's rows, so
+/// that no block zeroes a buffer of its own first (a 3 KB `memset` per span was 5 % of a frame of
+/// a 512² RGB PTM under `perf`).
 #[inline(always)]
-pub fn relight_rgb(planes: &[&[u8]], folded: [(&[f32], f32); 3], fused: bool, out: &mut [u8]) {
-    for_term_count!(planes.len() / 3, rgb_loop::<K>(planes, folded, fused, out))
+pub fn relight_rgb(
+    planes: &[&[u8]],
+    folded: [(&[f32], f32); 3],
+    fused: bool,
+    lit: &mut [[f32; CHUNK]; 3],
+    out: &mut [u8],
+) {
+    for_term_count!(planes.len() / 3, rgb_loop::<K>(planes, folded, fused, lit, out))
 }
 
 #[inline(always)]
-fn rgb_loop<const K: usize>(planes: &[&[u8]], folded: [(&[f32], f32); 3], fused: bool, out: &mut [u8]) {
-    if fused { rgb_loop_with::<K, true>(planes, folded, out) } else { rgb_loop_with::<K, false>(planes, folded, out) }
+fn rgb_loop<const K: usize>(
+    planes: &[&[u8]],
+    folded: [(&[f32], f32); 3],
+    fused: bool,
+    lit: &mut [[f32; CHUNK]; 3],
+    out: &mut [u8],
+) {
+    if fused {
+        rgb_loop_with::<K, true>(planes, folded, lit, out)
+    } else {
+        rgb_loop_with::<K, false>(planes, folded, lit, out)
+    }
 }
 
 #[inline(always)]
-fn rgb_loop_with<const K: usize, const FMA: bool>(planes: &[&[u8]], folded: [(&[f32], f32); 3], out: &mut [u8]) {
+fn rgb_loop_with<const K: usize, const FMA: bool>(
+    planes: &[&[u8]],
+    folded: [(&[f32], f32); 3],
+    lit: &mut [[f32; CHUNK]; 3],
+    out: &mut [u8],
+) {
     let n = out.len() / 4;
-    let body = RgbBody::<K, FMA> {
+    let mut body = RgbBody::<K, FMA> {
         planes: std::array::from_fn(|c| std::array::from_fn(|k| &planes[c * K + k][..n])),
-        factors: folded.map(|(f, _)| std::array::from_fn(|k| f[k])),
-        constants: folded.map(|(_, c)| c),
+        // `from_fn` rather than `map`, as in the LRGB loop: `map` went through an outlined
+        // `try_map` per span.
+        factors: std::array::from_fn(|c| std::array::from_fn(|k| folded[c].0[k])),
+        constants: std::array::from_fn(|c| folded[c].1),
+        lit,
     };
-    in_blocks(&body, out);
+    in_blocks(&mut body, out);
 }
 
-/// The RGB loop's inputs for one span: per channel, its planes, factors and constant.
+/// The RGB loop's inputs for one span: per channel, its planes, factors and constant; and the
+/// rows its sums go through.
 struct RgbBody<'a, const K: usize, const FMA: bool> {
     planes: [[&'a [u8]; K]; 3],
     factors: [[f32; K]; 3],
     constants: [f32; 3],
+    lit: &'a mut [[f32; CHUNK]; 3],
 }
 
 impl<const K: usize, const FMA: bool> Block for RgbBody<'_, K, FMA> {
     #[inline(always)]
-    fn block<const N: usize>(&self, start: usize, out: &mut [[u8; 4]; N]) {
+    fn block<const N: usize>(&mut self, start: usize, out: &mut [[u8; 4]; N]) {
         // A channel at a time into a block of sums in L1, then one store loop: a channel's
         // planes and factors fit in registers (all three channels' did not, so every
         // multiply-add reloaded its factor and every few its plane's address).
-        let mut lit = [[0f32; N]; 3];
-        for (c, lit) in lit.iter_mut().enumerate() {
+        for (c, lit) in self.lit.iter_mut().enumerate() {
+            let lit: &mut [f32; N] = window_mut(lit, 0);
             let planes: [&[u8; N]; K] = std::array::from_fn(|k| window(self.planes[c][k], start));
             let factors = self.factors[c];
             for (i, v) in lit.iter_mut().enumerate() {
@@ -243,7 +273,7 @@ impl<const K: usize, const FMA: bool> Block for RgbBody<'_, K, FMA> {
                 *v = acc;
             }
         }
-        let [r, g, b] = &lit;
+        let [r, g, b]: [&[f32; N]; 3] = std::array::from_fn(|c| window(&self.lit[c], 0));
         for (i, px) in out.iter_mut().enumerate() {
             *px = rgba(r[i], g[i], b[i]);
         }
@@ -259,7 +289,7 @@ impl<const K: usize, const FMA: bool> Block for RgbBody<'_, K, FMA> {
 /// left over.
 trait Block {
     /// Writes pixels `start..start + N` of the span into `out`.
-    fn block<const N: usize>(&self, start: usize, out: &mut [[u8; 4]; N]);
+    fn block<const N: usize>(&mut self, start: usize, out: &mut [[u8; 4]; N]);
 }
 
 /// Pixels per block of a span shorter than [`CHUNK`] (the end of a row).
@@ -270,7 +300,7 @@ const BLOCK: usize = 32;
 /// end (it recomputes a few pixels, to the same values, rather than running a scalar tail), and
 /// pixel by pixel only in spans shorter than a block.
 #[inline(always)]
-fn in_blocks<B: Block>(body: &B, out: &mut [u8]) {
+fn in_blocks<B: Block>(body: &mut B, out: &mut [u8]) {
     let out = pixels(out);
     let n = out.len();
     if let Ok(all) = <&mut [[u8; 4]; CHUNK]>::try_from(&mut *out) {
@@ -327,8 +357,8 @@ mod tests {
         let mut out = [[vec![0u8; n * 4], vec![0u8; n * 4]], [vec![0u8; n * 4], vec![0u8; n * 4]]];
         lrgb_loop_with::<K, Plain, true>(lum, Plain, colour, &mut out[0][0]);
         lrgb_loop_with::<K, Plain, false>(lum, Plain, colour, &mut out[0][1]);
-        rgb_loop_with::<K, true>(&slices, folded, &mut out[1][0]);
-        rgb_loop_with::<K, false>(&slices, folded, &mut out[1][1]);
+        rgb_loop_with::<K, true>(&slices, folded, &mut [[0.0; CHUNK]; 3], &mut out[1][0]);
+        rgb_loop_with::<K, false>(&slices, folded, &mut [[0.0; CHUNK]; 3], &mut out[1][1]);
         out
     }
 
@@ -378,10 +408,10 @@ mod tests {
             let (mut lrgb, mut rgb) = (vec![0u8; n * 4], vec![0u8; n * 4]);
             if fused {
                 lrgb_loop_with::<K, Plain, true>(lum, Plain, colour, &mut lrgb);
-                rgb_loop_with::<K, true>(&slices, folded, &mut rgb);
+                rgb_loop_with::<K, true>(&slices, folded, &mut [[0.0; CHUNK]; 3], &mut rgb);
             } else {
                 lrgb_loop_with::<K, Plain, false>(lum, Plain, colour, &mut lrgb);
-                rgb_loop_with::<K, false>(&slices, folded, &mut rgb);
+                rgb_loop_with::<K, false>(&slices, folded, &mut [[0.0; CHUNK]; 3], &mut rgb);
             }
             for i in 0..n {
                 let l = sum(0, i) / 255.0;

@@ -81,7 +81,8 @@ impl Scratch {
                 *p = span.read(plane, buf);
             }
         }
-        relight_rgb(&planes[..3 * terms], weights.each_ref().map(|w| (w.factors(), w.constant)), span.fused, out);
+        let folded = weights.each_ref().map(|w| (w.factors(), w.constant));
+        relight_rgb(&planes[..3 * terms], folded, span.fused, &mut self.lit, out);
         true
     }
 
