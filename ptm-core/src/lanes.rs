@@ -183,14 +183,6 @@ impl Lanes for Portable {
 pub(crate) struct Avx2(pub(crate) pulp::x86::V3);
 
 #[cfg(target_arch = "x86_64")]
-impl Avx2 {
-    /// The vectors, when this processor has AVX2 and FMA ([`crate::simd::avx2`]).
-    pub(crate) fn get() -> Option<Self> {
-        crate::simd::avx2().map(Avx2)
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
 impl Lanes for Avx2 {
     const N: usize = 8;
     type F = pulp::f32x8;
@@ -472,7 +464,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn vectors_match_the_arrays() {
-        let Some(v) = Avx2::get() else {
+        let Some(v) = crate::simd::avx2().map(Avx2) else {
             eprintln!("no AVX2 on this processor: nothing to compare");
             return;
         };

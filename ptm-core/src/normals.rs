@@ -24,6 +24,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 #[cfg(target_arch = "x86_64")]
 use crate::lanes::Avx2;
 use crate::lanes::{Lanes, Portable, Wide};
+use crate::simd::{Loops, Vectors, vectorised};
 use crate::{Basis, Light, MAX_TERMS, ReflectanceMap};
 
 /// One unit normal per pixel, stored as three planes of Q15 fixed point (value · 32767), rows
@@ -110,7 +111,7 @@ impl NormalMap {
             if cancel.load(Ordering::Relaxed) {
                 return;
             }
-            BandRun { solver: &solver, start: first + b * BAND, out: [bx, by, bz] }.run();
+            vectorised(BandRun { solver: &solver, start: first + b * BAND, out: [bx, by, bz] });
             let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress(finished as f32 / bands as f32);
         };
@@ -629,42 +630,25 @@ fn quantise_fast(v: [f32; 3]) -> [i16; 3] {
 /// Vectors of eight pixels solved side by side (see [`Wide`]); a divisor of [`BLOCK`] / 8.
 const CHAINS: usize = 2;
 
-/// Runs one band: with [`Avx2`] lanes in a context compiled for AVX2 and FMA when the
-/// processor has them, else with [`Portable`] ones.
+/// Runs one band: with [`Avx2`] lanes in the context compiled for AVX2 and FMA when the
+/// processor has them ([`crate::simd::vectorised`]), else with [`Portable`] ones.
 struct BandRun<'s, 'a, 'o> {
     solver: &'s BlockSolver<'a>,
     start: usize,
     out: [&'o mut [i16]; 3],
 }
 
-impl BandRun<'_, '_, '_> {
-    #[inline(always)]
-    fn go<L: Lanes>(self, l: L) {
-        self.solver.band(l, self.start, self.out);
-    }
-
-    fn run(self) {
-        #[cfg(target_arch = "x86_64")]
-        if let Some(lanes) = Avx2::get() {
-            return pulp::Simd::vectorize(lanes.0, WithAvx2 { run: self, lanes });
-        }
-        self.go(Wide::<_, CHAINS>(Portable));
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-struct WithAvx2<'s, 'a, 'o> {
-    run: BandRun<'s, 'a, 'o>,
-    lanes: Avx2,
-}
-
-#[cfg(target_arch = "x86_64")]
-impl pulp::WithSimd for WithAvx2<'_, '_, '_> {
+impl Loops for BandRun<'_, '_, '_> {
     type Output = ();
 
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        self.run.go(Wide::<_, CHAINS>(self.lanes));
+    fn run(self, vectors: Vectors) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v3) = vectors.avx2() {
+            return self.solver.band(Wide::<_, CHAINS>(Avx2(v3)), self.start, self.out);
+        }
+        let _ = vectors;
+        self.solver.band(Wide::<_, CHAINS>(Portable), self.start, self.out);
     }
 }
 
@@ -1065,14 +1049,12 @@ mod tests {
             let solve = |portable: bool| {
                 let mut planes = [vec![0i16; n], vec![0i16; n], vec![0i16; n]];
                 let [x, y, z] = &mut planes;
-                let out = [&mut x[..], &mut y[..], &mut z[..]];
-                #[cfg(target_arch = "x86_64")]
-                if let (false, Some(v)) = (portable, Avx2::get()) {
-                    pulp::Simd::vectorize(v.0, || solver.band(Wide::<_, CHAINS>(v), 0, out));
-                    return planes;
+                let run = BandRun { solver: &solver, start: 0, out: [&mut x[..], &mut y[..], &mut z[..]] };
+                if portable {
+                    run.run(Vectors::BASELINE)
+                } else {
+                    vectorised(run)
                 }
-                let _ = portable;
-                solver.band(Wide::<_, CHAINS>(Portable), 0, out);
                 planes
             };
             let (vector, portable) = (solve(false), solve(true));

@@ -2,10 +2,12 @@
 //! x86-64 processors that have them, found once per process ([`avx2`]), through `pulp`'s safe
 //! wrappers (no `unsafe` here). Plain loops run in that context through [`vectorised`], which
 //! compiles them once for AVX2 and once for the baseline (SSE2 on x86-64, the target's own
-//! vectors elsewhere, such as the web build's).
+//! vectors elsewhere, such as the web build's), and tells them which ([`Vectors`]). It is the
+//! one place any crate enters the AVX2 context.
 //!
 //! Rust never fuses a multiply with an add on its own, so a plain loop gives the same bits in
-//! both compilations; loops that want FMA call pulp's vector operations on the [`avx2`] token.
+//! both compilations; loops that want FMA use `mul_add` where [`Vectors::fused`] says so, or
+//! pulp's vector operations on the [`Vectors::avx2`] token.
 //!
 //! Loops over a pixel's terms are compiled once per term count of the built-in bases, so that
 //! the terms' factors stay in registers: [`for_term_count!`](crate::for_term_count) picks the
@@ -27,23 +29,59 @@ pub fn avx2() -> Option<pulp::x86::V3> {
 pub trait Loops {
     /// What the work returns.
     type Output;
-    /// Does the work; implementations are `#[inline(always)]`, as is everything hot they call.
-    fn run(self) -> Self::Output;
+    /// Does the work with the vector unit [`vectorised`] chose; implementations are
+    /// `#[inline(always)]`, as is everything hot they call.
+    fn run(self, vectors: Vectors) -> Self::Output;
+}
+
+/// The vector unit a [`Loops`] runs with, as [`vectorised`] found it: loops that call vector
+/// operations themselves (pulp's, on the AVX2 token) or fuse multiply-adds (one instruction only
+/// with FMA) take the choice from here, so that it is made once, where the context is entered,
+/// and always agrees with the code the context was compiled for.
+#[derive(Clone, Copy, Debug)]
+pub struct Vectors {
+    #[cfg(target_arch = "x86_64")]
+    v3: Option<pulp::x86::V3>,
+}
+
+impl Vectors {
+    /// The baseline's: no AVX2 (SSE2 on x86-64, the target's own vectors elsewhere).
+    pub const BASELINE: Self = Self {
+        #[cfg(target_arch = "x86_64")]
+        v3: None,
+    };
+
+    /// Whether `mul_add` is one instruction here (AVX2 with FMA); elsewhere it is a library
+    /// call per lane, and loops add the product instead.
+    #[inline(always)]
+    pub fn fused(self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        return self.v3.is_some();
+        #[cfg(not(target_arch = "x86_64"))]
+        false
+    }
+
+    /// The AVX2 and FMA token, when the work runs in the context compiled for them.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub fn avx2(self) -> Option<pulp::x86::V3> {
+        self.v3
+    }
 }
 
 /// Runs `loops` compiled for AVX2 and FMA when the processor has them ([`avx2`]), else as
-/// compiled for the baseline.
+/// compiled for the baseline ([`Vectors::BASELINE`]).
 #[inline]
 pub fn vectorised<L: Loops>(loops: L) -> L::Output {
     #[cfg(target_arch = "x86_64")]
     if let Some(v3) = avx2() {
-        return pulp::Simd::vectorize(v3, Context(loops));
+        return pulp::Simd::vectorize(v3, Context(loops, v3));
     }
-    loops.run()
+    loops.run(Vectors::BASELINE)
 }
 
 #[cfg(target_arch = "x86_64")]
-struct Context<L>(L);
+struct Context<L>(L, pulp::x86::V3);
 
 #[cfg(target_arch = "x86_64")]
 impl<L: Loops> pulp::WithSimd for Context<L> {
@@ -51,7 +89,7 @@ impl<L: Loops> pulp::WithSimd for Context<L> {
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> L::Output {
-        self.0.run()
+        self.0.run(Vectors { v3: Some(self.1) })
     }
 }
 
@@ -87,7 +125,7 @@ mod tests {
     impl Loops for Sum<'_> {
         type Output = f32;
         #[inline(always)]
-        fn run(self) -> f32 {
+        fn run(self, _: Vectors) -> f32 {
             self.0.iter().sum()
         }
     }
@@ -96,7 +134,7 @@ mod tests {
     #[test]
     fn vectorised_loops_give_the_plain_loops_bits() {
         let values: Vec<f32> = (0..1000).map(|i| (i as f32 * 0.37).sin() * 1e3).collect();
-        assert_eq!(vectorised(Sum(&values)).to_bits(), Sum(&values).run().to_bits());
+        assert_eq!(vectorised(Sum(&values)).to_bits(), Sum(&values).run(Vectors::BASELINE).to_bits());
         #[cfg(target_arch = "x86_64")]
         assert_eq!(avx2().is_some(), pulp::x86::V3::try_new().is_some());
     }

@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use crate::kernel::{BLOCK, Block, Fitter};
 use crate::quality::band_squared_errors;
 use crate::{Capture, Design, FitError, Progress, QualityReport};
-use ptm_core::simd::{Loops, vectorised};
+use ptm_core::simd::{Loops, Vectors, vectorised};
 
 /// What to fit.
 #[derive(Clone, Debug, PartialEq)]
@@ -407,7 +407,7 @@ impl Loops for KeepBlock<'_, '_, '_> {
     type Output = ();
 
     #[inline(always)]
-    fn run(self) {
+    fn run(self, _: Vectors) {
         let Self { block, at, sets, terms, ranges, floats, albedo } = self;
         for s in 0..sets {
             for (j, range) in ranges[..terms].iter_mut().enumerate() {
@@ -536,7 +536,7 @@ impl Loops for Quantise<'_, '_, '_, '_> {
     type Output = ();
 
     #[inline(always)]
-    fn run(self) {
+    fn run(self, _: Vectors) {
         self.quantiser.quantise_here(self.values, self.out);
     }
 }

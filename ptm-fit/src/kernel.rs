@@ -24,7 +24,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use ptm_core::{Layout, MAX_TERMS};
 
 use crate::{Design, Rejection};
-use ptm_core::simd::{Loops, vectorised};
+use ptm_core::simd::{Loops, Vectors, vectorised};
 
 /// Pixels per block: a multiple of every vector width, small enough for L1.
 pub(crate) const BLOCK: usize = 64;
@@ -125,7 +125,7 @@ impl Loops for FitBlocks<'_, '_, '_> {
     type Output = ();
 
     #[inline(always)]
-    fn run(self) {
+    fn run(self, _: Vectors) {
         self.fitter.fit_blocks_here(self.start, self.len, self.blocks);
     }
 }

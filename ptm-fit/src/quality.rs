@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use crate::fit::{Rows, band_fitter, band_rows, design_of, for_each_block};
 use crate::kernel::{BLOCK, Block, SPAN, widen};
 use crate::{Capture, FitError, FitOptions};
-use ptm_core::simd::{Loops, vectorised};
+use ptm_core::simd::{Loops, Vectors, vectorised};
 
 /// The error of one photograph.
 #[derive(Clone, Debug, PartialEq)]
@@ -163,7 +163,7 @@ impl Loops for BandErrors<'_> {
     type Output = Vec<f64>;
 
     #[inline(always)]
-    fn run(self) -> Vec<f64> {
+    fn run(self, _: Vectors) -> Vec<f64> {
         let Self { layout, terms, planes, colour, photos, folds } = self;
         let count = planes.first().map_or(0, |p| p.len());
         let shared = planes.len() == terms;

@@ -1,11 +1,13 @@
 //! Span iteration and SIMD dispatch: output rows cut into spans of at most [`CHUNK`] pixels, and
 //! an effect's [`SpanKernel`] run over them in a context compiled for AVX2 when the processor has
-//! it (through `pulp`'s safe run-time dispatch), so the same plain loops use 8-lane vectors there
-//! and SSE2 elsewhere. The kernel is a struct with an `#[inline(always)]` method rather than a
+//! it ([`ptm_core::simd::vectorised`]), so the same plain loops use 8-lane vectors there and SSE2
+//! elsewhere. The kernel is a struct with an `#[inline(always)]` method rather than a
 //! closure: a closure called from both the AVX2 and the fallback path is inlined into neither and
 //! would run as SSE2 code.
 
 use std::ops::Range;
+
+use ptm_core::simd::{Loops, Vectors, vectorised};
 
 use crate::Region;
 
@@ -53,15 +55,10 @@ pub trait SpanKernel {
 }
 
 /// Runs `kernel` over every span of output rows `rows` of `region`, compiled for the best
-/// vector unit the processor has (AVX2 on x86-64 when present, through `pulp`'s safe run-time
-/// dispatch; SSE2 otherwise).
+/// vector unit the processor has ([`ptm_core::simd::vectorised`]: AVX2 on x86-64 when present,
+/// SSE2 otherwise).
 pub fn render_spans<K: SpanKernel>(map_width: u32, region: &Region, rows: Range<u32>, out: &mut [u8], kernel: K) {
-    #[cfg(target_arch = "x86_64")]
-    if let Some(simd) = ptm_core::simd::avx2() {
-        // The one detection decides both the context and whether the loops fuse.
-        return pulp::Simd::vectorize(simd, Run { map_width, region, rows, out, kernel, fused: true });
-    }
-    Run { map_width, region, rows, out, kernel, fused: false }.go();
+    vectorised(Run { map_width, region, rows, out, kernel });
 }
 
 struct Run<'a, K> {
@@ -70,12 +67,15 @@ struct Run<'a, K> {
     rows: Range<u32>,
     out: &'a mut [u8],
     kernel: K,
-    fused: bool,
 }
 
-impl<K: SpanKernel> Run<'_, K> {
+impl<K: SpanKernel> Loops for Run<'_, K> {
+    type Output = ();
+
     #[inline(always)]
-    fn go(mut self) {
+    fn run(mut self, vectors: Vectors) {
+        // The one detection decides both the context and whether the loops fuse.
+        let fused = vectors.fused();
         let region = self.region;
         let width = region.output_width() as usize;
         for (row_out, j) in self.out.chunks_exact_mut(width * 4).zip(self.rows.clone()) {
@@ -84,20 +84,10 @@ impl<K: SpanKernel> Run<'_, K> {
             for (c, px) in row_out.chunks_mut(CHUNK * 4).enumerate() {
                 let x = region.source_column((c * CHUNK) as u32);
                 let (start, step, len) = (row_start + x as usize, region.step as usize, px.len() / 4);
-                let span = Span { start, step, len, x, y, fused: self.fused };
+                let span = Span { start, step, len, x, y, fused };
                 self.kernel.span(span, px);
             }
         }
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-impl<K: SpanKernel> pulp::WithSimd for Run<'_, K> {
-    type Output = ();
-
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        self.go();
     }
 }
 
