@@ -8,6 +8,7 @@ use std::io::{BufRead, Read, Write};
 use ptm_core::{Basis, Layout, ReflectanceMap};
 
 use crate::body::read_exactly;
+use crate::interleave::{deinterleave, interleave};
 use crate::{ReadContext, ReadError, ReadErrorKind, WriteErrorKind};
 
 /// How many trailing bytes are inspected for metadata after the coefficients.
@@ -55,19 +56,52 @@ pub(crate) fn read_interleaved(
         let buf = &mut chunk[..rows * row_bytes];
         let at = offset + (y * row_bytes) as u64;
         read_exactly(input, ctx, buf, &format!("the coefficients of rows {y} to {}", y + rows - 1), at)?;
-        let buf = &*buf;
-        let spread = |(p, plane): (usize, &mut Vec<u8>)| plane.extend(buf.iter().skip(p).step_by(per_pixel));
-        #[cfg(feature = "parallel")]
-        {
-            use rayon::prelude::*;
-            planes.par_iter_mut().enumerate().for_each(spread);
-        }
-        #[cfg(not(feature = "parallel"))]
-        planes.iter_mut().enumerate().for_each(spread);
+        spread(buf, &mut planes, rows * w);
         y += rows;
         ctx.report(y as u64, u64::from(height));
     }
     Ok(planes)
+}
+
+/// Appends the `count` pixels of `band` (interleaved, `planes.len()` bytes a pixel) to the
+/// planes, byte k of a pixel to plane k: the band cut into runs of rows, one task a run, each
+/// de-interleaving its pixels into all the planes at once (so the band is read once).
+fn spread(band: &[u8], planes: &mut [Vec<u8>], count: usize) {
+    let per_pixel = planes.len();
+    let old = planes.first().map_or(0, Vec::len);
+    // Pixels a task: about 256 KiB of the band, so that a task's bytes stay in L2.
+    let run = ((256 << 10) / per_pixel.max(1)).max(1);
+    let mut tails: Vec<&mut [u8]> = planes
+        .iter_mut()
+        .map(|p| {
+            p.resize(old + count, 0);
+            &mut p[old..]
+        })
+        .collect();
+    // One list of the planes' slices per run.
+    let mut runs: Vec<(&[u8], Vec<&mut [u8]>)> = Vec::with_capacity(count.div_ceil(run));
+    let mut at = 0;
+    while at < count {
+        let n = run.min(count - at);
+        let outs = tails
+            .iter_mut()
+            .map(|t| {
+                let (head, rest) = std::mem::take(t).split_at_mut(n);
+                *t = rest;
+                head
+            })
+            .collect();
+        runs.push((&band[at * per_pixel..(at + n) * per_pixel], outs));
+        at += n;
+    }
+    let each = |(pixels, outs): &mut (&[u8], Vec<&mut [u8]>)| deinterleave(pixels, outs);
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        runs.par_iter_mut().for_each(each);
+    }
+    #[cfg(not(feature = "parallel"))]
+    runs.iter_mut().for_each(each);
 }
 
 /// Notes what follows the coefficients (an XMP packet, usually) in the source details.
@@ -209,12 +243,8 @@ pub(crate) fn write_interleaved(
     let w = width as usize;
     let mut row = vec![0u8; w * planes.len()];
     for y in 0..height as usize {
-        for (p, plane) in planes.iter().enumerate() {
-            let src = &plane[y * w..(y + 1) * w];
-            for (d, s) in row.iter_mut().skip(p).step_by(planes.len()).zip(src) {
-                *d = *s;
-            }
-        }
+        let rows: Vec<&[u8]> = planes.iter().map(|p| &p[y * w..(y + 1) * w]).collect();
+        interleave(&rows, &mut row);
         out.write_all(&row)?;
     }
     Ok(())

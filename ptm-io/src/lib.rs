@@ -27,6 +27,7 @@ pub mod guard;
 mod header_lines;
 pub mod hsh;
 mod hsh_body;
+mod interleave;
 pub mod ptm;
 mod registry;
 pub mod relight;

@@ -10,6 +10,7 @@ use std::io::BufRead;
 use ptm_core::{Basis, Layout, MapParts, Quantisation, ReflectanceMap, SourceInfo};
 
 use super::{LRGB, LUM, RGB, VERSION_INTERLEAVED, VERSION_PLANAR};
+use crate::interleave::deinterleave;
 use crate::ptm::header::{PtmHeader, parse_header, probe_format};
 use crate::{FormatReader, ReadContext, ReadError, ReadErrorKind};
 
@@ -274,14 +275,8 @@ fn scatter_rows<const S: usize>(
 ) {
     for (i, row) in rows.chunks_exact(width * S).enumerate() {
         let start = (height - 1 - first_file_row - i) * width;
-        let (pixels, _) = row.as_chunks::<S>();
-        // One pass per plane: each pass reads the row (in cache) and writes one contiguous run,
-        // which the compiler turns into straight-line code without bounds checks.
-        for (k, plane) in planes.iter_mut().enumerate() {
-            for (out, pixel) in plane[start..start + width].iter_mut().zip(pixels) {
-                *out = pixel[k];
-            }
-        }
+        let mut outs = planes.each_mut().map(|p| &mut p[start..start + width]);
+        deinterleave(row, &mut outs);
     }
 }
 

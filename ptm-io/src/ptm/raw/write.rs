@@ -13,6 +13,7 @@ use ptm_core::{Layout, ReflectanceMap};
 
 use super::{LRGB, RGB, VERSION_PLANAR};
 use crate::convert::to_ptm_layout;
+use crate::interleave::interleave;
 use crate::{FormatWriter, WriteErrorKind, WriteOptions};
 
 /// Writes a map as an uncompressed PTM, converting other layouts where that is meaningful
@@ -116,12 +117,8 @@ fn write_block<const S: usize>(
     row.resize(width * S, 0);
     for y in (0..height).rev() {
         let start = y * width;
-        let (pixels, _) = row.as_chunks_mut::<S>();
-        for (k, plane) in planes.iter().enumerate() {
-            for (pixel, &byte) in pixels.iter_mut().zip(&plane[start..start + width]) {
-                pixel[k] = byte;
-            }
-        }
+        let rows = planes.map(|p| &p[start..start + width]);
+        interleave(&rows, row);
         out.write_all(row)?;
     }
     Ok(())
