@@ -14,9 +14,11 @@
 # picks itself (-displayfd), and stops (and waits for) at the end. Not `xvfb-run -a` per run:
 # that picks a number by looking for /tmp/.X<n>-lock files and does not wait for the server it
 # stops, so a run started right after another could get the number of a server still shutting
-# down, whose exit would then remove the new server's socket. On one CI machine the driven
-# run's viewer found no X server ("Failed to open connection to X server"), presumably so (not
-# reproduced here).
+# down, whose exit would then remove the new server's socket. Even with one server, the driven
+# run's viewer has twice found no X server ("Failed to open connection to X server", right
+# after the third run's viewer left; not reproduced by hand in 4 runs and 300 connections).
+# The server now runs with -noreset (no reset between runs), the driven run waits until it
+# answers, and a viewer that still finds no server is started once more, saying so.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export WGPU_BACKEND="${WGPU_BACKEND:-gl}"
@@ -28,21 +30,49 @@ good=tests/fixtures/ptmfitter-8x5/reference_8x5.ptm
 # The session and preferences of these runs stay here, not in the user's configuration.
 export XDG_CONFIG_HOME="$PWD/$out/config"
 
+# Waits (up to 10 s) until the X server answers a client.
+wait_for_server() {
+    for _ in $(seq 1 40); do
+        timeout 5 xdotool getdisplaygeometry >/dev/null 2>&1 && return 0
+        sleep 0.25
+    done
+    echo "viewer-smoke: the X server on $DISPLAY does not answer" >&2
+    return 1
+}
+
 # ----- The run driven by xdotool (on the server started below) -----
 driven() {
     shot() {
         import -window root "$out/driven-$1.png"
     }
-    "$bin" "$good" --no-restore --size 1280x800 &
-    viewer=$!
-    # The window's title names the file once it is read.
+    # The window's title names the file once it is read. A viewer that found no X server is
+    # started once more after the server answers again (see the note at the top); any other
+    # early exit fails the run.
     wid=""
-    for _ in $(seq 1 120); do
-        wid=$(xdotool search --onlyvisible --name "reference_8x5" 2>/dev/null | head -n 1 || true)
+    for attempt in 1 2; do
+        wait_for_server
+        "$bin" "$good" --no-restore --size 1280x800 2> >(tee "$out/driven-stderr.txt" >&2) &
+        viewer=$!
+        for _ in $(seq 1 120); do
+            wid=$(xdotool search --onlyvisible --name "reference_8x5" 2>/dev/null | head -n 1 || true)
+            [ -n "$wid" ] && break
+            kill -0 "$viewer" 2>/dev/null || break
+            sleep 0.25
+        done
         [ -n "$wid" ] && break
-        # A viewer that has exited (its error is above) will not show a window: say so now.
-        kill -0 "$viewer" 2>/dev/null || { echo "viewer-smoke: the viewer exited before its window appeared" >&2; return 1; }
-        sleep 0.25
+        if kill -0 "$viewer" 2>/dev/null; then
+            echo "viewer-smoke: the viewer's window never appeared" >&2
+            return 1
+        fi
+        wait "$viewer" 2>/dev/null || true
+        viewer=""
+        sleep 0.5
+        if [ "$attempt" = 1 ] && grep -q "Failed to open connection to X server" "$out/driven-stderr.txt"; then
+            echo "viewer-smoke: the viewer found no X server on $DISPLAY; starting it once more" >&2
+            continue
+        fi
+        echo "viewer-smoke: the viewer exited before its window appeared" >&2
+        return 1
     done
     [ -n "$wid" ] || { echo "viewer-smoke: the viewer's window never appeared" >&2; return 1; }
     # The first render: poll until the map is on screen.
@@ -134,7 +164,9 @@ stop_all() {
 trap stop_all EXIT
 displayfd="$out/xvfb-display"
 rm -f "$displayfd"
-Xvfb -displayfd 3 -screen 0 1280x800x24 -nolisten tcp 3>"$displayfd" 2>"$out/xvfb.log" &
+# -noreset: by default the server resets itself whenever its last client leaves, i.e. between
+# every two runs here, and a client that connects during a reset is refused.
+Xvfb -displayfd 3 -screen 0 1280x800x24 -nolisten tcp -noreset 3>"$displayfd" 2>"$out/xvfb.log" &
 xvfb_pid=$!
 # Xvfb writes its display number once it accepts connections.
 display=""

@@ -11,7 +11,7 @@
 //!
 //! Each format lives in its own module (`ptm::raw`, `ptm::jpeg`, `rti`, `hsh`, `relight`) with
 //! its reader in `read.rs` and its writer in `write.rs`; what two formats share is a module
-//! named for what it is (`body`, `hsh_body`), and the built-in list is
+//! named for what it is (`body`, `hsh_body`, `interleave`), and the built-in list is
 //! [`Registry::with_builtins`].
 //!
 //! Every file ptm writes goes through [`atomic`] ([`atomic::write_atomically`],
