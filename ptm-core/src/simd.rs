@@ -3,7 +3,8 @@
 //! wrappers (no `unsafe` here). Plain loops run in that context through [`vectorised`], which
 //! compiles them once for AVX2 and once for the baseline (SSE2 on x86-64, the target's own
 //! vectors elsewhere, such as the web build's), and tells them which ([`Vectors`]). It is the
-//! one place any crate enters the AVX2 context.
+//! one place where the host's crates (ptm-core, ptm-transforms, ptm-fit) enter the AVX2
+//! context; the plugin API, which plugins build without ptm-core, has its own.
 //!
 //! Rust never fuses a multiply with an add on its own, so a plain loop gives the same bits in
 //! both compilations; loops that want FMA use `mul_add` where [`Vectors::fused`] says so, or

@@ -64,8 +64,8 @@ pub(crate) fn read_interleaved(
 }
 
 /// Appends the `count` pixels of `band` (interleaved, `planes.len()` bytes a pixel) to the
-/// planes, byte k of a pixel to plane k: the band cut into runs of rows, one task a run, each
-/// de-interleaving its pixels into all the planes at once (so the band is read once).
+/// planes, byte k of a pixel to plane k: the band cut into runs of about 256 KiB, one task a
+/// run, each de-interleaving its pixels into all the planes at once (so the band is read once).
 fn spread(band: &[u8], planes: &mut [Vec<u8>], count: usize) {
     let per_pixel = planes.len();
     let old = planes.first().map_or(0, Vec::len);
