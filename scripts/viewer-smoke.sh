@@ -165,7 +165,8 @@ trap stop_all EXIT
 displayfd="$out/xvfb-display"
 rm -f "$displayfd"
 # -noreset: by default the server resets itself whenever its last client leaves, i.e. between
-# every two runs here, and a client that connects during a reset is refused.
+# every two runs here; a client connecting during a reset is the likeliest way one finds no
+# server (the note at the top), though none was caught doing so.
 Xvfb -displayfd 3 -screen 0 1280x800x24 -nolisten tcp -noreset 3>"$displayfd" 2>"$out/xvfb.log" &
 xvfb_pid=$!
 # Xvfb writes its display number once it accepts connections.

@@ -1,5 +1,5 @@
 //! The run-time choice of vector unit that the hot loops of every crate share: AVX2 with FMA on
-//! x86-64 processors that have them, found once per process ([`avx2`]), through `pulp`'s safe
+//! x86-64 processors that have them, found once per process, through `pulp`'s safe
 //! wrappers (no `unsafe` here). Plain loops run in that context through [`vectorised`], which
 //! compiles them once for AVX2 and once for the baseline (SSE2 on x86-64, the target's own
 //! vectors elsewhere, such as the web build's), and tells them which ([`Vectors`]). It is the
@@ -15,9 +15,10 @@
 //! instance.
 
 /// AVX2 and FMA, when this processor has them. Detected once: the test covers a dozen features
-/// and costs more than a span of pixels' work, and every crate asks per span or per block.
+/// and costs more than a span of pixels' work. Other crates get the token from [`Vectors`],
+/// inside the context it was found for.
 #[cfg(target_arch = "x86_64")]
-pub fn avx2() -> Option<pulp::x86::V3> {
+pub(crate) fn avx2() -> Option<pulp::x86::V3> {
     static V3: std::sync::OnceLock<Option<pulp::x86::V3>> = std::sync::OnceLock::new();
     *V3.get_or_init(pulp::x86::V3::try_new)
 }
@@ -45,12 +46,32 @@ pub struct Vectors {
     v3: Option<pulp::x86::V3>,
 }
 
+// The token is a zero-sized proof that the processor has the features: two values are the same
+// unit when both have it or both lack it.
+impl PartialEq for Vectors {
+    fn eq(&self, other: &Self) -> bool {
+        self.fused() == other.fused()
+    }
+}
+
+impl Eq for Vectors {}
+
 impl Vectors {
     /// The baseline's: no AVX2 (SSE2 on x86-64, the target's own vectors elsewhere).
     pub const BASELINE: Self = Self {
         #[cfg(target_arch = "x86_64")]
         v3: None,
     };
+
+    /// What [`vectorised`] would choose on this processor, for code handed a unit outside a
+    /// vectorised context, such as a test of a loop's vector path: there the token's operations
+    /// are calls rather than inlined instructions, but give the same results.
+    pub fn detected() -> Self {
+        Self {
+            #[cfg(target_arch = "x86_64")]
+            v3: avx2(),
+        }
+    }
 
     /// Whether `mul_add` is one instruction here (AVX2 with FMA); elsewhere it is a library
     /// call per lane, and loops add the product instead.
@@ -70,7 +91,7 @@ impl Vectors {
     }
 }
 
-/// Runs `loops` compiled for AVX2 and FMA when the processor has them ([`avx2`]), else as
+/// Runs `loops` compiled for AVX2 and FMA when the processor has them, else as
 /// compiled for the baseline ([`Vectors::BASELINE`]).
 #[inline]
 pub fn vectorised<L: Loops>(loops: L) -> L::Output {

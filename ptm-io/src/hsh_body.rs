@@ -242,8 +242,10 @@ pub(crate) fn write_interleaved(
 ) -> std::io::Result<()> {
     let w = width as usize;
     let mut row = vec![0u8; w * planes.len()];
+    let mut rows: Vec<&[u8]> = Vec::with_capacity(planes.len());
     for y in 0..height as usize {
-        let rows: Vec<&[u8]> = planes.iter().map(|p| &p[y * w..(y + 1) * w]).collect();
+        rows.clear();
+        rows.extend(planes.iter().map(|p| &p[y * w..(y + 1) * w]));
         interleave(&rows, &mut row);
         out.write_all(&row)?;
     }

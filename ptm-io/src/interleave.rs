@@ -12,8 +12,8 @@
 const TILE: usize = 32;
 
 /// `$tiled::<S>(…)` with the constant `S` equal to `$size` for the pixel sizes the formats have
-/// (3, 6, 9: the raw PTM's blocks and its interleaved pixels; 4, 9, 16 and 12, 27, 48: HSH of
-/// orders 2–4 in one channel or three; 18: six terms in three channels), else `$other`.
+/// (3, 6, 9: the raw PTM's blocks and its interleaved pixels; 3, 12, 27, 48: `.rti` and `.hsh`,
+/// three channels of HSH orders 1–4; 4, 9, 16: one channel), else `$other`.
 macro_rules! by_pixel_size {
     ($size:expr, $tiled:ident ($($arg:expr),*), $other:block) => {
         match $size {
@@ -23,7 +23,6 @@ macro_rules! by_pixel_size {
             9 => $tiled::<9>($($arg),*),
             12 => $tiled::<12>($($arg),*),
             16 => $tiled::<16>($($arg),*),
-            18 => $tiled::<18>($($arg),*),
             27 => $tiled::<27>($($arg),*),
             48 => $tiled::<48>($($arg),*),
             _ => $other,
@@ -83,10 +82,6 @@ fn tiled_back<const S: usize>(planes: &[&[u8]], pixels: &mut [u8]) {
 fn tiled<const S: usize>(pixels: &[u8], outs: &mut [&mut [u8]]) {
     let (pixels, _) = pixels.as_chunks::<S>();
     let outs: &mut [&mut [u8]; S] = outs.try_into().expect("one out per byte of a pixel");
-    let n = pixels.len();
-    for out in outs.iter_mut() {
-        *out = &mut std::mem::take(out)[..n];
-    }
     let (tiles, rest) = pixels.as_chunks::<TILE>();
     for (t, tile) in tiles.iter().enumerate() {
         for (k, out) in outs.iter_mut().enumerate() {

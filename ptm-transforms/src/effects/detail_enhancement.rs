@@ -952,7 +952,7 @@ fn span_delta<const K: usize>(
     });
     let (blend, out) = (&runs.blend[..n], &mut out[..n]);
     #[cfg(target_arch = "x86_64")]
-    let simd = ptm_core::simd::avx2();
+    let simd = span.vectors.avx2();
     let mut i = 0;
     while i < n {
         let (end, c) = runs.run(span, i);

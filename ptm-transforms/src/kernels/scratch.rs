@@ -82,7 +82,7 @@ impl Scratch {
             }
         }
         let folded = weights.each_ref().map(|w| (w.factors(), w.constant));
-        relight_rgb(&planes[..3 * terms], folded, span.fused, &mut self.lit, out);
+        relight_rgb(&planes[..3 * terms], folded, span.vectors.fused(), &mut self.lit, out);
         true
     }
 
@@ -110,7 +110,7 @@ impl Scratch {
         let colour = Self::colour(colour, map, span);
         // Factors go in as slices: passing `&FoldedWeights` into the loops measured 15 % slower.
         let lum = (&planes[..terms], weights[0].factors(), weights[0].constant);
-        relight_lrgb(lum, per_pixel, colour, span.fused, out);
+        relight_lrgb(lum, per_pixel, colour, span.vectors.fused(), out);
         true
     }
 

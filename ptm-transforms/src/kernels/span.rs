@@ -27,9 +27,10 @@ pub struct Span {
     pub x: u32,
     /// Map row.
     pub y: u32,
-    /// Whether the loops may fuse multiply-adds: the span runs in [`render_spans`]'s AVX2 and
-    /// FMA context, where `mul_add` is one instruction (elsewhere a library call per lane).
-    pub fused: bool,
+    /// The vector unit of [`render_spans`]'s context: whether the loops may fuse multiply-adds
+    /// (`mul_add` is one instruction there, elsewhere a library call per lane), and the AVX2
+    /// token for loops that call vector operations themselves.
+    pub vectors: Vectors,
 }
 
 impl Span {
@@ -74,8 +75,6 @@ impl<K: SpanKernel> Loops for Run<'_, K> {
 
     #[inline(always)]
     fn run(mut self, vectors: Vectors) {
-        // The one detection decides both the context and whether the loops fuse.
-        let fused = vectors.fused();
         let region = self.region;
         let width = region.output_width() as usize;
         for (row_out, j) in self.out.chunks_exact_mut(width * 4).zip(self.rows.clone()) {
@@ -84,7 +83,7 @@ impl<K: SpanKernel> Loops for Run<'_, K> {
             for (c, px) in row_out.chunks_mut(CHUNK * 4).enumerate() {
                 let x = region.source_column((c * CHUNK) as u32);
                 let (start, step, len) = (row_start + x as usize, region.step as usize, px.len() / 4);
-                let span = Span { start, step, len, x, y, fused };
+                let span = Span { start, step, len, x, y, vectors };
                 self.kernel.span(span, px);
             }
         }
@@ -110,7 +109,7 @@ mod tests {
         render_spans(1000, &region, 0..region.output_height(), &mut out, &mut record);
         let seen = record.0;
         assert_eq!(seen.len(), 3 * 2);
-        assert_eq!(seen[0], Span { start: 2 * 1000 + 3, step: 2, len: CHUNK, x: 3, y: 2, fused: seen[0].fused });
+        assert_eq!(seen[0], Span { start: 2 * 1000 + 3, step: 2, len: CHUNK, x: 3, y: 2, vectors: seen[0].vectors });
         assert_eq!(seen[1].x, 3 + 2 * CHUNK as u32);
         assert_eq!(seen[1].len, 300 - CHUNK);
         assert_eq!(seen[2].y, 4);

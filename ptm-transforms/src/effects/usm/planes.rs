@@ -3,10 +3,9 @@
 //! multiply-adds (`vpmaddwd` on AVX2).
 
 use ptm_core::MAX_TERMS;
+use ptm_core::simd::Vectors;
 
 use crate::kernels::{CHUNK, Span};
-#[cfg(target_arch = "x86_64")]
-use ptm_core::simd::avx2;
 
 /// Most pairs of terms a basis has (sixteen terms).
 pub const MAX_PAIRS: usize = MAX_TERMS / 2;
@@ -133,18 +132,18 @@ pub struct PairWeights {
 
 /// `out[i] = unit · Σ_p (a_p · W_2p + b_p · W_2p+1)` over the span, for `P` pairs.
 #[inline(always)]
-fn paired_sum<const P: usize>(planes: &[&[[i8; 2]]], weights: &PairWeights, out: &mut [f32]) {
+fn paired_sum<const P: usize>(planes: &[&[[i8; 2]]], weights: &PairWeights, vectors: Vectors, out: &mut [f32]) {
     let n = out.len();
     let planes: [&[[i8; 2]]; P] = std::array::from_fn(|p| &planes[p][..n]);
     let w: [[i16; 2]; P] = std::array::from_fn(|p| weights.pairs[p]);
     let unit = weights.unit;
     #[cfg(target_arch = "x86_64")]
-    let done = match avx2() {
+    let done = match vectors.avx2() {
         Some(simd) => paired_sum_avx2(simd, &planes, &w, unit, out),
         None => 0,
     };
     #[cfg(not(target_arch = "x86_64"))]
-    let done = 0;
+    let (done, _) = (0, vectors);
     for (i, o) in out.iter_mut().enumerate().skip(done) {
         let mut acc = 0i32;
         for p in 0..P {
@@ -210,14 +209,14 @@ pub(crate) fn sum_pairs(
     }
     let (slices, out) = (&slices[..weights.len], &mut out[..span.len]);
     match weights.len {
-        1 => paired_sum::<1>(slices, &weights, out),
-        2 => paired_sum::<2>(slices, &weights, out),
-        3 => paired_sum::<3>(slices, &weights, out),
-        4 => paired_sum::<4>(slices, &weights, out),
-        5 => paired_sum::<5>(slices, &weights, out),
-        6 => paired_sum::<6>(slices, &weights, out),
-        7 => paired_sum::<7>(slices, &weights, out),
-        _ => paired_sum::<8>(slices, &weights, out),
+        1 => paired_sum::<1>(slices, &weights, span.vectors, out),
+        2 => paired_sum::<2>(slices, &weights, span.vectors, out),
+        3 => paired_sum::<3>(slices, &weights, span.vectors, out),
+        4 => paired_sum::<4>(slices, &weights, span.vectors, out),
+        5 => paired_sum::<5>(slices, &weights, span.vectors, out),
+        6 => paired_sum::<6>(slices, &weights, span.vectors, out),
+        7 => paired_sum::<7>(slices, &weights, span.vectors, out),
+        _ => paired_sum::<8>(slices, &weights, span.vectors, out),
     }
 }
 
@@ -244,7 +243,7 @@ mod tests {
         let weights = [0.3f32, -0.2, 0.05, 0.6, -0.7, 1.0];
         let mut gather = [[[0i8; 2]; CHUNK]; MAX_PAIRS];
         for y in 0..height {
-            let span = Span { start: y * width, step: 1, len: width, x: 0, y: y as u32, fused: false };
+            let span = Span { start: y * width, step: 1, len: width, x: 0, y: y as u32, vectors: Vectors::detected() };
             let mut out = [0.0f32; CHUNK];
             sum_pairs(span, (&paired, &weights), &mut None, &mut gather, &mut out);
             // Each value is off by at most half a step of its row's scale.
