@@ -1,26 +1,69 @@
-//! The run-time choice of vector unit that the hot loops of every crate share: AVX2 with FMA on
-//! x86-64 processors that have them, found once per process, through `pulp`'s safe
+//! The run-time choice of vector unit that the hot loops of every crate share: AVX-512 or AVX2
+//! with FMA on x86-64 processors that have them, found once per process, through `pulp`'s safe
 //! wrappers (no `unsafe` here). Plain loops run in that context through [`vectorised`], which
-//! compiles them once for AVX2 and once for the baseline (SSE2 on x86-64, the target's own
-//! vectors elsewhere, such as the web build's), and tells them which ([`Vectors`]). It is the
-//! one place where the host's crates (ptm-core, ptm-transforms, ptm-fit) enter the AVX2
-//! context; the plugin API, which plugins build without ptm-core, has its own.
+//! compiles them once for AVX-512, once for AVX2 and once for the baseline (SSE2 on x86-64, the
+//! target's own vectors elsewhere, such as the web build's), and tells them which ([`Vectors`]).
+//! It is the one place where the host's crates (ptm-core, ptm-transforms, ptm-fit) enter a
+//! vector context; the plugin API, which plugins build without ptm-core, has its own.
 //!
-//! Rust never fuses a multiply with an add on its own, so a plain loop gives the same bits in
-//! both compilations; loops that want FMA use `mul_add` where [`Vectors::fused`] says so, or
-//! pulp's vector operations on the [`Vectors::avx2`] token.
+//! Rust never fuses a multiply with an add on its own, and a plain loop's lanes do the same
+//! operations whatever their number, so a plain loop gives the same bits in every compilation;
+//! loops that want FMA use `mul_add` where [`Vectors::fused`] says so, or pulp's vector
+//! operations on the [`Vectors::avx2`] token.
+//!
+//! AVX-512 is used only where its 512-bit instructions run at full speed: processors with
+//! AVX-512 VBMI2 (Intel from Ice Lake, AMD from Zen 4). The first processors with AVX-512
+//! (Intel's Skylake-SP and Cascade Lake, which lack VBMI2) lower their clock for heavy 512-bit
+//! work, so there the AVX2 compilation runs, as before. The environment variable `PTM_VECTORS`
+//! (`avx2` or `baseline`) caps the choice, for measuring one unit against another.
 //!
 //! Loops over a pixel's terms are compiled once per term count of the built-in bases, so that
 //! the terms' factors stay in registers: [`for_term_count!`](crate::for_term_count) picks the
 //! instance.
 
-/// AVX2 and FMA, when this processor has them. Detected once: the test covers a dozen features
-/// and costs more than a span of pixels' work. Other crates get the token from [`Vectors`],
-/// inside the context it was found for.
+/// The widest vector unit that `PTM_VECTORS` allows: 2 (AVX-512), 1 (AVX2) or 0 (baseline).
+#[cfg(target_arch = "x86_64")]
+fn allowed() -> u8 {
+    match std::env::var("PTM_VECTORS").as_deref() {
+        Ok("baseline") => 0,
+        Ok("avx2") => 1,
+        _ => 2,
+    }
+}
+
+/// AVX2 and FMA, when this processor has them (and `PTM_VECTORS` allows them). Detected once:
+/// the test covers a dozen features and costs more than a span of pixels' work. Other crates get
+/// the token from [`Vectors`], inside the context it was found for.
 #[cfg(target_arch = "x86_64")]
 pub(crate) fn avx2() -> Option<pulp::x86::V3> {
     static V3: std::sync::OnceLock<Option<pulp::x86::V3>> = std::sync::OnceLock::new();
-    *V3.get_or_init(pulp::x86::V3::try_new)
+    *V3.get_or_init(|| pulp::x86::V3::try_new().filter(|_| allowed() >= 1))
+}
+
+/// AVX-512 (F, BW, CD, DQ, VL) on top of AVX2, when this processor has it at full speed (see
+/// the module notes) and `PTM_VECTORS` allows it. Detected once.
+#[cfg(target_arch = "x86_64")]
+fn avx512() -> Option<pulp::x86::V4> {
+    static V4: std::sync::OnceLock<Option<pulp::x86::V4>> = std::sync::OnceLock::new();
+    *V4.get_or_init(|| {
+        let full_speed = std::arch::is_x86_feature_detected!("avx512vbmi2");
+        pulp::x86::V4::try_new().filter(|_| full_speed && allowed() >= 2)
+    })
+}
+
+/// The vector unit that [`vectorised`] runs loops with on this processor: "AVX-512", "AVX2" or
+/// "baseline" (for benchmarks' headers).
+pub fn unit_name() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if avx512().is_some() {
+            return "AVX-512";
+        }
+        if avx2().is_some() {
+            return "AVX2";
+        }
+    }
+    "baseline"
 }
 
 /// Work to run in the best vector context.
@@ -91,13 +134,21 @@ impl Vectors {
     }
 }
 
-/// Runs `loops` compiled for AVX2 and FMA when the processor has them, else as
-/// compiled for the baseline ([`Vectors::BASELINE`]).
+/// Runs `loops` compiled for AVX-512 or for AVX2 and FMA when the processor has them (see the
+/// module notes), else as compiled for the baseline ([`Vectors::BASELINE`]).
 #[inline]
 pub fn vectorised<L: Loops>(loops: L) -> L::Output {
     #[cfg(target_arch = "x86_64")]
-    if let Some(v3) = avx2() {
-        return pulp::Simd::vectorize(v3, Context(loops, v3));
+    {
+        // Both contexts hand the loops the AVX2 token: AVX-512 includes AVX2, so the loops that
+        // call AVX2 operations themselves run them unchanged, and the plain loops around them
+        // are compiled with 512-bit vectors.
+        if let Some(v4) = avx512() {
+            return pulp::Simd::vectorize(v4, Context(loops, *v4));
+        }
+        if let Some(v3) = avx2() {
+            return pulp::Simd::vectorize(v3, Context(loops, v3));
+        }
     }
     loops.run(Vectors::BASELINE)
 }
@@ -152,12 +203,25 @@ mod tests {
         }
     }
 
-    /// Both compilations add in the same order, so the context does not change the bits.
+    /// Every compilation adds in the same order, so the context does not change the bits.
     #[test]
     fn vectorised_loops_give_the_plain_loops_bits() {
         let values: Vec<f32> = (0..1000).map(|i| (i as f32 * 0.37).sin() * 1e3).collect();
-        assert_eq!(vectorised(Sum(&values)).to_bits(), Sum(&values).run(Vectors::BASELINE).to_bits());
+        let plain = Sum(&values).run(Vectors::BASELINE).to_bits();
+        assert_eq!(vectorised(Sum(&values)).to_bits(), plain);
         #[cfg(target_arch = "x86_64")]
-        assert_eq!(avx2().is_some(), pulp::x86::V3::try_new().is_some());
+        {
+            // Each context this processor has, whichever `vectorised` prefers.
+            if let Some(v3) = pulp::x86::V3::try_new() {
+                assert_eq!(pulp::Simd::vectorize(v3, Context(Sum(&values), v3)).to_bits(), plain);
+            }
+            if let Some(v4) = pulp::x86::V4::try_new() {
+                assert_eq!(pulp::Simd::vectorize(v4, Context(Sum(&values), *v4)).to_bits(), plain);
+            }
+            if allowed() >= 1 {
+                assert_eq!(avx2().is_some(), pulp::x86::V3::try_new().is_some());
+            }
+        }
+        assert!(["AVX-512", "AVX2", "baseline"].contains(&unit_name()));
     }
 }

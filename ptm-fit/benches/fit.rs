@@ -79,9 +79,10 @@ fn main() {
     let decoded = capture.decoded_bytes() as f64;
     let work = capture.pixel_count() as f64 * images as f64 / 1e6;
     println!(
-        "capture: {images} photographs of {size} × {size}, decoded {:.1} MiB; {} rayon threads; RSS after generating {:.1} MiB",
+        "capture: {images} photographs of {size} × {size}, decoded {:.1} MiB; {} rayon threads, {} loops; RSS after generating {:.1} MiB",
         decoded / 1048576.0,
         rayon::current_num_threads(),
+        ptm_core::simd::unit_name(),
         status_kib("VmRSS:").unwrap_or(0) as f64 / 1024.0
     );
     for (layout, basis) in

@@ -276,12 +276,14 @@ pub(crate) fn fit_rows(
             .into_par_iter()
             .zip(albedo_bands)
             .enumerate()
-            .map(|(b, (mut float_out, mut albedo_out))| {
+            // The blocks (about 130 KB) are made once per worker's run of bands, not per band:
+            // freed per band, the allocator gave their pages back to the system and took new
+            // ones, which interrupted the other core each time to flush its address cache.
+            .map_init(Block::span, |blocks, (b, (mut float_out, mut albedo_out))| {
                 let first = b * band;
                 let count = band.min(count - first);
                 let mut ranges = [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS];
-                let mut blocks = Block::span();
-                for_each_block(&fitter, w, first, count, &mut blocks, |at, block| {
+                for_each_block(&fitter, w, first, count, blocks, |at, block| {
                     let (floats, albedo) = (&mut float_out[..], &mut albedo_out[..]);
                     vectorised(KeepBlock { block, at, sets, terms, ranges: &mut ranges, floats, albedo });
                 });
@@ -322,14 +324,16 @@ pub(crate) fn fit_rows(
             let errors: Vec<Vec<f64>> = bands_of(&mut coefficients, span, band)
                 .into_par_iter()
                 .enumerate()
-                .map(|(b, mut out)| {
+                .map_init(Vec::new, |blocks, (b, mut out)| {
                     let first = b * band;
                     let count = band.min(count - first);
                     match &fitter {
                         None => quantise_floats(offset + first, &mut out),
                         Some(fitter) => {
-                            let mut blocks = Block::span();
-                            for_each_block(fitter, w, first, count, &mut blocks, |at, block| {
+                            if blocks.is_empty() {
+                                *blocks = Block::span();
+                            }
+                            for_each_block(fitter, w, first, count, blocks, |at, block| {
                                 for (s, out) in out.chunks_mut(terms).enumerate() {
                                     let values: [&[f32]; MAX_TERMS] =
                                         std::array::from_fn(|j| &block.coef[s * terms + j][..block.len]);
@@ -494,7 +498,7 @@ impl Quantiser {
                 None => {
                     for j in 0..t {
                         for (o, &i) in out[j][start..start + len].iter_mut().zip(&ideal[j][..len]) {
-                            *o = i.round().clamp(0.0, 255.0) as u8;
+                            *o = whole_byte(i.round().clamp(0.0, 255.0));
                         }
                     }
                 }
@@ -516,13 +520,23 @@ impl Quantiser {
                         for (x, o) in bytes.iter_mut().enumerate() {
                             let byte = (ideal[j][x] - carried[x] / diagonal).round().clamp(0.0, 255.0);
                             error[j][x] = byte - ideal[j][x];
-                            *o = byte as u8;
+                            *o = whole_byte(byte);
                         }
                     }
                 }
             }
         }
     }
+}
+
+/// The byte of a whole number in 0..=255 held as a float: its bits after adding 2⁵², whose
+/// lowest byte is the number. `as u8` gives the same byte, but its conversion (saturating, NaN to
+/// 0) stays a scalar instruction per value, which made the nearest-plane rounding's last loop a
+/// scalar one.
+#[inline(always)]
+fn whole_byte(v: f64) -> u8 {
+    debug_assert!(v == v.round() && (0.0..=255.0).contains(&v), "{v}");
+    (v + 4_503_599_627_370_496.0).to_bits() as u8
 }
 
 /// The arguments of [`Quantiser::quantise`], run in the best vector context.

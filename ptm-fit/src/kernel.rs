@@ -125,8 +125,8 @@ impl Loops for FitBlocks<'_, '_, '_> {
     type Output = ();
 
     #[inline(always)]
-    fn run(self, _: Vectors) {
-        self.fitter.fit_blocks_here(self.start, self.len, self.blocks);
+    fn run(self, vectors: Vectors) {
+        self.fitter.fit_blocks_here(self.start, self.len, self.blocks, vectors);
     }
 }
 
@@ -152,7 +152,7 @@ impl Fitter<'_> {
 
     /// [`Fitter::fit_blocks`] in the caller's vector context.
     #[inline(always)]
-    fn fit_blocks_here(&self, start: usize, len: usize, blocks: &mut [Box<Block>]) {
+    fn fit_blocks_here(&self, start: usize, len: usize, blocks: &mut [Box<Block>], vectors: Vectors) {
         debug_assert!(len <= blocks.len() * BLOCK);
         let terms = self.design.terms();
         let lrgb = self.layout == Layout::Lrgb;
@@ -166,7 +166,9 @@ impl Fitter<'_> {
         }
         let mut groups = self.photos.chunks_exact(SWEEP);
         let mut k = 0;
+        prefetch(vectors, &self.photos, start * 3..(start + len) * 3, SWEEP);
         for group in &mut groups {
+            prefetch(vectors, &self.photos[(k + SWEEP).min(self.photos.len())..], start * 3..(start + len) * 3, SWEEP);
             for (b, block) in blocks.iter_mut().enumerate() {
                 self.sweep::<SWEEP>(group, k, start + b * BLOCK, block);
             }
@@ -442,6 +444,21 @@ fn cholesky_solve(l: &[f64; MAX_TERMS * MAX_TERMS], n: usize, b: &[f64; MAX_TERM
         x[i] = (y[i] - (i + 1..n).map(|k| l[k * n + i] * x[k]).sum::<f64>()) / l[i * n + i];
     }
     x
+}
+
+/// Asks the processor to bring bytes `range` of the first `count` of `photos` into the cache,
+/// a line at a time.
+#[inline(always)]
+pub(crate) fn prefetch(vectors: Vectors, photos: &[&[u8]], range: Range<usize>, count: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(v3) = vectors.avx2() {
+        for photo in photos.iter().take(count) {
+            let bytes = &photo[range.clone()];
+            for line in bytes.chunks(64) {
+                v3.sse._mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(line.as_ptr().cast());
+            }
+        }
+    }
 }
 
 /// Widens interleaved RGB bytes (at most [`BLOCK`] pixels) into three planes of floats; the

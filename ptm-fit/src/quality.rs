@@ -10,7 +10,7 @@ use ptm_core::{Basis, FoldedWeights, Layout, Light, ReflectanceMap, for_term_cou
 use rayon::prelude::*;
 
 use crate::fit::{Rows, band_fitter, band_rows, design_of, for_each_block};
-use crate::kernel::{BLOCK, Block, SPAN, widen};
+use crate::kernel::{BLOCK, Block, SPAN, prefetch, widen};
 use crate::{Capture, FitError, FitOptions};
 use ptm_core::simd::{Loops, Vectors, vectorised};
 
@@ -163,7 +163,7 @@ impl Loops for BandErrors<'_> {
     type Output = Vec<f64>;
 
     #[inline(always)]
-    fn run(self, _: Vectors) -> Vec<f64> {
+    fn run(self, vectors: Vectors) -> Vec<f64> {
         let Self { layout, terms, planes, colour, photos, folds } = self;
         let count = planes.first().map_or(0, |p| p.len());
         let shared = planes.len() == terms;
@@ -196,7 +196,10 @@ impl Loops for BandErrors<'_> {
                     }
                 }
             }
-            for ((photo, fold), total) in photos.iter().zip(folds).zip(&mut squared) {
+            let span_bytes_of = span_start * 3..(span_start + (SPAN * BLOCK).min(count - span_start)) * 3;
+            prefetch(vectors, photos, span_bytes_of.clone(), 1);
+            for (k, ((photo, fold), total)) in photos.iter().zip(folds).zip(&mut squared).enumerate() {
+                prefetch(vectors, &photos[(k + 1).min(photos.len())..], span_bytes_of.clone(), 1);
                 for b in 0..blocks {
                     let start = span_start + b * BLOCK;
                     let len = BLOCK.min(count - start);

@@ -165,14 +165,15 @@ fn table(
     // The map's own pixel data (coefficients and colour), before any normals are cached.
     let coefficient_bytes: usize = map.planes().iter().chain(map.albedo()).map(Vec::len).sum();
     outln!(
-        "{} × {} {} {} map, {} thread(s); median frame of ≥ {:.1} s each; × directional: over the median of \
-         directional frames run between the effect's, and directional's × baseline over baseline frames run \
-         between its own",
+        "{} × {} {} {} map, {} thread(s), {} loops; median frame of ≥ {:.1} s each; × directional: over the \
+         median of directional frames run between the effect's, and directional's × baseline over baseline \
+         frames run between its own",
         map.width(),
         map.height(),
         map.basis().label(),
         map.layout().name(),
         threads,
+        ptm_core::simd::unit_name(),
         min_time.as_secs_f64()
     );
     let mut out = vec![0u8; map.pixel_count() * 4];
