@@ -126,6 +126,22 @@ impl Vectors {
         false
     }
 
+    /// Asks the processor to bring `bytes` into its first-level cache ahead of their use, a
+    /// cache line at a time (a hint: nothing is read, and nothing happens without AVX2 here).
+    /// For loops that read many streams at once, each of which the hardware prefetcher would
+    /// take up again cold at every visit.
+    #[inline(always)]
+    pub fn prefetch(self, bytes: &[u8]) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v3) = self.v3 {
+            for line in bytes.chunks(64) {
+                v3.sse._mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(line.as_ptr().cast());
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = bytes;
+    }
+
     /// The AVX2 and FMA token, when the work runs in the context compiled for them.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]

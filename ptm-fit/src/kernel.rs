@@ -446,18 +446,11 @@ fn cholesky_solve(l: &[f64; MAX_TERMS * MAX_TERMS], n: usize, b: &[f64; MAX_TERM
     x
 }
 
-/// Asks the processor to bring bytes `range` of the first `count` of `photos` into the cache,
-/// a line at a time.
+/// Asks the processor to bring bytes `range` of the first `count` of `photos` into the cache.
 #[inline(always)]
 pub(crate) fn prefetch(vectors: Vectors, photos: &[&[u8]], range: Range<usize>, count: usize) {
-    #[cfg(target_arch = "x86_64")]
-    if let Some(v3) = vectors.avx2() {
-        for photo in photos.iter().take(count) {
-            let bytes = &photo[range.clone()];
-            for line in bytes.chunks(64) {
-                v3.sse._mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(line.as_ptr().cast());
-            }
-        }
+    for photo in photos.iter().take(count) {
+        vectors.prefetch(&photo[range.clone()]);
     }
 }
 

@@ -72,12 +72,16 @@ impl Scratch {
         if map.layout() != Layout::Rgb || !compiled_term_count(terms) {
             return false;
         }
+        let ahead = beyond_cache(map);
         // A channel's planes at once rather than `map.plane(c, k)` per plane, whose division and
         // checks per plane and span cost 15 % of a frame of a 512² RGB PTM under `perf`.
         let mut planes: [&[u8]; 3 * MAX_TERMS] = [&[]; 3 * MAX_TERMS];
         let mut gather = self.gather.iter_mut();
         for (c, channel) in planes.chunks_exact_mut(terms).take(3).enumerate() {
             for ((p, plane), buf) in channel.iter_mut().zip(map.channel_planes(c)).zip(&mut gather) {
+                if ahead {
+                    span.prefetch_next(plane);
+                }
                 *p = span.read(plane, buf);
             }
         }
@@ -160,4 +164,16 @@ impl Scratch {
             Layout::Lum => store_rgb(out, &self.lit[0][..n], &self.lit[0][..n], &self.lit[0][..n]),
         }
     }
+}
+
+/// Whether the map's bytes are too many for the processor's caches, so that the one-pass loops
+/// ask for the next span's bytes ahead ([`Span::prefetch_next`]). They do not for smaller maps,
+/// whose bytes come from the cache anyway: there the requests only cost (a 512² LRGB frame,
+/// 2.4 MB, ran 25 % slower with them on an AMD EPYC), while from memory they made a 4096² RGB
+/// frame about 15 % faster.
+#[inline(always)]
+fn beyond_cache(map: &ReflectanceMap) -> bool {
+    /// More than the last-level cache a core has to itself on the processors measured.
+    const CACHED: usize = 16 << 20;
+    map.pixel_count() * (map.planes().len() + map.albedo().len()) > CACHED
 }

@@ -46,7 +46,22 @@ impl Span {
             &buf[..self.len]
         }
     }
+
+    /// At full resolution, asks the processor to bring the bytes of `plane` that the span
+    /// after this one reads (the next span of the row, or the start of the next row) into the
+    /// cache while this one is worked on ([`Vectors::prefetch`]).
+    #[inline(always)]
+    pub fn prefetch_next(&self, plane: &[u8]) {
+        if self.step == 1 {
+            let from = (self.start + self.len * AHEAD).min(plane.len());
+            let to = (from + self.len).min(plane.len());
+            self.vectors.prefetch(&plane[from..to]);
+        }
+    }
 }
+
+/// Spans ahead that [`Span::prefetch_next`] asks for.
+const AHEAD: usize = 1;
 
 /// The per-span work of one frame of an effect.
 pub trait SpanKernel {
