@@ -47,9 +47,10 @@ impl Span {
         }
     }
 
-    /// At full resolution, asks the processor to bring the bytes of `plane` that the span
-    /// after this one reads (the next span of the row, or the start of the next row) into the
-    /// cache while this one is worked on ([`Vectors::prefetch`]).
+    /// At full resolution, asks the processor to bring the bytes of `plane` that follow the
+    /// span's into the cache while it is worked on ([`Vectors::prefetch`]): the next span's of
+    /// the row, or at a row's end those of the next row when the region is as wide as the map
+    /// (else bytes nobody reads, which a hint may ask for).
     #[inline(always)]
     pub fn prefetch_next(&self, plane: &[u8]) {
         if self.step == 1 {
