@@ -84,6 +84,7 @@ impl Prepared for PhongPrepared {
             highlight: [0.0; CHUNK],
             colour: [[0; CHUNK]; 3],
             env_buf: [[0; CHUNK]; 3],
+            passes: [[0.0; CHUNK]; 2],
         };
         render_spans(map.width(), &frame.region, rows, out, kernel);
         Ok(())
@@ -109,6 +110,9 @@ struct PhongKernel<'a> {
     highlight: [f32; CHUNK],
     colour: [[u8; CHUNK]; 3],
     env_buf: [[u8; CHUNK]; 3],
+    /// The LRGB loop's lighting sums and powers between its passes ([`phong_lrgb`]): here rather
+    /// than on that function's stack, which zeroed them for every span.
+    passes: [[f32; CHUNK]; 2],
 }
 
 const WHITE: [u8; CHUNK] = [255; CHUNK];
@@ -171,12 +175,14 @@ impl PhongKernel<'_> {
         let (phong, h) = (self.phong, self.h);
         match self.env {
             None => {
-                for_term_count!(terms, phong_lrgb::<K, false>(lum, normals, h, phong, colour, [&[]; 3], px))
+                let passes = &mut self.passes;
+                for_term_count!(terms, phong_lrgb::<K, false>(lum, normals, h, phong, colour, [&[]; 3], passes, px))
             }
             Some(planes) => {
                 let [r, g, b] = &mut self.env_buf;
                 let env = [span.read(&planes[0], r), span.read(&planes[1], g), span.read(&planes[2], b)];
-                for_term_count!(terms, phong_lrgb::<K, true>(lum, normals, h, phong, colour, env, px))
+                let passes = &mut self.passes;
+                for_term_count!(terms, phong_lrgb::<K, true>(lum, normals, h, phong, colour, env, passes, px))
             }
         }
         true
@@ -229,6 +235,7 @@ fn phong_lrgb<const K: usize, const ENV: bool>(
     phong: &Phong,
     colour: [&[u8]; 3],
     env: [&[u8]; 3],
+    [lit, power]: &mut [[f32; CHUNK]; 2],
     out: &mut [u8],
 ) {
     let n = out.len() / 4;
@@ -246,8 +253,6 @@ fn phong_lrgb<const K: usize, const ENV: bool>(
     // processor overlaps several pixels' chains, where inside the whole per-pixel loop it
     // could hold barely one and a half (the split and the shorter power together: 222–225 →
     // 318–343 Mpixel/s on a 4096² map, one thread).
-    let mut lit = [0f32; CHUNK];
-    let mut power = [0f32; CHUNK];
     let (lit, power) = (&mut lit[..n], &mut power[..n]);
     for i in 0..n {
         let mut l = constant;
@@ -260,16 +265,66 @@ fn phong_lrgb<const K: usize, const ENV: bool>(
     for p in power.iter_mut() {
         *p = ks * unit_power(*p, exponent);
     }
-    for i in 0..n {
-        let l = lit[i];
-        let highlight = power[i] * l;
-        let diffuse = kd * l;
-        let c = [r[i], g[i], b[i]].map(|c| diffuse * f32::from(c) + highlight);
-        out[i] = if ENV {
-            let e = [env[0][i], env[1][i], env[2][i]].map(|e| f32::from(e) * (1.0 / 255.0));
-            rgba(c[0] * e[0], c[1] * e[1], c[2] * e[2])
-        } else {
-            rgba(c[0], c[1], c[2])
-        };
+    if let Ok(span_out) = <&mut [[u8; 4]; CHUNK]>::try_from(&mut *out) {
+        // Every span but a row's last: the store loop over a length the compiler knows, which
+        // it vectorises. Over the run-time length it ran a pixel at a time, most of a specular
+        // frame under `perf` (2048² LRGB, one thread).
+        if let (Some(r), Some(g), Some(b)) = (whole(r), whole(g), whole(b)) {
+            let env = if ENV { [whole(env[0]), whole(env[1]), whole(env[2])] } else { [Some(r); 3] };
+            if let [Some(er), Some(eg), Some(eb)] = env {
+                let (lit, power) = (window(lit), window(power));
+                phong_store::<CHUNK, ENV>(lit, power, kd, [r, g, b], [er, eg, eb], span_out);
+                return;
+            }
+        }
     }
+    for i in 0..n {
+        out[i] = phong_pixel::<ENV>(lit[i], power[i], kd, [r[i], g[i], b[i]], || [env[0][i], env[1][i], env[2][i]]);
+    }
+}
+
+/// The store pass of [`phong_lrgb`] over a block of `N` pixels.
+#[inline(always)]
+fn phong_store<const N: usize, const ENV: bool>(
+    lit: &[f32; N],
+    power: &[f32; N],
+    kd: f32,
+    [r, g, b]: [&[u8; N]; 3],
+    env: [&[u8; N]; 3],
+    out: &mut [[u8; 4]; N],
+) {
+    for i in 0..N {
+        out[i] = phong_pixel::<ENV>(lit[i], power[i], kd, [r[i], g[i], b[i]], || [env[0][i], env[1][i], env[2][i]]);
+    }
+}
+
+/// One pixel of [`phong_lrgb`]: its lighting sum `l`, its highlight's power (times k_s), k_d / 255,
+/// its colour bytes and (when `ENV`) its environment bytes.
+#[inline(always)]
+fn phong_pixel<const ENV: bool>(l: f32, power: f32, kd: f32, colour: [u8; 3], env: impl Fn() -> [u8; 3]) -> [u8; 4] {
+    // Written out per channel: closures mapped over the arrays were not inlined here.
+    let highlight = power * l;
+    let diffuse = kd * l;
+    let red = diffuse * f32::from(colour[0]) + highlight;
+    let green = diffuse * f32::from(colour[1]) + highlight;
+    let blue = diffuse * f32::from(colour[2]) + highlight;
+    if ENV {
+        let [er, eg, eb] = env();
+        let scale = 1.0 / 255.0;
+        rgba(red * (f32::from(er) * scale), green * (f32::from(eg) * scale), blue * (f32::from(eb) * scale))
+    } else {
+        rgba(red, green, blue)
+    }
+}
+
+/// `values` as an array of [`CHUNK`]: the spans' buffers are that long.
+#[inline(always)]
+fn window(values: &[f32]) -> &[f32; CHUNK] {
+    values.try_into().expect("a whole span's values")
+}
+
+/// A whole span's bytes as an array, when `bytes` is one.
+#[inline(always)]
+fn whole(bytes: &[u8]) -> Option<&[u8; CHUNK]> {
+    bytes.try_into().ok()
 }
