@@ -60,4 +60,4 @@ pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
 
 pub use normals::{NORMAL_ONE, NormalMap, ptm_normal, synthetic_lights};
 pub use sampled::{Interpolation, SampledBasis};
-pub use vector_math::round_to_i32;
+pub use vector_math::{round_to_i32, whole_byte};

@@ -31,23 +31,37 @@ fn allowed() -> u8 {
     }
 }
 
-/// AVX2 and FMA, when this processor has them (and `PTM_VECTORS` allows them). Detected once:
-/// the test covers a dozen features and costs more than a span of pixels' work. Other crates get
-/// the token from [`Vectors`], inside the context it was found for.
+/// The vector unit that [`vectorised`] compiles for and runs with on x86-64: the one place that
+/// orders the choice.
 #[cfg(target_arch = "x86_64")]
-pub(crate) fn avx2() -> Option<pulp::x86::V3> {
-    static V3: std::sync::OnceLock<Option<pulp::x86::V3>> = std::sync::OnceLock::new();
-    *V3.get_or_init(|| pulp::x86::V3::try_new().filter(|_| allowed() >= 1))
+#[derive(Clone, Copy)]
+enum Unit {
+    Avx512(pulp::x86::V4),
+    Avx2(pulp::x86::V3),
 }
 
-/// AVX-512 (F, BW, CD, DQ, VL) on top of AVX2, when this processor has it at full speed (see
-/// the module notes) and `PTM_VECTORS` allows it. Detected once.
+/// This processor's unit (see the module notes), `None` for the baseline. Detected once: the
+/// test covers a dozen features and costs more than a span of pixels' work.
 #[cfg(target_arch = "x86_64")]
-fn avx512() -> Option<pulp::x86::V4> {
-    static V4: std::sync::OnceLock<Option<pulp::x86::V4>> = std::sync::OnceLock::new();
-    *V4.get_or_init(|| {
+fn unit() -> Option<Unit> {
+    static UNIT: std::sync::OnceLock<Option<Unit>> = std::sync::OnceLock::new();
+    *UNIT.get_or_init(|| {
+        let allowed = allowed();
         let full_speed = std::arch::is_x86_feature_detected!("avx512vbmi2");
-        pulp::x86::V4::try_new().filter(|_| full_speed && allowed() >= 2)
+        match pulp::x86::V4::try_new() {
+            Some(v4) if full_speed && allowed >= 2 => Some(Unit::Avx512(v4)),
+            _ => pulp::x86::V3::try_new().filter(|_| allowed >= 1).map(Unit::Avx2),
+        }
+    })
+}
+
+/// AVX2 and FMA, when the chosen unit has them (AVX-512 includes them). Other crates get the
+/// token from [`Vectors`], inside the context it was found for.
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn avx2() -> Option<pulp::x86::V3> {
+    unit().map(|u| match u {
+        Unit::Avx512(v4) => *v4,
+        Unit::Avx2(v3) => v3,
     })
 }
 
@@ -55,13 +69,10 @@ fn avx512() -> Option<pulp::x86::V4> {
 /// "baseline" (for benchmarks' headers).
 pub fn unit_name() -> &'static str {
     #[cfg(target_arch = "x86_64")]
-    {
-        if avx512().is_some() {
-            return "AVX-512";
-        }
-        if avx2().is_some() {
-            return "AVX2";
-        }
+    match unit() {
+        Some(Unit::Avx512(_)) => return "AVX-512",
+        Some(Unit::Avx2(_)) => return "AVX2",
+        None => {}
     }
     "baseline"
 }
@@ -159,11 +170,10 @@ pub fn vectorised<L: Loops>(loops: L) -> L::Output {
         // Both contexts hand the loops the AVX2 token: AVX-512 includes AVX2, so the loops that
         // call AVX2 operations themselves run them unchanged, and the plain loops around them
         // are compiled with 512-bit vectors.
-        if let Some(v4) = avx512() {
-            return pulp::Simd::vectorize(v4, Context(loops, *v4));
-        }
-        if let Some(v3) = avx2() {
-            return pulp::Simd::vectorize(v3, Context(loops, v3));
+        match unit() {
+            Some(Unit::Avx512(v4)) => return pulp::Simd::vectorize(v4, Context(loops, *v4)),
+            Some(Unit::Avx2(v3)) => return pulp::Simd::vectorize(v3, Context(loops, v3)),
+            None => {}
         }
     }
     loops.run(Vectors::BASELINE)

@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use std::ops::Range;
 
-use ptm_core::{Basis, Layout, Light, MAX_TERMS, MapParts, Quantisation, ReflectanceMap, SourceInfo};
+use ptm_core::{Basis, Layout, Light, MAX_TERMS, MapParts, Quantisation, ReflectanceMap, SourceInfo, whole_byte};
 use rayon::prelude::*;
 
 use crate::kernel::{BLOCK, Block, Fitter};
@@ -529,17 +529,6 @@ impl Quantiser {
     }
 }
 
-/// The byte of a whole number in 0..=255 held as a float: its bits after adding 2⁵², whose
-/// lowest byte is the number. `as u8` gives the same byte, and both give 0 for a NaN widened
-/// from an f32 (whose lowest 29 bits are zero), the only kind the fit's values can hold; but its
-/// conversion (saturating) stays a scalar instruction per value, which made the nearest-plane
-/// rounding's last loop a scalar one.
-#[inline(always)]
-fn whole_byte(v: f64) -> u8 {
-    debug_assert!(v.is_nan() || (v == v.round() && (0.0..=255.0).contains(&v)), "{v}");
-    (v + 4_503_599_627_370_496.0).to_bits() as u8
-}
-
 /// The arguments of [`Quantiser::quantise`], run in the best vector context.
 struct Quantise<'q, 'v, 'o, 'p> {
     quantiser: &'q Quantiser,
@@ -613,17 +602,6 @@ mod tests {
             assert!(s <= (hi - lo) / 254.0 + 1e-6 || lo * hi >= 0.0, "{lo}..{hi}: step {s}");
         }
         assert_eq!(ptm_scale_bias(0.0, 0.0), (1.0, 0.0));
-    }
-
-    /// The bytes of the float's bits are those of `as u8` for every value the rounding makes.
-    #[test]
-    fn whole_bytes_are_the_saturating_casts() {
-        for n in 0..=255u8 {
-            assert_eq!(whole_byte(f64::from(n)), n);
-        }
-        assert_eq!(whole_byte(-0.0), 0);
-        let nan = f64::from(f32::NAN);
-        assert_eq!(whole_byte(nan), nan as u8);
     }
 
     #[test]

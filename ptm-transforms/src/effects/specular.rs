@@ -7,7 +7,8 @@ use std::sync::Arc;
 use ptm_core::{FoldedWeights, ReflectanceMap, for_term_count};
 
 use super::shared::{Phong, ambient_param, lit_weights, phong_params, unit_power};
-use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, normals_as_f32, pixels, render_spans, rgba, to_byte};
+use crate::kernels::relight::{Block, in_blocks, window};
+use crate::kernels::{CHUNK, Scratch, Span, SpanKernel, normals_as_f32, render_spans, rgba, to_byte};
 use crate::{Effect, EffectError, EffectInfo, Frame, Locality, Params, Prepared};
 
 /// I = L · (k_d · colour / 255 + k_s · (N·H)^n), with L the PTM lighting (ambient included),
@@ -247,7 +248,6 @@ fn phong_lrgb<const K: usize, const ENV: bool>(
     // The Q15 scale of the normals folded into the half vector.
     let h = h.map(|c| c * (1.0 / ptm_core::NORMAL_ONE));
     let (kd, ks, exponent) = (phong.kd * (1.0 / 255.0), phong.ks, phong.exponent);
-    let out = &mut pixels(out)[..n];
     // Three passes over the span (at most CHUNK pixels, so the two buffers stay in L1): the
     // power is one long chain of dependent operations per pixel, and in a loop of its own the
     // processor overlaps several pixels' chains, where inside the whole per-pixel loop it
@@ -265,36 +265,34 @@ fn phong_lrgb<const K: usize, const ENV: bool>(
     for p in power.iter_mut() {
         *p = ks * unit_power(*p, exponent);
     }
-    if let Ok(span_out) = <&mut [[u8; 4]; CHUNK]>::try_from(&mut *out) {
-        // Every span but a row's last: the store loop over a length the compiler knows, which
-        // it vectorises. Over the run-time length it ran a pixel at a time, most of a specular
-        // frame under `perf` (2048² LRGB, one thread).
-        if let (Some(r), Some(g), Some(b)) = (whole(r), whole(g), whole(b)) {
-            let env = if ENV { [whole(env[0]), whole(env[1]), whole(env[2])] } else { [Some(r); 3] };
-            if let [Some(er), Some(eg), Some(eb)] = env {
-                let (lit, power) = (window(lit), window(power));
-                phong_store::<CHUNK, ENV>(lit, power, kd, [r, g, b], [er, eg, eb], span_out);
-                return;
-            }
-        }
-    }
-    for i in 0..n {
-        out[i] = phong_pixel::<ENV>(lit[i], power[i], kd, [r[i], g[i], b[i]], || [env[0][i], env[1][i], env[2][i]]);
-    }
+    // The store pass a block of pixels of constant length at a time (`in_blocks`), which LLVM
+    // vectorises: over the span's run-time length it ran a pixel at a time, most of a specular
+    // frame under `perf` (2048² LRGB, one thread).
+    in_blocks(&mut PhongStore::<ENV> { lit, power, kd, colour: [r, g, b], env }, out);
 }
 
-/// The store pass of [`phong_lrgb`] over a block of `N` pixels.
-#[inline(always)]
-fn phong_store<const N: usize, const ENV: bool>(
-    lit: &[f32; N],
-    power: &[f32; N],
+/// The store pass of [`phong_lrgb`]: colour, highlight and (when `ENV`) environment mixed per
+/// pixel and stored. Without `ENV`, `env` is empty and never read.
+struct PhongStore<'a, const ENV: bool> {
+    lit: &'a [f32],
+    power: &'a [f32],
     kd: f32,
-    [r, g, b]: [&[u8; N]; 3],
-    env: [&[u8; N]; 3],
-    out: &mut [[u8; 4]; N],
-) {
-    for i in 0..N {
-        out[i] = phong_pixel::<ENV>(lit[i], power[i], kd, [r[i], g[i], b[i]], || [env[0][i], env[1][i], env[2][i]]);
+    colour: [&'a [u8]; 3],
+    env: [&'a [u8]; 3],
+}
+
+impl<const ENV: bool> Block for PhongStore<'_, ENV> {
+    #[inline(always)]
+    fn block<const N: usize>(&mut self, start: usize, out: &mut [[u8; 4]; N]) {
+        let (lit, power): (&[f32; N], &[f32; N]) = (window(self.lit, start), window(self.power, start));
+        // `from_fn` rather than `map`, as in the relighting loops: `map` went through an
+        // outlined `try_map` per block.
+        let [r, g, b]: [&[u8; N]; 3] = std::array::from_fn(|c| window(self.colour[c], start));
+        let env: [&[u8; N]; 3] = if ENV { std::array::from_fn(|c| window(self.env[c], start)) } else { [r, g, b] };
+        for (i, px) in out.iter_mut().enumerate() {
+            *px =
+                phong_pixel::<ENV>(lit[i], power[i], self.kd, [r[i], g[i], b[i]], || [env[0][i], env[1][i], env[2][i]]);
+        }
     }
 }
 
@@ -315,16 +313,4 @@ fn phong_pixel<const ENV: bool>(l: f32, power: f32, kd: f32, colour: [u8; 3], en
     } else {
         rgba(red, green, blue)
     }
-}
-
-/// `values` as an array of [`CHUNK`]: the spans' buffers are that long.
-#[inline(always)]
-fn window(values: &[f32]) -> &[f32; CHUNK] {
-    values.try_into().expect("a whole span's values")
-}
-
-/// A whole span's bytes as an array, when `bytes` is one.
-#[inline(always)]
-fn whole(bytes: &[u8]) -> Option<&[u8; CHUNK]> {
-    bytes.try_into().ok()
 }

@@ -280,14 +280,15 @@ impl<const K: usize, const FMA: bool> Block for RgbBody<'_, K, FMA> {
     }
 }
 
-/// A one-pass loop body over the pixels of a span, run a block of `N` pixels at a time.
+/// A one-pass loop body over the pixels of a span, run a block of `N` pixels at a time
+/// ([`in_blocks`]; the effects with loops of their own use it too, e.g. specular's store pass).
 ///
 /// The loops are written for blocks of a length known at compile time, because over a run-time
 /// length LLVM kept a bounds check of the array of plane slices in the loop and so always ran the
 /// last 1–8 pixels of a span in a scalar copy of it (for 16–18 terms that tail cost 13 % of the
 /// frame under `perf`); with `&[u8; N]` planes the vector loop covers the block and nothing is
 /// left over.
-trait Block {
+pub(crate) trait Block {
     /// Writes pixels `start..start + N` of the span into `out`.
     fn block<const N: usize>(&mut self, start: usize, out: &mut [[u8; 4]; N]);
 }
@@ -300,7 +301,7 @@ const BLOCK: usize = 32;
 /// end (it recomputes a few pixels, to the same values, rather than running a scalar tail), and
 /// pixel by pixel only in spans shorter than a block.
 #[inline(always)]
-fn in_blocks<B: Block>(body: &mut B, out: &mut [u8]) {
+pub(crate) fn in_blocks<B: Block>(body: &mut B, out: &mut [u8]) {
     let out = pixels(out);
     let n = out.len();
     if let Ok(all) = <&mut [[u8; 4]; CHUNK]>::try_from(&mut *out) {
@@ -321,7 +322,7 @@ fn in_blocks<B: Block>(body: &mut B, out: &mut [u8]) {
 
 /// `N` values of `values` from `start`, as an array reference.
 #[inline(always)]
-fn window<T, const N: usize>(values: &[T], start: usize) -> &[T; N] {
+pub(crate) fn window<T, const N: usize>(values: &[T], start: usize) -> &[T; N] {
     values[start..start + N].try_into().expect("a block lies inside its span")
 }
 

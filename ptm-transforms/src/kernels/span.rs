@@ -54,15 +54,12 @@ impl Span {
     #[inline(always)]
     pub fn prefetch_next(&self, plane: &[u8]) {
         if self.step == 1 {
-            let from = (self.start + self.len * AHEAD).min(plane.len());
+            let from = (self.start + self.len).min(plane.len());
             let to = (from + self.len).min(plane.len());
             self.vectors.prefetch(&plane[from..to]);
         }
     }
 }
-
-/// Spans ahead that [`Span::prefetch_next`] asks for.
-const AHEAD: usize = 1;
 
 /// The per-span work of one frame of an effect.
 pub trait SpanKernel {
