@@ -1,5 +1,6 @@
-//! Eight single-precision lanes, written once and run either as AVX2 + FMA vectors (through
-//! pulp's safe wrappers, when the processor has them) or as plain arrays elsewhere.
+//! Single-precision lanes, written once and run as AVX-512 vectors of 16 or AVX2 + FMA vectors
+//! of 8 (through pulp's safe wrappers, when the processor has them) or as plain arrays of 8
+//! elsewhere.
 //!
 //! Why not plain loops that the compiler vectorises, as most of this crate's hot code is: a
 //! loop whose body is a long chain of divisions and square roots (the normal solver's circle
@@ -9,12 +10,13 @@
 //! chain scalar, since the compiler gives up on a loop it cannot prove free of aliasing.
 //!
 //! [`Lanes`] is the operation set, [`Portable`] the arrays with exact operations (and the
-//! reference for the vector one: the tests run both on the same inputs), and `Avx2` the vectors.
+//! reference for the vector ones: the tests run them on the same inputs), `Avx2` and `Avx512`
+//! the vectors.
 
-/// The operations on eight f32 lanes that the solvers need. Comparisons give masks; `max` and
+/// The operations on N f32 lanes that the solvers need. Comparisons give masks; `max` and
 /// `min` return their second operand where either is NaN, as the x86 instructions do.
 pub(crate) trait Lanes: Copy {
-    /// Lanes: 8, or a multiple for [`Wide`].
+    /// Lanes: 8 or 16, or a multiple for [`Wide`].
     const N: usize;
     /// N f32.
     type F: Copy;
@@ -291,6 +293,119 @@ impl Lanes for Avx2 {
     }
 }
 
+/// AVX-512 vectors of 16 lanes (F, BW, CD, DQ, VL); the token proves the processor has them.
+/// Masks are the mask registers' 16 bits.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx512(pub(crate) pulp::x86::V4);
+
+#[cfg(target_arch = "x86_64")]
+impl Lanes for Avx512 {
+    const N: usize = 16;
+    type F = pulp::f32x16;
+    type M = pulp::b16;
+
+    #[inline(always)]
+    fn splat(self, x: f32) -> Self::F {
+        self.0.splat_f32x16(x)
+    }
+    #[inline(always)]
+    fn load(self, x: &[f32]) -> Self::F {
+        pulp::cast::<[f32; 16], _>(x[..16].try_into().expect("sixteen lanes"))
+    }
+    #[inline(always)]
+    fn store(self, x: Self::F, out: &mut [f32]) {
+        out[..16].copy_from_slice(&pulp::cast::<_, [f32; 16]>(x));
+    }
+    #[inline(always)]
+    fn add(self, a: Self::F, b: Self::F) -> Self::F {
+        self.0.add_f32x16(a, b)
+    }
+    #[inline(always)]
+    fn sub(self, a: Self::F, b: Self::F) -> Self::F {
+        self.0.sub_f32x16(a, b)
+    }
+    #[inline(always)]
+    fn mul(self, a: Self::F, b: Self::F) -> Self::F {
+        self.0.mul_f32x16(a, b)
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self::F, b: Self::F, c: Self::F) -> Self::F {
+        self.0.mul_add_f32x16(a, b, c)
+    }
+    #[inline(always)]
+    fn max(self, a: Self::F, b: Self::F) -> Self::F {
+        self.0.max_f32x16(a, b)
+    }
+    #[inline(always)]
+    fn min(self, a: Self::F, b: Self::F) -> Self::F {
+        self.0.min_f32x16(a, b)
+    }
+    #[inline(always)]
+    fn abs(self, a: Self::F) -> Self::F {
+        self.0.abs_f32x16(a)
+    }
+    #[inline(always)]
+    fn copysign(self, mag: Self::F, sign: Self::F) -> Self::F {
+        let bit = self.0.splat_f32x16(-0.0);
+        self.0.or_f32x16(self.0.andnot_f32x16(bit, mag), self.0.and_f32x16(bit, sign))
+    }
+    #[inline(always)]
+    fn sqrt(self, a: Self::F) -> Self::F {
+        self.0.sqrt_f32x16(a)
+    }
+    #[inline(always)]
+    fn recip(self, a: Self::F) -> Self::F {
+        // The estimate (14 bits) and one Newton step, as [`Avx2::recip`]; the step is NaN
+        // where the estimate is exact (a = ±0, ±∞).
+        let y: pulp::f32x16 = pulp::cast(self.0.avx512f._mm512_rcp14_ps(pulp::cast(a)));
+        let e = self.0.negate_mul_add_f32x16(a, y, self.0.splat_f32x16(1.0));
+        let refined = self.0.mul_add_f32x16(y, e, y);
+        self.0.select_f32x16(self.0.is_nan_f32x16(refined), y, refined)
+    }
+    #[inline(always)]
+    fn rsqrt(self, a: Self::F) -> Self::F {
+        // y (1.5 − 0.5 a y²): one Newton step on the 14-bit estimate.
+        let y: pulp::f32x16 = pulp::cast(self.0.avx512f._mm512_rsqrt14_ps(pulp::cast(a)));
+        let half_a_y = self.0.mul_f32x16(self.0.mul_f32x16(a, self.0.splat_f32x16(0.5)), y);
+        let t = self.0.negate_mul_add_f32x16(half_a_y, y, self.0.splat_f32x16(1.5));
+        self.0.mul_f32x16(y, t)
+    }
+    #[inline(always)]
+    fn lt(self, a: Self::F, b: Self::F) -> Self::M {
+        self.0.cmp_lt_f32x16(a, b)
+    }
+    #[inline(always)]
+    fn le(self, a: Self::F, b: Self::F) -> Self::M {
+        self.0.cmp_le_f32x16(a, b)
+    }
+    #[inline(always)]
+    fn finite(self, a: Self::F) -> Self::M {
+        // |a| < ∞ is false for NaN and for ±∞.
+        self.0.cmp_lt_f32x16(self.0.abs_f32x16(a), self.0.splat_f32x16(f32::INFINITY))
+    }
+    #[inline(always)]
+    fn and(self, a: Self::M, b: Self::M) -> Self::M {
+        pulp::b16(a.0 & b.0)
+    }
+    #[inline(always)]
+    fn or(self, a: Self::M, b: Self::M) -> Self::M {
+        pulp::b16(a.0 | b.0)
+    }
+    #[inline(always)]
+    fn not(self, a: Self::M) -> Self::M {
+        pulp::b16(!a.0)
+    }
+    #[inline(always)]
+    fn any(self, a: Self::M) -> bool {
+        a.0 != 0
+    }
+    #[inline(always)]
+    fn select(self, mask: Self::M, if_true: Self::F, if_false: Self::F) -> Self::F {
+        self.0.select_f32x16(mask, if_true, if_false)
+    }
+}
+
 /// K sets of lanes side by side, each operation done on all K: independent chains of
 /// operations that the processor overlaps. A chain of divisions, square roots and their
 /// approximations on one vector waits on itself most of the time (each step needs the last
@@ -461,63 +576,94 @@ mod tests {
         out
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[test]
-    fn vectors_match_the_arrays() {
-        let Some(v) = crate::simd::avx2().map(Avx2) else {
-            eprintln!("no AVX2 on this processor: nothing to compare");
-            return;
-        };
+    /// Every operation of `v` against [`Portable`]'s on the same values, eight lanes of the
+    /// reference at a time; masks are compared through `select`.
+    fn check_against_the_arrays<L: Lanes>(v: L) {
         let p = Portable;
         let close = |got: f32, want: f32, rel: f32| -> bool {
             (got.is_nan() && want.is_nan()) || got == want || (got - want).abs() <= rel * want.abs()
         };
-        let values = awkward();
-        for (k, &a) in values.iter().enumerate() {
-            let b = values[(k * 7 + 3) % values.len()];
-            let (va, vb) = (v.load(&a), v.load(&b));
-            let st = |x: pulp::f32x8| -> [f32; 8] {
-                let mut out = [0.0; 8];
-                v.store(x, &mut out);
-                out
+        let values: Vec<f32> = awkward().concat();
+        let shifted: Vec<f32> = (0..values.len()).map(|i| values[(i * 7 + 3) % values.len()]).collect();
+        let st = |x: L::F| -> Vec<f32> {
+            let mut out = vec![0.0; L::N];
+            v.store(x, &mut out);
+            out
+        };
+        let bits =
+            |m: L::M| -> Vec<bool> { st(v.select(m, v.splat(1.0), v.splat(0.0))).iter().map(|&b| b == 1.0).collect() };
+        for at in (0..values.len() - L::N).step_by(L::N) {
+            let (a, b) = (&values[at..at + L::N], &shifted[at..at + L::N]);
+            let (va, vb) = (v.load(a), v.load(b));
+            // The reference's answer for lane i: Portable on the eight values around it.
+            let want = |f: &dyn Fn([f32; 8], [f32; 8]) -> [f32; 8]| -> Vec<f32> {
+                a.chunks(8)
+                    .zip(b.chunks(8))
+                    .flat_map(|(a, b)| f(a.try_into().unwrap(), b.try_into().unwrap()))
+                    .collect()
             };
-            let exact = |got: [f32; 8], want: [f32; 8], what: &str| {
-                for i in 0..8 {
+            let want_mask = |f: &dyn Fn([f32; 8], [f32; 8]) -> [bool; 8]| -> Vec<bool> {
+                a.chunks(8)
+                    .zip(b.chunks(8))
+                    .flat_map(|(a, b)| f(a.try_into().unwrap(), b.try_into().unwrap()))
+                    .collect()
+            };
+            let exact = |got: Vec<f32>, want: Vec<f32>, what: &str| {
+                for i in 0..L::N {
                     assert!(close(got[i], want[i], 0.0), "{what}({}, {}): {} against {}", a[i], b[i], got[i], want[i]);
                 }
             };
-            exact(st(v.add(va, vb)), p.add(a, b), "add");
-            exact(st(v.sub(va, vb)), p.sub(a, b), "sub");
-            exact(st(v.mul(va, vb)), p.mul(a, b), "mul");
-            exact(st(v.max(va, vb)), p.max(a, b), "max");
-            exact(st(v.min(va, vb)), p.min(a, b), "min");
-            exact(st(v.abs(va)), p.abs(a), "abs");
-            exact(st(v.copysign(va, vb)), p.copysign(a, b), "copysign");
-            exact(st(v.sqrt(va)), p.sqrt(a), "sqrt");
-            let mask_bits = |m: pulp::m32x8| -> [bool; 8] { pulp::cast::<_, [u32; 8]>(m).map(|b| b != 0) };
-            assert_eq!(mask_bits(v.lt(va, vb)), p.lt(a, b));
-            assert_eq!(mask_bits(v.le(va, vb)), p.le(a, b));
-            assert_eq!(mask_bits(v.finite(va)), p.finite(a));
-            assert_eq!(v.any(v.lt(va, vb)), p.any(p.lt(a, b)));
-            exact(st(v.select(v.lt(va, vb), va, vb)), p.select(p.lt(a, b), a, b), "select");
+            exact(st(v.add(va, vb)), want(&|a, b| p.add(a, b)), "add");
+            exact(st(v.sub(va, vb)), want(&|a, b| p.sub(a, b)), "sub");
+            exact(st(v.mul(va, vb)), want(&|a, b| p.mul(a, b)), "mul");
+            exact(st(v.max(va, vb)), want(&|a, b| p.max(a, b)), "max");
+            exact(st(v.min(va, vb)), want(&|a, b| p.min(a, b)), "min");
+            exact(st(v.abs(va)), want(&|a, _| p.abs(a)), "abs");
+            exact(st(v.copysign(va, vb)), want(&|a, b| p.copysign(a, b)), "copysign");
+            exact(st(v.sqrt(va)), want(&|a, _| p.sqrt(a)), "sqrt");
+            assert_eq!(bits(v.lt(va, vb)), want_mask(&|a, b| p.lt(a, b)));
+            assert_eq!(bits(v.le(va, vb)), want_mask(&|a, b| p.le(a, b)));
+            assert_eq!(bits(v.finite(va)), want_mask(&|a, _| p.finite(a)));
+            assert_eq!(bits(v.and(v.lt(va, vb), v.finite(vb))), want_mask(&|a, b| p.and(p.lt(a, b), p.finite(b))));
+            assert_eq!(bits(v.or(v.lt(va, vb), v.finite(vb))), want_mask(&|a, b| p.or(p.lt(a, b), p.finite(b))));
+            assert_eq!(bits(v.not(v.lt(va, vb))), want_mask(&|a, b| p.not(p.lt(a, b))));
+            assert_eq!(v.any(v.lt(va, vb)), want_mask(&|a, b| p.lt(a, b)).contains(&true));
+            exact(st(v.select(v.lt(va, vb), va, vb)), want(&|a, b| p.select(p.lt(a, b), a, b)), "select");
             // The approximations: within 2⁻²² (the reciprocal) and 2⁻²¹ (the reciprocal square
             // root) where the exact answer is a normal number, the exact value at zeros and
             // infinities.
-            let (r, want) = (st(v.recip(va)), p.recip(a));
-            for i in 0..8 {
-                if a[i].abs() >= f32::MIN_POSITIVE && want[i].abs() >= f32::MIN_POSITIVE
+            let (r, want_r) = (st(v.recip(va)), want(&|a, _| p.recip(a)));
+            for i in 0..L::N {
+                if a[i].abs() >= f32::MIN_POSITIVE && want_r[i].abs() >= f32::MIN_POSITIVE
                     || !a[i].is_finite()
                     || a[i] == 0.0
                 {
-                    assert!(close(r[i], want[i], 2.4e-7), "recip({}): {} against {}", a[i], r[i], want[i]);
+                    assert!(close(r[i], want_r[i], 2.4e-7), "recip({}): {} against {}", a[i], r[i], want_r[i]);
                 }
             }
-            let (r, want) = (st(v.rsqrt(va)), p.rsqrt(a));
-            for i in 0..8 {
+            let (r, want_r) = (st(v.rsqrt(va)), want(&|a, _| p.rsqrt(a)));
+            for i in 0..L::N {
                 if a[i] >= f32::MIN_POSITIVE && a[i].is_finite() {
-                    assert!(close(r[i], want[i], 4.8e-7), "rsqrt({}): {} against {}", a[i], r[i], want[i]);
+                    assert!(close(r[i], want_r[i], 4.8e-7), "rsqrt({}): {} against {}", a[i], r[i], want_r[i]);
                 }
             }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn vectors_match_the_arrays() {
+        match pulp::x86::V3::try_new() {
+            Some(v3) => check_against_the_arrays(Avx2(v3)),
+            None => eprintln!("no AVX2 on this processor: nothing to compare"),
+        }
+        match pulp::x86::V4::try_new() {
+            Some(v4) => check_against_the_arrays(Avx512(v4)),
+            None => eprintln!("no AVX-512 on this processor: nothing to compare"),
+        }
+        // Two sets side by side give each set's answers.
+        if let Some(v3) = pulp::x86::V3::try_new() {
+            check_against_the_arrays(Wide::<_, 2>(Avx2(v3)));
         }
     }
 }

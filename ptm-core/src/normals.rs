@@ -10,8 +10,8 @@
 //! (docs/formats.md §3.3).
 //!
 //! [`NormalMap::compute`] solves blocks of 64 pixels. For PTM every operation is written once
-//! on [`Lanes`](crate::lanes) (eight pixels to a vector: AVX2 and FMA when the processor has
-//! them, plain arrays elsewhere) and done on two vectors side by side ([`Wide`]), so that two
+//! on [`Lanes`](crate::lanes) (sixteen pixels to a vector with AVX-512, eight with AVX2 and
+//! FMA, plain arrays of eight elsewhere) and done on two vectors side by side ([`Wide`]), so that two
 //! independent chains of square roots and reciprocals overlap; divisions are the processor's
 //! approximate reciprocals with one Newton step. The interior maximum is selects instead of
 //! branches; in the vectors where any pixel needs it, the circle maximum of every pixel comes
@@ -22,7 +22,7 @@
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 #[cfg(target_arch = "x86_64")]
-use crate::lanes::Avx2;
+use crate::lanes::{Avx2, Avx512};
 use crate::lanes::{Lanes, Portable, Wide};
 use crate::simd::{Loops, Vectors, vectorised};
 use crate::{Basis, Light, MAX_TERMS, ReflectanceMap};
@@ -61,8 +61,8 @@ impl NormalMap {
     }
 
     /// Computes the normals of a map: in bands of pixels (in parallel with the `parallel`
-    /// feature), each band in blocks whose loops are vector code (AVX2 when the processor has
-    /// it). The results agree with [`NormalMap::compute_reference`] within 0.5° on every pixel
+    /// feature), each band in blocks whose loops are vector code (AVX-512 or AVX2 when the
+    /// processor has them). The results agree with [`NormalMap::compute_reference`] within 0.5° on every pixel
     /// (tested on real files, generated maps and random bytes) but those where a channel's
     /// circle maximum is a tie, or where the reference's 32 samples lead it to the lower of two
     /// maxima and this solver finds the higher (about 1 pixel in 2000 of random bytes).
@@ -333,7 +333,7 @@ impl<'a> BlockSolver<'a> {
 
     /// Solves map pixels `start..start + out[c].len()` into the three output planes.
     #[inline(always)]
-    fn band<L: Lanes>(&self, l: L, start: usize, out: [&mut [i16]; 3]) {
+    fn band<L: Lanes>(&self, l: L, vectors: Vectors, start: usize, out: [&mut [i16]; 3]) {
         let [ox, oy, oz] = out;
         let mut block = Block { a: [[0.0; BLOCK]; 5], sum: [[0.0; BLOCK]; 3] };
         let band_len = ox.len();
@@ -353,6 +353,23 @@ impl<'a> BlockSolver<'a> {
         let blocks = ox.chunks_mut(BLOCK).zip(oy.chunks_mut(BLOCK)).zip(oz.chunks_mut(BLOCK));
         for (b, ((bx, by), bz)) in blocks.enumerate() {
             let len = bx.len();
+            // Every plane is a stream of its own (15 for an RGB PTM, 27 for an RGB map of HSH
+            // order 3), more than the hardware prefetcher follows: ask for each plane's line a
+            // few blocks ahead (PTM: the five planes `ptm_block` reads per channel).
+            let ahead = (b + PREFETCH_BLOCKS) * BLOCK;
+            if ahead < band_len {
+                let end = (ahead + BLOCK).min(band_len);
+                match &self.photometric {
+                    None => {
+                        for ch in 0..self.affine.len() {
+                            for k in 0..5 {
+                                vectors.prefetch(&self.map.plane(ch, k)[start + ahead..start + end]);
+                            }
+                        }
+                    }
+                    Some(_) => terms.iter().for_each(|(plane, _)| vectors.prefetch(&plane[ahead..end])),
+                }
+            }
             match &self.photometric {
                 None => self.ptm_block(l, &mut block, start + b * BLOCK, len),
                 Some(p) => hsh_block(&terms, p.constant, &mut block.sum, b * BLOCK, len),
@@ -627,11 +644,16 @@ fn quantise_fast(v: [f32; 3]) -> [i16; 3] {
     v.map(quantise_one)
 }
 
-/// Vectors of eight pixels solved side by side (see [`Wide`]); a divisor of [`BLOCK`] / 8.
+/// How many blocks ahead [`BlockSolver::band`] asks for the coefficient planes' lines.
+const PREFETCH_BLOCKS: usize = 2;
+
+/// Vectors solved side by side (see [`Wide`]); a divisor of [`BLOCK`] / 16. Two measured
+/// fastest with both AVX-512 and AVX2: one leaves the chain of square roots and reciprocals
+/// waiting on itself, four run out of registers.
 const CHAINS: usize = 2;
 
-/// Runs one band: with [`Avx2`] lanes in the context compiled for AVX2 and FMA when the
-/// processor has them ([`crate::simd::vectorised`]), else with [`Portable`] ones.
+/// Runs one band: with [`Avx512`] or [`Avx2`] lanes in the context compiled for that unit
+/// when the processor has it ([`crate::simd::vectorised`]), else with [`Portable`] ones.
 struct BandRun<'s, 'a, 'o> {
     solver: &'s BlockSolver<'a>,
     start: usize,
@@ -644,11 +666,14 @@ impl Loops for BandRun<'_, '_, '_> {
     #[inline(always)]
     fn run(self, vectors: Vectors) {
         #[cfg(target_arch = "x86_64")]
-        if let Some(v3) = vectors.avx2() {
-            return self.solver.band(Wide::<_, CHAINS>(Avx2(v3)), self.start, self.out);
+        if let Some(v4) = vectors.avx512() {
+            return self.solver.band(Wide::<_, CHAINS>(Avx512(v4)), vectors, self.start, self.out);
         }
-        let _ = vectors;
-        self.solver.band(Wide::<_, CHAINS>(Portable), self.start, self.out);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v3) = vectors.avx2() {
+            return self.solver.band(Wide::<_, CHAINS>(Avx2(v3)), vectors, self.start, self.out);
+        }
+        self.solver.band(Wide::<_, CHAINS>(Portable), vectors, self.start, self.out);
     }
 }
 
@@ -1046,31 +1071,31 @@ mod tests {
             let map = crate::synthetic::noise(256, 256, Basis::Ptm, layout, seed).unwrap();
             let solver = BlockSolver::new(&map);
             let n = map.pixel_count();
-            let solve = |portable: bool| {
+            // Each unit this processor has (AVX-512, AVX2), outside the vector context: the
+            // same operations, called instead of inlined.
+            let solve = |vectors: Vectors| {
                 let mut planes = [vec![0i16; n], vec![0i16; n], vec![0i16; n]];
                 let [x, y, z] = &mut planes;
-                let run = BandRun { solver: &solver, start: 0, out: [&mut x[..], &mut y[..], &mut z[..]] };
-                if portable {
-                    run.run(Vectors::BASELINE)
-                } else {
-                    vectorised(run)
-                }
+                BandRun { solver: &solver, start: 0, out: [&mut x[..], &mut y[..], &mut z[..]] }.run(vectors);
                 planes
             };
-            let (vector, portable) = (solve(false), solve(true));
-            let mut off = 0;
-            for i in 0..n {
-                let (a, b) = ([0, 1, 2].map(|c| vector[c][i]), [0, 1, 2].map(|c| portable[c][i]));
-                if a.iter().zip(&b).any(|(a, b)| (i32::from(*a) - i32::from(*b)).abs() > 1) {
-                    off += 1;
-                    let angle = angle_deg(a.map(f64::from), b.map(f64::from));
-                    // Where two circle maxima tie, the last bits decide between them (the
-                    // reciprocal estimate's bits differ between processor makers, too).
-                    let tie = any_channel_ties(&map, i);
-                    assert!(angle < 0.5 || tie, "{layout:?} pixel {i}: {a:?} against {b:?}, {angle}°");
+            let portable = solve(Vectors::BASELINE);
+            let units = [Vectors::detected(), Vectors::detected().without_avx512()];
+            for vector in units.map(solve) {
+                let mut off = 0;
+                for i in 0..n {
+                    let (a, b) = ([0, 1, 2].map(|c| vector[c][i]), [0, 1, 2].map(|c| portable[c][i]));
+                    if a.iter().zip(&b).any(|(a, b)| (i32::from(*a) - i32::from(*b)).abs() > 1) {
+                        off += 1;
+                        let angle = angle_deg(a.map(f64::from), b.map(f64::from));
+                        // Where two circle maxima tie, the last bits decide between them (the
+                        // reciprocal estimate's bits differ between processor makers, too).
+                        let tie = any_channel_ties(&map, i);
+                        assert!(angle < 0.5 || tie, "{layout:?} pixel {i}: {a:?} against {b:?}, {angle}°");
+                    }
                 }
+                assert!(off * 1000 <= n, "{layout:?}: {off} pixels differ by more than a unit");
             }
-            assert!(off * 1000 <= n, "{layout:?}: {off} pixels differ by more than a unit");
         }
     }
 

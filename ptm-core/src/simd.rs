@@ -9,7 +9,7 @@
 //! Rust never fuses a multiply with an add on its own, and a plain loop's lanes do the same
 //! operations whatever their number, so a plain loop gives the same bits in every compilation;
 //! loops that want FMA use `mul_add` where [`Vectors::fused`] says so, or pulp's vector
-//! operations on the [`Vectors::avx2`] token.
+//! operations on the [`Vectors::avx2`] or [`Vectors::avx512`] token.
 //!
 //! AVX-512 is used only where its 512-bit instructions run at full speed: processors with
 //! AVX-512 VBMI2 (Intel from Ice Lake, AMD from Zen 4). The first processors with AVX-512
@@ -55,16 +55,6 @@ fn unit() -> Option<Unit> {
     })
 }
 
-/// AVX2 and FMA, when the chosen unit has them (AVX-512 includes them). Other crates get the
-/// token from [`Vectors`], inside the context it was found for.
-#[cfg(target_arch = "x86_64")]
-pub(crate) fn avx2() -> Option<pulp::x86::V3> {
-    unit().map(|u| match u {
-        Unit::Avx512(v4) => *v4,
-        Unit::Avx2(v3) => v3,
-    })
-}
-
 /// The vector unit that [`vectorised`] runs loops with on this processor: "AVX-512", "AVX2" or
 /// "baseline" (for benchmarks' headers).
 pub fn unit_name() -> &'static str {
@@ -98,13 +88,22 @@ pub trait Loops {
 pub struct Vectors {
     #[cfg(target_arch = "x86_64")]
     v3: Option<pulp::x86::V3>,
+    /// Set only in the AVX-512 context (and then `v3` too: AVX-512 includes AVX2).
+    #[cfg(target_arch = "x86_64")]
+    v4: Option<pulp::x86::V4>,
 }
 
-// The token is a zero-sized proof that the processor has the features: two values are the same
-// unit when both have it or both lack it.
+// The tokens are zero-sized proofs that the processor has the features: two values are the
+// same unit when both have the same tokens.
 impl PartialEq for Vectors {
     fn eq(&self, other: &Self) -> bool {
-        self.fused() == other.fused()
+        #[cfg(target_arch = "x86_64")]
+        return self.v3.is_some() == other.v3.is_some() && self.v4.is_some() == other.v4.is_some();
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            let _ = other;
+            true
+        }
     }
 }
 
@@ -115,16 +114,39 @@ impl Vectors {
     pub const BASELINE: Self = Self {
         #[cfg(target_arch = "x86_64")]
         v3: None,
+        #[cfg(target_arch = "x86_64")]
+        v4: None,
     };
 
     /// What [`vectorised`] would choose on this processor, for code handed a unit outside a
     /// vectorised context, such as a test of a loop's vector path: there the token's operations
     /// are calls rather than inlined instructions, but give the same results.
     pub fn detected() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        return match unit() {
+            Some(Unit::Avx512(v4)) => Self::avx512_context(v4),
+            Some(Unit::Avx2(v3)) => Self { v3: Some(v3), v4: None },
+            None => Self::BASELINE,
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        Self::BASELINE
+    }
+
+    /// These tokens without AVX-512's: for tests of the AVX2 path on a processor that has
+    /// both.
+    #[cfg(test)]
+    pub(crate) fn without_avx512(self) -> Self {
         Self {
             #[cfg(target_arch = "x86_64")]
-            v3: avx2(),
+            v4: None,
+            ..self
         }
+    }
+
+    /// The tokens of the AVX-512 context, which has AVX2 and FMA too.
+    #[cfg(target_arch = "x86_64")]
+    fn avx512_context(v4: pulp::x86::V4) -> Self {
+        Self { v3: Some(*v4), v4: Some(v4) }
     }
 
     /// Whether `mul_add` is one instruction here (AVX2 with FMA); elsewhere it is a library
@@ -159,6 +181,14 @@ impl Vectors {
     pub fn avx2(self) -> Option<pulp::x86::V3> {
         self.v3
     }
+
+    /// The AVX-512 token, when the work runs in the context compiled for AVX-512: for loops
+    /// that call 16-lane operations themselves.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub fn avx512(self) -> Option<pulp::x86::V4> {
+        self.v4
+    }
 }
 
 /// Runs `loops` compiled for AVX-512 or for AVX2 and FMA when the processor has them (see the
@@ -169,10 +199,13 @@ pub fn vectorised<L: Loops>(loops: L) -> L::Output {
     {
         // Both contexts hand the loops the AVX2 token: AVX-512 includes AVX2, so the loops that
         // call AVX2 operations themselves run them unchanged, and the plain loops around them
-        // are compiled with 512-bit vectors.
+        // are compiled with 512-bit vectors. The AVX-512 context adds its own token for loops
+        // with 16-lane operations of their own.
         match unit() {
-            Some(Unit::Avx512(v4)) => return pulp::Simd::vectorize(v4, Context(loops, *v4)),
-            Some(Unit::Avx2(v3)) => return pulp::Simd::vectorize(v3, Context(loops, v3)),
+            Some(Unit::Avx512(v4)) => return pulp::Simd::vectorize(v4, Context(loops, Vectors::avx512_context(v4))),
+            Some(Unit::Avx2(v3)) => {
+                return pulp::Simd::vectorize(v3, Context(loops, Vectors { v3: Some(v3), v4: None }));
+            }
             None => {}
         }
     }
@@ -180,7 +213,7 @@ pub fn vectorised<L: Loops>(loops: L) -> L::Output {
 }
 
 #[cfg(target_arch = "x86_64")]
-struct Context<L>(L, pulp::x86::V3);
+struct Context<L>(L, Vectors);
 
 #[cfg(target_arch = "x86_64")]
 impl<L: Loops> pulp::WithSimd for Context<L> {
@@ -188,7 +221,7 @@ impl<L: Loops> pulp::WithSimd for Context<L> {
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> L::Output {
-        self.0.run(Vectors { v3: Some(self.1) })
+        self.0.run(self.1)
     }
 }
 
@@ -239,13 +272,15 @@ mod tests {
         {
             // Each context this processor has, whichever `vectorised` prefers.
             if let Some(v3) = pulp::x86::V3::try_new() {
-                assert_eq!(pulp::Simd::vectorize(v3, Context(Sum(&values), v3)).to_bits(), plain);
+                let vectors = Vectors { v3: Some(v3), v4: None };
+                assert_eq!(pulp::Simd::vectorize(v3, Context(Sum(&values), vectors)).to_bits(), plain);
             }
             if let Some(v4) = pulp::x86::V4::try_new() {
-                assert_eq!(pulp::Simd::vectorize(v4, Context(Sum(&values), *v4)).to_bits(), plain);
+                let vectors = Vectors::avx512_context(v4);
+                assert_eq!(pulp::Simd::vectorize(v4, Context(Sum(&values), vectors)).to_bits(), plain);
             }
             if allowed() >= 1 {
-                assert_eq!(avx2().is_some(), pulp::x86::V3::try_new().is_some());
+                assert_eq!(Vectors::detected().avx2().is_some(), pulp::x86::V3::try_new().is_some());
             }
         }
         assert!(["AVX-512", "AVX2", "baseline"].contains(&unit_name()));
