@@ -355,14 +355,14 @@ impl<'a> BlockSolver<'a> {
             let len = bx.len();
             // Every plane is a stream of its own (15 for an RGB PTM, 27 for an RGB map of HSH
             // order 3), more than the hardware prefetcher follows: ask for each plane's line a
-            // few blocks ahead (PTM: the five planes `ptm_block` reads per channel).
+            // few blocks ahead (PTM: the planes `ptm_block` reads, five a channel).
             let ahead = (b + PREFETCH_BLOCKS) * BLOCK;
             if ahead < band_len {
                 let end = (ahead + BLOCK).min(band_len);
                 match &self.photometric {
                     None => {
                         for ch in 0..self.affine.len() {
-                            for k in 0..5 {
+                            for k in 0..block.a.len() {
                                 vectors.prefetch(&self.map.plane(ch, k)[start + ahead..start + end]);
                             }
                         }

@@ -81,9 +81,9 @@ pub trait Loops {
 }
 
 /// The vector unit a [`Loops`] runs with, as [`vectorised`] found it: loops that call vector
-/// operations themselves (pulp's, on the AVX2 token) or fuse multiply-adds (one instruction only
-/// with FMA) take the choice from here, so that it is made once, where the context is entered,
-/// and always agrees with the code the context was compiled for.
+/// operations themselves (pulp's, on the AVX2 or AVX-512 token) or fuse multiply-adds (one
+/// instruction only with FMA) take the choice from here, so that it is made once, where the
+/// context is entered, and always agrees with the code the context was compiled for.
 #[derive(Clone, Copy, Debug)]
 pub struct Vectors {
     #[cfg(target_arch = "x86_64")]
