@@ -945,19 +945,22 @@ fn span_delta<const K: usize>(
     out: &mut [f32],
 ) {
     let n = span.len;
-    let mut buffers = gather.iter_mut();
-    let h: [&[i8]; K] = std::array::from_fn(|k| {
-        let buf = buffers.next().expect("a buffer per plane");
-        &span.read(&planes[k], buf)[..n]
-    });
+    // Arrays filled by loops, here and below: `array::from_fn` over these closures stayed an
+    // outlined call per span and per run (7–10 % of a frame under `perf`).
+    let mut h: [&[i8]; K] = [&[]; K];
+    for ((h, plane), buf) in h.iter_mut().zip(planes).zip(gather.iter_mut()) {
+        *h = &span.read(plane, buf)[..n];
+    }
     let (blend, out) = (&runs.blend[..n], &mut out[..n]);
     #[cfg(target_arch = "x86_64")]
     let simd = span.vectors.avx2();
     let mut i = 0;
     while i < n {
         let (end, c) = runs.run(span, i);
-        let l: [f32; K] = std::array::from_fn(|k| runs.left[k * runs.columns + c]);
-        let d: [f32; K] = std::array::from_fn(|k| runs.across[k * runs.columns + c]);
+        let (mut l, mut d) = ([0.0f32; K], [0.0f32; K]);
+        for k in 0..K {
+            (l[k], d[k]) = (runs.left[k * runs.columns + c], runs.across[k * runs.columns + c]);
+        }
         #[cfg(target_arch = "x86_64")]
         if let Some(simd) = simd {
             i = run_avx2(simd, &h, (i, end), (&l, &d), blend, out);
@@ -1008,11 +1011,17 @@ fn run_avx2<const K: usize>(
     out: &mut [f32],
 ) -> usize {
     use pulp::{f32x8, i8x16};
-    let l: [f32x8; K] = std::array::from_fn(|k| simd.splat_f32x8(left[k]));
-    let d: [f32x8; K] = std::array::from_fn(|k| simd.splat_f32x8(across[k]));
+    let (mut l, mut d) = ([simd.splat_f32x8(0.0); K], [simd.splat_f32x8(0.0); K]);
+    for k in 0..K {
+        (l[k], d[k]) = (simd.splat_f32x8(left[k]), simd.splat_f32x8(across[k]));
+    }
     let blocks = (end - start) / 8;
     // Cut to the run's blocks once, so that the loop needs no bounds checks.
-    let h: [&[i8]; K] = std::array::from_fn(|k| &h[k][start..][..blocks * 8]);
+    let mut cut: [&[i8]; K] = [&[]; K];
+    for (cut, h) in cut.iter_mut().zip(h) {
+        *cut = &h[start..][..blocks * 8];
+    }
+    let h = cut;
     let blend = &blend[start..][..blocks * 8];
     let out = &mut out[start..][..blocks * 8];
     for b in 0..blocks {
