@@ -350,25 +350,24 @@ impl<'a> BlockSolver<'a> {
                 })
                 .collect(),
         };
+        // The band's part of every plane the blocks read (PTM: the five of each channel that
+        // `ptm_block` reads), found once: each is a stream of its own (15 for an RGB PTM, 27
+        // for an RGB map of HSH order 3), more than the hardware prefetcher follows, so every
+        // block asks for each one's line a few blocks ahead.
+        let shaping = block.a.len();
+        let streams: Vec<&[u8]> = match &self.photometric {
+            None => (0..self.affine.len())
+                .flat_map(|ch| (0..shaping).map(move |k| &self.map.plane(ch, k)[start..start + band_len]))
+                .collect(),
+            Some(_) => terms.iter().map(|&(plane, _)| plane).collect(),
+        };
         let blocks = ox.chunks_mut(BLOCK).zip(oy.chunks_mut(BLOCK)).zip(oz.chunks_mut(BLOCK));
         for (b, ((bx, by), bz)) in blocks.enumerate() {
             let len = bx.len();
-            // Every plane is a stream of its own (15 for an RGB PTM, 27 for an RGB map of HSH
-            // order 3), more than the hardware prefetcher follows: ask for each plane's line a
-            // few blocks ahead (PTM: the planes `ptm_block` reads, five a channel).
             let ahead = (b + PREFETCH_BLOCKS) * BLOCK;
             if ahead < band_len {
                 let end = (ahead + BLOCK).min(band_len);
-                match &self.photometric {
-                    None => {
-                        for ch in 0..self.affine.len() {
-                            for k in 0..block.a.len() {
-                                vectors.prefetch(&self.map.plane(ch, k)[start + ahead..start + end]);
-                            }
-                        }
-                    }
-                    Some(_) => terms.iter().for_each(|(plane, _)| vectors.prefetch(&plane[ahead..end])),
-                }
+                streams.iter().for_each(|plane| vectors.prefetch(&plane[ahead..end]));
             }
             match &self.photometric {
                 None => self.ptm_block(l, &mut block, start + b * BLOCK, len),

@@ -40,6 +40,17 @@ enum Unit {
     Avx2(pulp::x86::V3),
 }
 
+#[cfg(target_arch = "x86_64")]
+impl Unit {
+    /// The tokens that loops run with in this unit's context: AVX-512's includes AVX2's.
+    fn vectors(self) -> Vectors {
+        match self {
+            Unit::Avx512(v4) => Vectors { v3: Some(*v4), v4: Some(v4) },
+            Unit::Avx2(v3) => Vectors { v3: Some(v3), v4: None },
+        }
+    }
+}
+
 /// This processor's unit (see the module notes), `None` for the baseline. Detected once: the
 /// test covers a dozen features and costs more than a span of pixels' work.
 #[cfg(target_arch = "x86_64")]
@@ -123,11 +134,7 @@ impl Vectors {
     /// are calls rather than inlined instructions, but give the same results.
     pub fn detected() -> Self {
         #[cfg(target_arch = "x86_64")]
-        return match unit() {
-            Some(Unit::Avx512(v4)) => Self::avx512_context(v4),
-            Some(Unit::Avx2(v3)) => Self { v3: Some(v3), v4: None },
-            None => Self::BASELINE,
-        };
+        return unit().map_or(Self::BASELINE, Unit::vectors);
         #[cfg(not(target_arch = "x86_64"))]
         Self::BASELINE
     }
@@ -141,12 +148,6 @@ impl Vectors {
             v4: None,
             ..self
         }
-    }
-
-    /// The tokens of the AVX-512 context, which has AVX2 and FMA too.
-    #[cfg(target_arch = "x86_64")]
-    fn avx512_context(v4: pulp::x86::V4) -> Self {
-        Self { v3: Some(*v4), v4: Some(v4) }
     }
 
     /// Whether `mul_add` is one instruction here (AVX2 with FMA); elsewhere it is a library
@@ -202,10 +203,8 @@ pub fn vectorised<L: Loops>(loops: L) -> L::Output {
         // are compiled with 512-bit vectors. The AVX-512 context adds its own token for loops
         // with 16-lane operations of their own.
         match unit() {
-            Some(Unit::Avx512(v4)) => return pulp::Simd::vectorize(v4, Context(loops, Vectors::avx512_context(v4))),
-            Some(Unit::Avx2(v3)) => {
-                return pulp::Simd::vectorize(v3, Context(loops, Vectors { v3: Some(v3), v4: None }));
-            }
+            Some(u @ Unit::Avx512(v4)) => return pulp::Simd::vectorize(v4, Context(loops, u.vectors())),
+            Some(u @ Unit::Avx2(v3)) => return pulp::Simd::vectorize(v3, Context(loops, u.vectors())),
             None => {}
         }
     }
@@ -272,11 +271,11 @@ mod tests {
         {
             // Each context this processor has, whichever `vectorised` prefers.
             if let Some(v3) = pulp::x86::V3::try_new() {
-                let vectors = Vectors { v3: Some(v3), v4: None };
+                let vectors = Unit::Avx2(v3).vectors();
                 assert_eq!(pulp::Simd::vectorize(v3, Context(Sum(&values), vectors)).to_bits(), plain);
             }
             if let Some(v4) = pulp::x86::V4::try_new() {
-                let vectors = Vectors::avx512_context(v4);
+                let vectors = Unit::Avx512(v4).vectors();
                 assert_eq!(pulp::Simd::vectorize(v4, Context(Sum(&values), vectors)).to_bits(), plain);
             }
             if allowed() >= 1 {
