@@ -53,7 +53,9 @@ mod vector_math;
 pub use basis::{Basis, HSH_GRAZING_MARGIN, MAX_TERMS, Weights};
 pub use error::ModelError;
 pub use light::Light;
-pub use map::{Affine, FoldedWeights, Layout, MapParts, QuantConvention, Quantisation, ReflectanceMap, SourceInfo};
+pub use map::{
+    Affine, FoldedWeights, Layout, MapParts, QuantConvention, Quantisation, ReflectanceMap, SourceInfo, zeroed_planes,
+};
 /// A progress callback shared by every long task of the crates (reading, normals, fitting):
 /// (steps or bytes done, total). It may be called from worker threads.
 pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);

@@ -247,6 +247,14 @@ pub struct MapParts {
 
 /// A relightable image: per-pixel reflectance functions, kept quantised and planar.
 ///
+/// `count` planes of `len` zeros, each its own zeroed allocation. `vec![vec![0; len]; count]`
+/// instead copies the first plane into every other on one thread, and reading that first plane
+/// maps the system's shared zero page into it, so its first writes fault once more and make the
+/// system flush the other cores' address caches.
+pub fn zeroed_planes<T: Clone + Default>(count: usize, len: usize) -> Vec<Vec<T>> {
+    (0..count).map(|_| vec![T::default(); len]).collect()
+}
+
 /// Coefficients stay as the file's bytes with its scale and bias (9 bytes a pixel for an LRGB
 /// PTM, 18 for RGB), one plane per coefficient, rows top-down. Surface normals are derived on
 /// first use and cached.

@@ -192,6 +192,14 @@ impl Vectors {
     }
 }
 
+/// `acc + x · w`, fused into one rounding when `FMA`: for loops compiled twice, once with
+/// `FMA = vectors.fused()` true (where `mul_add` is one instruction) and once false (where it
+/// would be a library call per lane).
+#[inline(always)]
+pub fn madd<const FMA: bool>(x: f32, w: f32, acc: f32) -> f32 {
+    if FMA { x.mul_add(w, acc) } else { acc + x * w }
+}
+
 /// Runs `loops` compiled for AVX-512 or for AVX2 and FMA when the processor has them (see the
 /// module notes), else as compiled for the baseline ([`Vectors::BASELINE`]).
 #[inline]

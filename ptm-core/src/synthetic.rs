@@ -93,8 +93,8 @@ pub fn from_normals(
     let scale: Vec<f32> = ranges.iter().map(|(lo, hi)| (hi - lo) / 255.0).collect();
     let bias: Vec<f32> = ranges.iter().zip(&scale).map(|((lo, _), s)| (-lo / s).round()).collect();
     let n = width as usize * height as usize;
-    let mut coefficients = vec![vec![0u8; n]; 6];
-    let mut colour = vec![vec![0u8; n]; 3];
+    let mut coefficients = crate::zeroed_planes::<u8>(6, n);
+    let mut colour = crate::zeroed_planes::<u8>(3, n);
     for y in 0..height {
         for x in 0..width {
             let i = y as usize * width as usize + x as usize;

@@ -102,6 +102,14 @@ impl Design {
         &self.columns[k * t..(k + 1) * t]
     }
 
+    /// Every column of A⁺ as an array of the `T` terms, light by light; `T` must be
+    /// [`Design::terms`].
+    #[inline]
+    pub(crate) fn columns_of<const T: usize>(&self) -> &[[f32; T]] {
+        assert_eq!(T, self.terms(), "columns of another term count");
+        self.columns.as_chunks::<T>().0
+    }
+
     /// AᵀA, row-major.
     pub fn gram(&self) -> &[f32] {
         &self.gram

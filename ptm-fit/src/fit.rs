@@ -16,7 +16,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use std::ops::Range;
 
-use ptm_core::{Basis, Layout, Light, MAX_TERMS, MapParts, Quantisation, ReflectanceMap, SourceInfo, whole_byte};
+use ptm_core::{
+    Basis, Layout, Light, MAX_TERMS, MapParts, Quantisation, ReflectanceMap, SourceInfo, whole_byte, zeroed_planes,
+};
 use rayon::prelude::*;
 
 use crate::kernel::{BLOCK, Block, Fitter};
@@ -262,8 +264,8 @@ pub(crate) fn fit_rows(
     };
 
     // Pass 1: ranges of every term, the colour bytes, and the floats when they are kept.
-    let mut floats: Vec<Vec<f32>> = if keep_floats { vec![vec![0.0; pixels]; sets * terms] } else { Vec::new() };
-    let mut albedo: Vec<Vec<u8>> = if lrgb { vec![vec![0; pixels]; 3] } else { Vec::new() };
+    let mut floats: Vec<Vec<f32>> = if keep_floats { zeroed_planes(sets * terms, pixels) } else { Vec::new() };
+    let mut albedo: Vec<Vec<u8>> = if lrgb { zeroed_planes(3, pixels) } else { Vec::new() };
     let mut ranges = [(f32::INFINITY, f32::NEG_INFINITY); MAX_TERMS];
     let mut rejected = [0u64; 3];
     rows.bands(&mut |first_row, band_height, photos| {
@@ -299,14 +301,15 @@ pub(crate) fn fit_rows(
     let quantisation = choose_quantisation(options.basis, &ranges[..terms]);
 
     // Pass 2: the bytes, and the report's squared errors.
-    let mut coefficients = vec![vec![0u8; pixels]; sets * terms];
+    let mut coefficients = zeroed_planes(sets * terms, pixels);
     let quantiser = Quantiser::new(&quantisation, design.gram(), terms, options.rounding);
     let quantise_floats = |first: usize, out: &mut [&mut [u8]]| {
         let count = out.first().map_or(0, |o| o.len());
+        let mut scratch = Scratch::new();
         for (s, out) in out.chunks_mut(terms).enumerate() {
             let values: Vec<&[f32]> =
                 floats[s * terms..(s + 1) * terms].iter().map(|f| &f[first..first + count]).collect();
-            quantiser.quantise(&values, out);
+            quantiser.quantise(&values, out, 0, &mut scratch);
         }
     };
     let mut squared = vec![0.0f64; if report { lights.len() } else { 0 }];
@@ -324,40 +327,41 @@ pub(crate) fn fit_rows(
             let errors: Vec<Vec<f64>> = bands_of(&mut coefficients, span, band)
                 .into_par_iter()
                 .enumerate()
-                .map_init(Vec::new, |blocks, (b, mut out)| {
-                    let first = b * band;
-                    let count = band.min(count - first);
-                    match &fitter {
-                        None => quantise_floats(offset + first, &mut out),
-                        Some(fitter) => {
-                            if blocks.is_empty() {
-                                *blocks = Block::span();
-                            }
-                            for_each_block(fitter, w, first, count, blocks, |at, block| {
-                                for (s, out) in out.chunks_mut(terms).enumerate() {
-                                    let values: [&[f32]; MAX_TERMS] =
-                                        std::array::from_fn(|j| &block.coef[s * terms + j][..block.len]);
-                                    let mut out: Vec<&mut [u8]> =
-                                        out.iter_mut().map(|o| &mut o[at..at + block.len]).collect();
-                                    quantiser.quantise(&values[..terms], &mut out);
+                .map_init(
+                    || (Vec::new(), Scratch::new()),
+                    |(blocks, scratch), (b, mut out)| {
+                        let first = b * band;
+                        let count = band.min(count - first);
+                        match &fitter {
+                            None => quantise_floats(offset + first, &mut out),
+                            Some(fitter) => {
+                                if blocks.is_empty() {
+                                    *blocks = Block::span();
                                 }
-                            });
+                                for_each_block(fitter, w, first, count, blocks, |at, block| {
+                                    for (s, out) in out.chunks_mut(terms).enumerate() {
+                                        let values: [&[f32]; MAX_TERMS] =
+                                            std::array::from_fn(|j| &block.coef[s * terms + j][..block.len]);
+                                        quantiser.quantise(&values[..terms], out, at, scratch);
+                                    }
+                                });
+                                report_rows(count / w);
+                            }
+                        }
+                        if !report {
+                            return Vec::new();
+                        }
+                        let planes: Vec<&[u8]> = out.iter().map(|p| &**p).collect();
+                        let colour: Vec<&[u8]> =
+                            albedo.iter().map(|p| &p[offset + first..offset + first + count]).collect();
+                        let photos: Vec<&[u8]> = photos.iter().map(|p| &p[first * 3..(first + count) * 3]).collect();
+                        let errors = band_squared_errors(options.layout, terms, &planes, &colour, &photos, &folds);
+                        if keep_floats {
                             report_rows(count / w);
                         }
-                    }
-                    if !report {
-                        return Vec::new();
-                    }
-                    let planes: Vec<&[u8]> = out.iter().map(|p| &**p).collect();
-                    let colour: Vec<&[u8]> =
-                        albedo.iter().map(|p| &p[offset + first..offset + first + count]).collect();
-                    let photos: Vec<&[u8]> = photos.iter().map(|p| &p[first * 3..(first + count) * 3]).collect();
-                    let errors = band_squared_errors(options.layout, terms, &planes, &colour, &photos, &folds);
-                    if keep_floats {
-                        report_rows(count / w);
-                    }
-                    errors
-                })
+                        errors
+                    },
+                )
                 .collect();
             // Summed in band order, so the figures do not depend on how the threads ran.
             for band_errors in errors {
@@ -473,19 +477,18 @@ impl Quantiser {
     }
 
     /// The bytes of pixels' values: `values[j][x]` (term j of pixel x, every slice as long) into
-    /// `out[j][x]`, rounded as configured, in the best vector context.
-    fn quantise(&self, values: &[&[f32]], out: &mut [&mut [u8]]) {
-        vectorised(Quantise { quantiser: self, values, out });
+    /// `out[j][at + x]`, rounded as configured, in the best vector context.
+    fn quantise(&self, values: &[&[f32]], out: &mut [&mut [u8]], at: usize, scratch: &mut Scratch) {
+        vectorised(Quantise { quantiser: self, values, out, at, scratch });
     }
 
     /// [`Quantiser::quantise`] in the caller's vector context, [`BLOCK`] pixels at a time so that
     /// the loops over the pixels vectorise.
     #[inline(always)]
-    fn quantise_here(&self, values: &[&[f32]], out: &mut [&mut [u8]]) {
+    fn quantise_here(&self, values: &[&[f32]], out: &mut [&mut [u8]], at: usize, scratch: &mut Scratch) {
         let t = self.terms;
         let count = values.first().map_or(0, |v| v.len());
-        let mut ideal = [[0.0f64; BLOCK]; MAX_TERMS];
-        let mut error = [[0.0f64; BLOCK]; MAX_TERMS];
+        let Scratch { ideal, error } = scratch;
         for start in (0..count).step_by(BLOCK) {
             let len = BLOCK.min(count - start);
             for j in 0..t {
@@ -497,7 +500,7 @@ impl Quantiser {
             match &self.factor {
                 None => {
                     for j in 0..t {
-                        for (o, &i) in out[j][start..start + len].iter_mut().zip(&ideal[j][..len]) {
+                        for (o, &i) in out[j][at + start..at + start + len].iter_mut().zip(&ideal[j][..len]) {
                             *o = whole_byte(i.round().clamp(0.0, 255.0));
                         }
                     }
@@ -516,7 +519,7 @@ impl Quantiser {
                                 *c += factor * e;
                             }
                         }
-                        let bytes = &mut out[j][start..start + len];
+                        let bytes = &mut out[j][at + start..at + start + len];
                         for (x, o) in bytes.iter_mut().enumerate() {
                             let byte = (ideal[j][x] - carried[x] / diagonal).round().clamp(0.0, 255.0);
                             error[j][x] = byte - ideal[j][x];
@@ -534,6 +537,24 @@ struct Quantise<'q, 'v, 'o, 'p> {
     quantiser: &'q Quantiser,
     values: &'v [&'v [f32]],
     out: &'o mut [&'p mut [u8]],
+    at: usize,
+    scratch: &'o mut Scratch,
+}
+
+/// [`Quantiser::quantise`]'s per-term rows of one block, made once per worker: as arrays on
+/// the stack they were zeroed (16 KB) at every call, once per block and colour channel when the
+/// fit runs twice.
+struct Scratch {
+    /// Each term's unrounded byte value.
+    ideal: [[f64; BLOCK]; MAX_TERMS],
+    /// Each rounded term's error, carried into the terms before it.
+    error: [[f64; BLOCK]; MAX_TERMS],
+}
+
+impl Scratch {
+    fn new() -> Box<Self> {
+        Box::new(Self { ideal: [[0.0; BLOCK]; MAX_TERMS], error: [[0.0; BLOCK]; MAX_TERMS] })
+    }
 }
 
 impl Loops for Quantise<'_, '_, '_, '_> {
@@ -541,7 +562,7 @@ impl Loops for Quantise<'_, '_, '_, '_> {
 
     #[inline(always)]
     fn run(self, _: Vectors) {
-        self.quantiser.quantise_here(self.values, self.out);
+        self.quantiser.quantise_here(self.values, self.out, self.at, self.scratch);
     }
 }
 

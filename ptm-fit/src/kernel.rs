@@ -3,7 +3,9 @@
 //! For every photograph k the block's RGB bytes are widened to f32 once and added, times
 //! column k of A⁺, into 3 · terms accumulators per pixel: a_c = A⁺·o_c for each colour channel c
 //! (the RGB fit). The loops run over the pixels of the block, so they vectorise; the block's
-//! accumulators (3 · 16 · 64 floats at most) stay in L1.
+//! accumulators (3 · 16 · 64 floats at most) stay in L1. With AVX-512 and up to 9 terms, the
+//! accumulators of 16 pixels stay in registers through 8 photographs at a time instead
+//! ([`Fitter::add_photos_in_registers`]); with FMA, every product is fused into its sum.
 //!
 //! LRGB is derived from the same sums, in the way of HP's fitter (see `docs/fitting.md`): the
 //! luminance function is the fit of Y = 0.299 R + 0.587 G + 0.114 B (Rec. 601), normalised per
@@ -24,7 +26,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use ptm_core::{Layout, MAX_TERMS};
 
 use crate::{Design, Rejection};
-use ptm_core::simd::{Loops, Vectors, vectorised};
+use ptm_core::simd::{Loops, Vectors, madd, vectorised};
 
 /// Pixels per block: a multiple of every vector width, small enough for L1.
 pub(crate) const BLOCK: usize = 64;
@@ -50,9 +52,9 @@ pub(crate) struct Block {
     /// (terms × terms from x · MAX_TERMS²).
     refitted: [bool; BLOCK],
     subset_gram: Vec<f32>,
-    /// The widened bytes of the photographs of one sweep, kept here so that a sweep does not
-    /// zero them anew ([`widen`] writes every value).
-    values: [[[f32; BLOCK]; 3]; SWEEP],
+    /// The widened bytes of the photographs of one sweep or group, kept here so that a sweep
+    /// does not zero them anew ([`widen`] writes every value).
+    values: [[[f32; BLOCK]; 3]; GROUP],
 }
 
 impl Block {
@@ -65,7 +67,7 @@ impl Block {
             refitted: [false; BLOCK],
             // Made on the first refit: 64 KB a block that a fit without rejection never touches.
             subset_gram: Vec::new(),
-            values: [[[0.0; BLOCK]; 3]; SWEEP],
+            values: [[[0.0; BLOCK]; 3]; GROUP],
         })
     }
 }
@@ -155,7 +157,6 @@ impl Fitter<'_> {
     fn fit_blocks_here(&self, start: usize, len: usize, blocks: &mut [Box<Block>], vectors: Vectors) {
         debug_assert!(len <= blocks.len() * BLOCK);
         let terms = self.design.terms();
-        let lrgb = self.layout == Layout::Lrgb;
         let blocks = &mut blocks[..len.div_ceil(BLOCK)];
         for (b, block) in blocks.iter_mut().enumerate() {
             block.len = BLOCK.min(len - b * BLOCK);
@@ -164,22 +165,28 @@ impl Fitter<'_> {
             }
             block.brightest.fill(0.0);
         }
-        let mut groups = self.photos.chunks_exact(SWEEP);
-        let mut k = 0;
-        prefetch(vectors, &self.photos, start * 3..(start + len) * 3, SWEEP);
-        for group in &mut groups {
-            prefetch(vectors, &self.photos[(k + SWEEP).min(self.photos.len())..], start * 3..(start + len) * 3, SWEEP);
-            for (b, block) in blocks.iter_mut().enumerate() {
-                self.sweep::<SWEEP>(group, k, start + b * BLOCK, block);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = vectors.avx512().filter(|_| matches!(terms, 4 | 6 | 9)) {
+            match terms {
+                4 => self.add_photos_in_registers::<4>(simd, start, blocks, vectors),
+                6 => self.add_photos_in_registers::<6>(simd, start, blocks, vectors),
+                _ => self.add_photos_in_registers::<9>(simd, start, blocks, vectors),
             }
-            k += SWEEP;
+            return self.finish_blocks(start, blocks);
         }
-        for photo in groups.remainder() {
-            for (b, block) in blocks.iter_mut().enumerate() {
-                self.sweep::<1>(std::slice::from_ref(photo), k, start + b * BLOCK, block);
-            }
-            k += 1;
+        if vectors.fused() {
+            self.add_photos::<true>(start, len, blocks, vectors);
+        } else {
+            self.add_photos::<false>(start, len, blocks, vectors);
         }
+        self.finish_blocks(start, blocks);
+    }
+
+    /// The blocks' fits from their sums: the rejected samples' refits, then for LRGB the split
+    /// into luminance and colour.
+    #[inline(always)]
+    fn finish_blocks(&self, start: usize, blocks: &mut [Box<Block>]) {
+        let lrgb = self.layout == Layout::Lrgb;
         for (b, block) in blocks.iter_mut().enumerate() {
             block.refitted = [false; BLOCK];
             if let Some((rejection, rows)) = &self.rejection {
@@ -188,6 +195,100 @@ impl Fitter<'_> {
             if lrgb {
                 self.split_luminance(block);
             }
+        }
+    }
+
+    /// Adds every photograph's bytes of pixels `start..start + len` into the blocks'
+    /// accumulators, [`SWEEP`] photographs at a time, with fused multiply-adds when `FMA`.
+    #[inline(always)]
+    fn add_photos<const FMA: bool>(&self, start: usize, len: usize, blocks: &mut [Box<Block>], vectors: Vectors) {
+        let mut groups = self.photos.chunks_exact(SWEEP);
+        let mut k = 0;
+        prefetch(vectors, &self.photos, start * 3..(start + len) * 3, SWEEP);
+        for group in &mut groups {
+            prefetch(vectors, &self.photos[(k + SWEEP).min(self.photos.len())..], start * 3..(start + len) * 3, SWEEP);
+            for (b, block) in blocks.iter_mut().enumerate() {
+                self.sweep::<SWEEP, FMA>(group, k, start + b * BLOCK, block);
+            }
+            k += SWEEP;
+        }
+        for photo in groups.remainder() {
+            for (b, block) in blocks.iter_mut().enumerate() {
+                self.sweep::<1, FMA>(std::slice::from_ref(photo), k, start + b * BLOCK, block);
+            }
+            k += 1;
+        }
+    }
+
+    /// [`Fitter::add_photos`] with the sums in registers: each block's photographs are widened
+    /// [`GROUP`] at a time (into the block's `values`, as [`Fitter::sweep`] does), then every
+    /// [`LANES`] pixels' 3 · `T` sums (which AVX-512's 32 registers hold for up to 9 terms) are
+    /// loaded once, take the group's photographs one fused multiply-add each, and are stored
+    /// once, instead of a load and a store per sum and [`SWEEP`] photographs. The same sums in
+    /// the same order as [`Fitter::add_photos`] with FMA, so the same bits.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn add_photos_in_registers<const T: usize>(
+        &self,
+        simd: pulp::x86::V4,
+        start: usize,
+        blocks: &mut [Box<Block>],
+        vectors: Vectors,
+    ) {
+        use pulp::f32x16;
+        let lrgb = self.layout == Layout::Lrgb;
+        let columns = self.design.columns_of::<T>();
+        let pixels = self.photos.first().map_or(0, |p| p.len() / 3);
+        // The bytes of `photos` from pixel `from` for a block.
+        let ahead = |photos: &[&[u8]], from: usize| {
+            let to = (from + BLOCK).min(pixels);
+            if from < to {
+                prefetch(vectors, photos, from * 3..to * 3, photos.len());
+            }
+        };
+        for b in 0..AHEAD {
+            ahead(&self.photos, start + b * BLOCK);
+        }
+        let mut first = start;
+        for block in blocks.iter_mut() {
+            let next = first + block.len;
+            let len = block.len;
+            for (g, (photos, factors)) in self.photos.chunks(GROUP).zip(columns.chunks(GROUP)).enumerate() {
+                // The group's bytes AHEAD blocks on, spread over the groups so that the
+                // requests do not queue up at once.
+                ahead(photos, first + AHEAD * BLOCK);
+                let values = &mut block.values;
+                for (v, photo) in values.iter_mut().zip(photos) {
+                    widen(&photo[first * 3..(first + len) * 3], v);
+                    if lrgb {
+                        track_brightest(v, &mut block.brightest);
+                    }
+                }
+                for x in 0..BLOCK / LANES {
+                    let mut sums = [[simd.splat_f32x16(0.0); T]; 3];
+                    if g > 0 {
+                        for (c, sums) in sums.iter_mut().enumerate() {
+                            for (j, sum) in sums.iter_mut().enumerate() {
+                                *sum = pulp::cast(block.coef[c * T + j].as_chunks::<LANES>().0[x]);
+                            }
+                        }
+                    }
+                    for (v, factors) in values.iter().zip(factors) {
+                        for (sums, plane) in sums.iter_mut().zip(v) {
+                            let v: f32x16 = pulp::cast(plane.as_chunks::<LANES>().0[x]);
+                            for (sum, &factor) in sums.iter_mut().zip(factors) {
+                                *sum = simd.mul_add_f32x16(v, simd.splat_f32x16(factor), *sum);
+                            }
+                        }
+                    }
+                    for (c, sums) in sums.iter().enumerate() {
+                        for (j, sum) in sums.iter().enumerate() {
+                            block.coef[c * T + j].as_chunks_mut::<LANES>().0[x] = pulp::cast(*sum);
+                        }
+                    }
+                }
+            }
+            first = next;
         }
     }
 
@@ -274,7 +375,7 @@ impl Fitter<'_> {
     #[inline(always)]
     // Indices keep the three nested loops (channel, term, photograph) readable and unrolled.
     #[allow(clippy::needless_range_loop)]
-    fn sweep<const G: usize>(&self, photos: &[&[u8]], first: usize, start: usize, block: &mut Block) {
+    fn sweep<const G: usize, const FMA: bool>(&self, photos: &[&[u8]], first: usize, start: usize, block: &mut Block) {
         let terms = self.design.terms();
         let len = block.len;
         let values = &mut block.values;
@@ -291,7 +392,7 @@ impl Fitter<'_> {
                 for (x, a) in block.coef[c * terms + j].iter_mut().enumerate() {
                     let mut sum = *a;
                     for g in 0..G {
-                        sum += factors[g] * values[g][c][x];
+                        sum = madd::<FMA>(values[g][c][x], factors[g], sum);
                     }
                     *a = sum;
                 }
@@ -446,6 +547,18 @@ fn cholesky_solve(l: &[f64; MAX_TERMS * MAX_TERMS], n: usize, b: &[f64; MAX_TERM
     x
 }
 
+/// Pixels summed together in registers by [`Fitter::add_photos_in_registers`]: one AVX-512
+/// vector.
+#[cfg(target_arch = "x86_64")]
+const LANES: usize = 16;
+
+/// How many blocks ahead [`Fitter::add_photos_in_registers`] asks for the photographs' bytes.
+const AHEAD: usize = 2;
+
+/// Photographs widened together by [`Fitter::add_photos_in_registers`] between a load and a
+/// store of the sums.
+const GROUP: usize = 8;
+
 /// Asks the processor to bring bytes `range` of the first `count` of `photos` into the cache.
 #[inline(always)]
 pub(crate) fn prefetch(vectors: Vectors, photos: &[&[u8]], range: Range<usize>, count: usize) {
@@ -497,6 +610,89 @@ fn track_brightest(values: &[[f32; BLOCK]; 3], brightest: &mut [f32; BLOCK]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Both ways of summing, in one vector context: `sweeps` through [`Fitter::add_photos`],
+    /// else in registers where the context has AVX-512 (`None` when it has not).
+    struct Sums<'f, 'a> {
+        fitter: &'f Fitter<'a>,
+        start: usize,
+        len: usize,
+        sweeps: bool,
+    }
+
+    impl Loops for Sums<'_, '_> {
+        type Output = Option<Vec<Box<Block>>>;
+
+        #[inline(always)]
+        fn run(self, vectors: Vectors) -> Self::Output {
+            let Self { fitter, start, len, sweeps } = self;
+            let mut blocks = Block::span();
+            let blocks_used = len.div_ceil(BLOCK);
+            for (b, block) in blocks[..blocks_used].iter_mut().enumerate() {
+                block.len = BLOCK.min(len - b * BLOCK);
+            }
+            let used = &mut blocks[..blocks_used];
+            if sweeps {
+                fitter.add_photos::<true>(start, len, used, vectors);
+                return Some(blocks);
+            }
+            #[cfg(target_arch = "x86_64")]
+            if let Some(simd) = vectors.avx512() {
+                match fitter.design.terms() {
+                    4 => fitter.add_photos_in_registers::<4>(simd, start, used, vectors),
+                    6 => fitter.add_photos_in_registers::<6>(simd, start, used, vectors),
+                    _ => fitter.add_photos_in_registers::<9>(simd, start, used, vectors),
+                }
+                return Some(blocks);
+            }
+            None
+        }
+    }
+
+    /// The sums taken in registers are the sweeps' bits (the same fused additions in the same
+    /// order) for every term count that takes them, LRGB's brightest luminance too, over whole
+    /// and partial blocks, with a photograph count that leaves a partial group and sweep.
+    #[test]
+    fn sums_in_registers_are_the_sweeps_bits() {
+        if !Vectors::detected().fused() {
+            eprintln!("no FMA here: the sweeps add unfused, nothing to compare");
+            return;
+        }
+        let (width, height, count) = (203usize, 3usize, 27usize);
+        let mut rng = ptm_core::synthetic::SeededRng::new(11);
+        let photos: Vec<Vec<u8>> = (0..count)
+            .map(|_| {
+                let mut p = vec![0u8; width * height * 3];
+                rng.fill(&mut p);
+                p
+            })
+            .collect();
+        let lights = crate::synthetic::spread_lights(count, 0.2);
+        for basis in [ptm_core::Basis::Hsh { order: 2 }, ptm_core::Basis::Ptm, ptm_core::Basis::Hsh { order: 3 }] {
+            let design = Design::new(basis, &lights).expect("spread lights");
+            for layout in [Layout::Lrgb, Layout::Rgb] {
+                let fitter = Fitter::new(&design, layout, photos.iter().map(Vec::as_slice).collect(), None);
+                for (start, len) in [(0, SPAN * BLOCK), (width, width), (2 * width + 150, 53)] {
+                    let sweeps = vectorised(Sums { fitter: &fitter, start, len, sweeps: true }).expect("sweeps");
+                    let Some(registers) = vectorised(Sums { fitter: &fitter, start, len, sweeps: false }) else {
+                        eprintln!("no AVX-512 here: the sums are never taken in registers");
+                        return;
+                    };
+                    for (b, (s, r)) in sweeps.iter().zip(&registers).enumerate().take(len.div_ceil(BLOCK)) {
+                        for x in 0..s.len {
+                            let what = format!("{basis:?} {layout:?} from {start}: block {b}, pixel {x}");
+                            for (row, (sr, rr)) in s.coef.iter().zip(&r.coef).enumerate().take(3 * design.terms()) {
+                                assert_eq!(sr[x].to_bits(), rr[x].to_bits(), "{what}, sum {row}");
+                            }
+                            if layout == Layout::Lrgb {
+                                assert_eq!(s.brightest[x].to_bits(), r.brightest[x].to_bits(), "{what}, brightest");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
 
     /// The whole-block loop and the byte-at-a-time loop (a row's last block) give the same
     /// planes, and the tail past the pixels is zero.

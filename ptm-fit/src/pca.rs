@@ -16,6 +16,7 @@
 use nalgebra::{DMatrix, SymmetricEigen};
 use ptm_core::{
     Basis, Layout, Light, MAX_TERMS, MapParts, QuantConvention, Quantisation, ReflectanceMap, SampledBasis, SourceInfo,
+    zeroed_planes,
 };
 use rayon::prelude::*;
 
@@ -173,7 +174,7 @@ pub fn fit_pca(capture: &Capture, options: &PcaOptions) -> Result<Fitted, FitErr
     let components: Vec<Vec<f64>> =
         order[..planes].iter().map(|&k| eigen.eigenvectors.column(k).iter().copied().collect()).collect();
     // Project every pixel: one value per component.
-    let mut values = vec![vec![0.0f32; pixels]; planes];
+    let mut values = zeroed_planes::<f32>(planes, pixels);
     let rows: Vec<Vec<f32>> = (0..pixels)
         .into_par_iter()
         .map_init(

@@ -220,12 +220,19 @@ impl Loops for BandErrors<'_> {
                         Layout::Rgb => compare(&mut errors, &observed, |x| [0, 1, 2].map(|c| predicted[c][x])),
                         Layout::Lum => compare(&mut errors, &observed, |x| [predicted[0][x]; 3]),
                     }
-                    // Eight running sums: one sum would be a chain of dependent additions.
+                    // Eight running sums: one sum would be a chain of dependent additions. Whole
+                    // chunks first, then the tail into the first lanes (the order of
+                    // `chunks(8)`): a loop over `chunks(8)` kept the lanes on the stack with a
+                    // masked store per chunk, which the next chunk's load must wait for.
                     let mut lanes = [0.0f64; 8];
-                    for chunk in errors[..len].chunks(8) {
+                    let (chunks, tail) = errors[..len].as_chunks::<8>();
+                    for chunk in chunks {
                         for (lane, &e) in lanes.iter_mut().zip(chunk) {
                             *lane += f64::from(e);
                         }
+                    }
+                    for (lane, &e) in lanes.iter_mut().zip(tail) {
+                        *lane += f64::from(e);
                     }
                     *total += lanes.iter().sum::<f64>();
                 }

@@ -24,7 +24,7 @@
 
 use std::borrow::Cow;
 
-use ptm_core::{Basis, Layout, MapParts, ModelError, QuantConvention, Quantisation, ReflectanceMap};
+use ptm_core::{Basis, Layout, MapParts, ModelError, QuantConvention, Quantisation, ReflectanceMap, zeroed_planes};
 use thiserror::Error;
 
 /// Coefficients per channel of the PTM basis.
@@ -96,7 +96,7 @@ pub fn to_ptm_layout(map: &ReflectanceMap, target: Layout) -> Result<Cow<'_, Ref
         (Layout::Rgb, Layout::Lrgb) => {
             let split = |p: usize| luminance_split(std::array::from_fn(|c| std::array::from_fn(|k| value(c, k, p))));
             let (q, planes) = requantise(n, 1, |p, _| split(p).1);
-            let mut albedo = vec![vec![0u8; n]; 3];
+            let mut albedo = zeroed_planes::<u8>(3, n);
             for p in 0..n {
                 let (rgb, _) = split(p);
                 for (plane, v) in albedo.iter_mut().zip(rgb) {
@@ -169,7 +169,7 @@ fn requantise(
             bias[k] = (-lo[k] / scale[k]).ceil().clamp(0.0, 254.0);
         }
     }
-    let mut planes = vec![vec![0u8; pixels]; channels * TERMS];
+    let mut planes = zeroed_planes::<u8>(channels * TERMS, pixels);
     for p in 0..pixels {
         for (c, channel_planes) in planes.chunks_mut(TERMS).enumerate() {
             for ((plane, v), (s, b)) in channel_planes.iter_mut().zip(value(p, c)).zip(scale.iter().zip(&bias)) {

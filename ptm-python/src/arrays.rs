@@ -131,7 +131,7 @@ pub fn quantise(
     let quantisation = ptm_fit::choose_quantisation(basis, &ranges);
     // The quantisation chosen here is shared by the channels (one scale and bias per term).
     let affine: Vec<_> = (0..terms).map(|k| quantisation.affine(0, k)).collect();
-    let mut coefficients = vec![vec![0u8; pixels]; per_pixel];
+    let mut coefficients = ptm_core::zeroed_planes::<u8>(per_pixel, pixels);
     coefficients.par_iter_mut().enumerate().for_each(|(p, plane)| {
         let a = affine[p % terms];
         for (byte, pixel) in plane.iter_mut().zip(values.chunks_exact(per_pixel)) {

@@ -68,7 +68,7 @@ fn quantise(size: u32, values: &[[f32; PTM_TERMS * 3]]) -> Result<ReflectanceMap
     }
     let scale: Vec<f32> = low.iter().zip(&high).map(|(l, h)| ((h - l) / 255.0).max(1e-6)).collect();
     let bias: Vec<f32> = low.iter().zip(&scale).map(|(l, s)| (-l / s).round()).collect();
-    let mut coefficients = vec![vec![0u8; values.len()]; 3 * PTM_TERMS];
+    let mut coefficients = ptm_core::zeroed_planes::<u8>(3 * PTM_TERMS, values.len());
     for (i, v) in values.iter().enumerate() {
         for (k, value) in v.iter().enumerate() {
             let term = k % PTM_TERMS;

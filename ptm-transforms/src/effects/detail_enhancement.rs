@@ -34,7 +34,7 @@
 use std::ops::Range;
 use std::sync::{Arc, Mutex};
 
-use ptm_core::{Layout, Light, ReflectanceMap};
+use ptm_core::{Layout, Light, ReflectanceMap, zeroed_planes};
 
 use super::shared::band_threads;
 use super::usm::LUMA;
@@ -357,7 +357,7 @@ impl DetailPlanes {
     fn build(map: &ReflectanceMap, sources: &Sources, radius: usize) -> Self {
         let (w, h) = (map.width() as usize, map.height() as usize);
         let terms = sources.len();
-        let mut planes = vec![vec![0i8; w * h]; terms];
+        let mut planes = zeroed_planes::<i8>(terms, w * h);
         let mut scale = vec![0.0f32; h * terms];
         if w == 0 || h == 0 {
             return Self { planes, scale, terms };

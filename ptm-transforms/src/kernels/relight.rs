@@ -4,6 +4,7 @@
 //! of a buffer between two loops is what brings directional relighting to the memory limit.
 
 use ptm_core::for_term_count;
+use ptm_core::simd::madd;
 
 use super::span::CHUNK;
 use super::sum::{pixels, rgba};
@@ -35,12 +36,6 @@ pub enum PerPixel<'a> {
 // rounding instead of two per term: a pixel may differ from the unfused sum by a level where it
 // falls on a rounding boundary (the precision tests allow one level against the float formula),
 // and the LRGB loop takes 6 instructions fewer per 8 pixels.
-
-/// `acc + x · w`, fused when `FMA`.
-#[inline(always)]
-fn madd<const FMA: bool>(x: f32, w: f32, acc: f32) -> f32 {
-    if FMA { x.mul_add(w, acc) } else { acc + x * w }
-}
 
 /// What the LRGB loop does with the luminance L of pixel `i` (already divided by 255) and the
 /// pixel's colour bytes. One type per [`PerPixel`] case, so that each compiled copy of the loop
