@@ -245,8 +245,6 @@ pub struct MapParts {
     pub source: SourceInfo,
 }
 
-/// A relightable image: per-pixel reflectance functions, kept quantised and planar.
-///
 /// `count` planes of `len` zeros, each its own zeroed allocation. `vec![vec![0; len]; count]`
 /// instead copies the first plane into every other on one thread, and reading that first plane
 /// maps the system's shared zero page into it, so its first writes fault once more and make the
@@ -255,6 +253,8 @@ pub fn zeroed_planes<T: Clone + Default>(count: usize, len: usize) -> Vec<Vec<T>
     (0..count).map(|_| vec![T::default(); len]).collect()
 }
 
+/// A relightable image: per-pixel reflectance functions, kept quantised and planar.
+///
 /// Coefficients stay as the file's bytes with its scale and bias (9 bytes a pixel for an LRGB
 /// PTM, 18 for RGB), one plane per coefficient, rows top-down. Surface normals are derived on
 /// first use and cached.

@@ -103,7 +103,8 @@ impl Design {
     }
 
     /// Every column of A⁺ as an array of the `T` terms, light by light; `T` must be
-    /// [`Design::terms`].
+    /// [`Design::terms`]. For the fit's sums in registers, which only x86-64 has.
+    #[cfg(target_arch = "x86_64")]
     #[inline]
     pub(crate) fn columns_of<const T: usize>(&self) -> &[[f32; T]] {
         assert_eq!(T, self.terms(), "columns of another term count");

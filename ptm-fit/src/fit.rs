@@ -303,20 +303,20 @@ pub(crate) fn fit_rows(
     // Pass 2: the bytes, and the report's squared errors.
     let mut coefficients = zeroed_planes(sets * terms, pixels);
     let quantiser = Quantiser::new(&quantisation, design.gram(), terms, options.rounding);
-    let quantise_floats = |first: usize, out: &mut [&mut [u8]]| {
+    let quantise_floats = |first: usize, out: &mut [&mut [u8]], scratch: &mut Scratch| {
         let count = out.first().map_or(0, |o| o.len());
-        let mut scratch = Scratch::new();
         for (s, out) in out.chunks_mut(terms).enumerate() {
             let values: Vec<&[f32]> =
                 floats[s * terms..(s + 1) * terms].iter().map(|f| &f[first..first + count]).collect();
-            quantiser.quantise(&values, out, 0, &mut scratch);
+            quantiser.quantise(&values, out, 0, scratch);
         }
     };
     let mut squared = vec![0.0f64; if report { lights.len() } else { 0 }];
     if keep_floats && !report {
-        bands_of(&mut coefficients, 0..pixels, band).into_par_iter().enumerate().for_each(|(b, mut out)| {
-            quantise_floats(b * band, &mut out);
-        });
+        bands_of(&mut coefficients, 0..pixels, band)
+            .into_par_iter()
+            .enumerate()
+            .for_each_init(Scratch::new, |scratch, (b, mut out)| quantise_floats(b * band, &mut out, scratch));
     } else {
         let folds: Vec<_> =
             lights.iter().map(|&l| quantisation.fold_channels(&[options.basis.weights(l); 3])).collect();
@@ -333,7 +333,7 @@ pub(crate) fn fit_rows(
                         let first = b * band;
                         let count = band.min(count - first);
                         match &fitter {
-                            None => quantise_floats(offset + first, &mut out),
+                            None => quantise_floats(offset + first, &mut out, scratch),
                             Some(fitter) => {
                                 if blocks.is_empty() {
                                     *blocks = Block::span();

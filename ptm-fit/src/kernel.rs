@@ -156,28 +156,17 @@ impl Fitter<'_> {
     #[inline(always)]
     fn fit_blocks_here(&self, start: usize, len: usize, blocks: &mut [Box<Block>], vectors: Vectors) {
         debug_assert!(len <= blocks.len() * BLOCK);
-        let terms = self.design.terms();
         let blocks = &mut blocks[..len.div_ceil(BLOCK)];
         for (b, block) in blocks.iter_mut().enumerate() {
             block.len = BLOCK.min(len - b * BLOCK);
-            for a in &mut block.coef[..3 * terms] {
-                a.fill(0.0);
-            }
             block.brightest.fill(0.0);
         }
-        #[cfg(target_arch = "x86_64")]
-        if let Some(simd) = vectors.avx512().filter(|_| matches!(terms, 4 | 6 | 9)) {
-            match terms {
-                4 => self.add_photos_in_registers::<4>(simd, start, blocks, vectors),
-                6 => self.add_photos_in_registers::<6>(simd, start, blocks, vectors),
-                _ => self.add_photos_in_registers::<9>(simd, start, blocks, vectors),
+        if !self.add_photos_in_registers(start, blocks, vectors) {
+            if vectors.fused() {
+                self.add_photos::<true>(start, len, blocks, vectors);
+            } else {
+                self.add_photos::<false>(start, len, blocks, vectors);
             }
-            return self.finish_blocks(start, blocks);
-        }
-        if vectors.fused() {
-            self.add_photos::<true>(start, len, blocks, vectors);
-        } else {
-            self.add_photos::<false>(start, len, blocks, vectors);
         }
         self.finish_blocks(start, blocks);
     }
@@ -199,9 +188,16 @@ impl Fitter<'_> {
     }
 
     /// Adds every photograph's bytes of pixels `start..start + len` into the blocks'
-    /// accumulators, [`SWEEP`] photographs at a time, with fused multiply-adds when `FMA`.
+    /// accumulators (zeroed here), [`SWEEP`] photographs at a time, with fused multiply-adds
+    /// when `FMA`.
     #[inline(always)]
     fn add_photos<const FMA: bool>(&self, start: usize, len: usize, blocks: &mut [Box<Block>], vectors: Vectors) {
+        let terms = self.design.terms();
+        for block in blocks.iter_mut() {
+            for a in &mut block.coef[..3 * terms] {
+                a.fill(0.0);
+            }
+        }
         let mut groups = self.photos.chunks_exact(SWEEP);
         let mut k = 0;
         prefetch(vectors, &self.photos, start * 3..(start + len) * 3, SWEEP);
@@ -226,9 +222,30 @@ impl Fitter<'_> {
     /// loaded once, take the group's photographs one fused multiply-add each, and are stored
     /// once, instead of a load and a store per sum and [`SWEEP`] photographs. The same sums in
     /// the same order as [`Fitter::add_photos`] with FMA, so the same bits.
+    ///
+    /// Returns whether it did: only in the AVX-512 context and for 4, 6 and 9 terms (HSH order
+    /// 4's 48 sums would not fit in the registers).
+    #[inline(always)]
+    fn add_photos_in_registers(&self, start: usize, blocks: &mut [Box<Block>], vectors: Vectors) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = vectors.avx512() {
+            match self.design.terms() {
+                4 => self.sums_in_registers::<4>(simd, start, blocks, vectors),
+                6 => self.sums_in_registers::<6>(simd, start, blocks, vectors),
+                9 => self.sums_in_registers::<9>(simd, start, blocks, vectors),
+                _ => return false,
+            }
+            return true;
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = (start, blocks, vectors);
+        false
+    }
+
+    /// [`Fitter::add_photos_in_registers`] for `T` terms.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    fn add_photos_in_registers<const T: usize>(
+    fn sums_in_registers<const T: usize>(
         &self,
         simd: pulp::x86::V4,
         start: usize,
@@ -236,7 +253,6 @@ impl Fitter<'_> {
         vectors: Vectors,
     ) {
         use pulp::f32x16;
-        let lrgb = self.layout == Layout::Lrgb;
         let columns = self.design.columns_of::<T>();
         let pixels = self.photos.first().map_or(0, |p| p.len() / 3);
         // The bytes of `photos` from pixel `from` for a block.
@@ -251,19 +267,12 @@ impl Fitter<'_> {
         }
         let mut first = start;
         for block in blocks.iter_mut() {
-            let next = first + block.len;
-            let len = block.len;
             for (g, (photos, factors)) in self.photos.chunks(GROUP).zip(columns.chunks(GROUP)).enumerate() {
                 // The group's bytes AHEAD blocks on, spread over the groups so that the
                 // requests do not queue up at once.
                 ahead(photos, first + AHEAD * BLOCK);
-                let values = &mut block.values;
-                for (v, photo) in values.iter_mut().zip(photos) {
-                    widen(&photo[first * 3..(first + len) * 3], v);
-                    if lrgb {
-                        track_brightest(v, &mut block.brightest);
-                    }
-                }
+                self.widen_photos(photos, first, block);
+                let values = &block.values;
                 for x in 0..BLOCK / LANES {
                     let mut sums = [[simd.splat_f32x16(0.0); T]; 3];
                     if g > 0 {
@@ -288,7 +297,20 @@ impl Fitter<'_> {
                     }
                 }
             }
-            first = next;
+            first += block.len;
+        }
+    }
+
+    /// Widens `photos`' bytes of the block's pixels from `start` into its `values` (and for LRGB
+    /// takes each pixel's brightest luminance so far).
+    #[inline(always)]
+    fn widen_photos(&self, photos: &[&[u8]], start: usize, block: &mut Block) {
+        let len = block.len;
+        for (v, photo) in block.values.iter_mut().zip(photos) {
+            widen(&photo[start * 3..(start + len) * 3], v);
+            if self.layout == Layout::Lrgb {
+                track_brightest(v, &mut block.brightest);
+            }
         }
     }
 
@@ -377,14 +399,8 @@ impl Fitter<'_> {
     #[allow(clippy::needless_range_loop)]
     fn sweep<const G: usize, const FMA: bool>(&self, photos: &[&[u8]], first: usize, start: usize, block: &mut Block) {
         let terms = self.design.terms();
-        let len = block.len;
-        let values = &mut block.values;
-        for (v, photo) in values.iter_mut().zip(photos) {
-            widen(&photo[start * 3..(start + len) * 3], v);
-            if self.layout == Layout::Lrgb {
-                track_brightest(v, &mut block.brightest);
-            }
-        }
+        self.widen_photos(photos, start, block);
+        let values = &block.values;
         let columns: [&[f32]; G] = std::array::from_fn(|g| self.design.column(first + g));
         for c in 0..3 {
             for j in 0..terms {
@@ -553,6 +569,7 @@ fn cholesky_solve(l: &[f64; MAX_TERMS * MAX_TERMS], n: usize, b: &[f64; MAX_TERM
 const LANES: usize = 16;
 
 /// How many blocks ahead [`Fitter::add_photos_in_registers`] asks for the photographs' bytes.
+#[cfg(target_arch = "x86_64")]
 const AHEAD: usize = 2;
 
 /// Photographs widened together by [`Fitter::add_photos_in_registers`] between a load and a
@@ -636,16 +653,7 @@ mod tests {
                 fitter.add_photos::<true>(start, len, used, vectors);
                 return Some(blocks);
             }
-            #[cfg(target_arch = "x86_64")]
-            if let Some(simd) = vectors.avx512() {
-                match fitter.design.terms() {
-                    4 => fitter.add_photos_in_registers::<4>(simd, start, used, vectors),
-                    6 => fitter.add_photos_in_registers::<6>(simd, start, used, vectors),
-                    _ => fitter.add_photos_in_registers::<9>(simd, start, used, vectors),
-                }
-                return Some(blocks);
-            }
-            None
+            fitter.add_photos_in_registers(start, used, vectors).then_some(blocks)
         }
     }
 
